@@ -9,6 +9,7 @@ import ctypes
 import fcntl
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -242,6 +243,9 @@ def run(scenario: Path, out: Path, seed: int | None = None,
                       "calibration_node": {"results_path": str(out / "calibration.yaml")}}
     for node, values in (overrides or {}).items():
         node_overrides.setdefault(node, {}).update(values)
+    # The scenario travels with its bag: `labtwin calibrate` reads the surveyed lab from it.
+    if scenario.resolve() != (out / "scenario.yaml").resolve():
+        shutil.copyfile(scenario, out / "scenario.yaml")
     lease = DomainLease()
     the_run = Run(scenario, out, seed, node_overrides, on_progress)
     try:
