@@ -89,7 +89,8 @@ def test_foundation_scenario_shear_modulus(capsys: pytest.CaptureFixture[str],
     scenario = tmp_path / "stiff.yaml"  # nested and dotted keys, node-level keys ignored
     scenario.write_text("/**:\n  ros__parameters:\n    sample_rate_hz: 400.0\n    seed: 3\n"
                         "lab_env_node:\n  ros__parameters:\n    batch_size: 40\n"
-                        "    pace_rtf: 0.0\n    soil:\n      shear_modulus: 2.0e+7\n")
+                        "    pace_rtf: 0.0\n    environment:\n      soil:\n"
+                        "        shear_modulus: 2.0e+7\n")
     base = _foundation(capsys)["dofs"]["z"]["natural_frequency_hz"]
     stiff = _foundation(capsys, str(scenario))["dofs"]["z"]["natural_frequency_hz"]
     assert stiff / base == pytest.approx(math.sqrt(2.0), rel=1e-9)  # f ~ sqrt(K), K ~ G
@@ -97,9 +98,10 @@ def test_foundation_scenario_shear_modulus(capsys: pytest.CaptureFixture[str],
 
 def test_foundation_bad_scenario(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     scenario = tmp_path / "typo.yaml"
-    scenario.write_text("lab_env_node:\n  ros__parameters:\n    soil.shear_modulos: 2.0e7\n")
+    scenario.write_text("lab_env_node:\n  ros__parameters:\n"
+                        "    environment.soil.shear_modulos: 2.0e7\n")
     code, out, err = _run(capsys, "foundation", str(scenario), "--json")
-    assert code == 2 and out == "" and "soil.shear_modulos" in err
+    assert code == 2 and out == "" and "environment.soil.shear_modulos" in err
     assert len(err.strip().splitlines()) == 1
     code, out, err = _run(capsys, "foundation", str(tmp_path / "missing.yaml"))
     assert code == 2 and out == "" and "missing.yaml" in err

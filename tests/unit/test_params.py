@@ -48,3 +48,13 @@ def test_malformed_scenario_files(tmp_path, text):
     path.write_text(text)
     with pytest.raises(ParameterError, match="bad.yaml"):
         load_scenario(path)
+
+
+def test_exponent_floats_without_a_dot_read_as_numbers_as_ros_2_does(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("lab_env_node:\n  ros__parameters:\n    a: 10e6\n    b: 2.5E-3\n"
+                    "    c: 7\n    d: '10e6'\n")
+    block = load_scenario(path)["lab_env_node"]
+    assert block["a"] == 1.0e7 and isinstance(block["a"], float)
+    assert block["b"] == 2.5e-3 and block["c"] == 7 and isinstance(block["c"], int)
+    assert block["d"] == "10e6"  # quoted stays a string

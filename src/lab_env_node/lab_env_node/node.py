@@ -1,9 +1,16 @@
 """lab_env_node: the sim clock master and the laboratory environment.
 
 Publishes /clock and, per batch of samples, the ground motion and the foundation state at the
-table's mount point. Lockstep: sample k is produced only while k < the flow credit of every
+table's mount point (lab_env_node.environment: ground waves eq (1), direct loads, the floating
+foundation of Figure 3). Lockstep: sample k is produced only while k < the flow credit of every
 consumer named in `consumers`, so nothing is dropped and the result does not depend on the
 machine's speed (README "Time and lockstep").
+
+The unbalance (centrifugal) load needs the gimbal angles: the node then also waits, before each
+batch, for the turntable's true joint states up to the sample before it, and propagates that
+last state through the batch at constant acceleration. A batch is thus one batch behind any
+change of the servo's acceleration (0.25 s at 100 samples and 400 Hz; smaller batches, less
+lag), but it stays deterministic: it never depends on which message happened to arrive first.
 """
 
 from __future__ import annotations
@@ -15,7 +22,8 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from lab_env_node.schema import SCHEMA
+from lab_env_node.environment import LabEnvironment
+from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
 
@@ -28,10 +36,35 @@ FOUNDATION_CHANNELS = (("attitude", "rad"), ("angular_rate", "rad/s"),
 class MotionlessLab:
     """The ideal lab: no ground motion, the foundation at rest."""
 
-    def step(self, n: int) -> tuple[dict, dict]:
+    needs_joints = False
+
+    def step(self, n: int, joints: tuple | None = None) -> tuple[dict, dict]:
         zeros = np.zeros((n, 3))
         return ({name: (zeros, unit) for name, unit in GROUND_CHANNELS},
                 {name: (zeros, unit) for name, unit in FOUNDATION_CHANNELS})
+
+
+class SimulatedLab:
+    """LabEnvironment's outputs as the two published streams."""
+
+    def __init__(self, config: dict, rate_hz: float) -> None:
+        self.env = LabEnvironment(config, 1.0 / rate_hz)
+        self.needs_joints = bool(config["loads.unbalance.enabled"])
+
+    def step(self, n: int, joints: tuple | None = None) -> tuple[dict, dict]:
+        out = self.env.step(n, *(joints or ()))
+        return ({name: (out[f"ground_{name}"], unit) for name, unit in GROUND_CHANNELS},
+                {name: (out[name], unit) for name, unit in FOUNDATION_CHANNELS})
+
+
+def propagate(state: tuple[np.ndarray, np.ndarray, np.ndarray], steps: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Joint (position, velocity, acceleration), each (3,), carried `steps` (n,) sample
+    periods of dt ahead at constant acceleration; steps already multiplied by dt (s)."""
+    position, velocity, acceleration = state
+    t = steps[:, None]
+    return (position + velocity * t + 0.5 * acceleration * t * t, velocity + acceleration * t,
+            np.broadcast_to(acceleration, (len(steps), 3)).copy())
 
 
 class LabEnvNode(Node):
@@ -39,11 +72,15 @@ class LabEnvNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("lab_env_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = rc.read_parameters(self, SCHEMA, OPEN_PREFIXES)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
-        self.model = MotionlessLab()
+        config = environment_config(self.p)
+        self.model = MotionlessLab() if config is None else SimulatedLab(config, self.rate_hz)
         self.next_index = 0
+        # Last true joint state (index, (position, velocity, acceleration)) for the unbalance.
+        self.joints: tuple[int, tuple] = (-1, (np.zeros(3), np.zeros(3), np.zeros(3)))
+        self.cache: tuple[int, dict, dict] | None = None
         self.credits: dict[str, int] = {}
         self.stopping = False
         self.wall_start: float | None = None
@@ -56,6 +93,9 @@ class LabEnvNode(Node):
         credit_qos = rc.credit_qos()
         credit_qos.depth = 10
         self.create_subscription(FlowCredit, rc.FLOW_CREDIT, self.on_credit, credit_qos)
+        if self.model.needs_joints:
+            self.create_subscription(SampleBatch, rc.TRUE_JOINT_STATES, self.on_joints,
+                                     rc.stream_qos(depth))
         # Flat out, credits drive production; a paced run also needs a clock to wait for.
         rc.steady_timer(self, 0.005 if self.p["pace_rtf"] > 0 else 0.1, self.produce)
 
@@ -63,6 +103,30 @@ class LabEnvNode(Node):
         if msg.consumer in self.p["consumers"]:
             self.credits[msg.consumer] = max(self.credits.get(msg.consumer, 0), msg.credit)
             self.produce()
+
+    def on_joints(self, msg: SampleBatch) -> None:
+        if msg.count == 0:
+            return
+        data = rc.unpack_batch(msg)
+        last = msg.first_index + msg.count - 1
+        self.joints = (last, tuple(data[name][-1].copy()
+                                   for name in ("position", "velocity", "acceleration")))
+        self.produce()
+
+    def joints_ready(self) -> bool:
+        """The unbalance load of a block needs the true joints up to the sample before it."""
+        if not self.model.needs_joints or (self.cache and self.cache[0] == self.block_start()):
+            return True
+        return self.joints[0] >= self.block_start() - 1
+
+    def batch_joints(self, first: int, count: int) -> tuple | None:
+        """True joints over samples first.. : the last known state carried forward."""
+        if not self.model.needs_joints:
+            return None
+        last, state = self.joints
+        if last < 0:  # nothing received yet: the table starts at rest at zero
+            return propagate(state, np.zeros(count))
+        return propagate(state, (first + np.arange(count) - last) / self.rate_hz)
 
     def on_signal(self, _signum: int) -> None:
         self.stopping = True
@@ -84,13 +148,32 @@ class LabEnvNode(Node):
             self.finish()
             return
         limit = self.allowed()
-        while self.next_index < limit:
-            count = min(self.p["batch_size"], limit - self.next_index)
-            self.publish_batch(count)
+        while self.next_index < limit and self.joints_ready():
+            block_end = self.block_start() + self.p["batch_size"]
+            self.publish_batch(min(block_end, limit) - self.next_index)
+
+    def block_start(self) -> int:
+        return self.next_index - self.next_index % self.p["batch_size"]
+
+    def block(self) -> tuple[int, dict, dict]:
+        """The model's output for the aligned block of batch_size samples holding next_index.
+
+        The model always steps whole aligned blocks, however the credits happen to split
+        them into batches: its floating-point results (matrix products over a block) then
+        never depend on message timing.
+        """
+        start = self.block_start()
+        if self.cache is None or self.cache[0] != start:
+            size = self.p["batch_size"]
+            self.cache = (start, *self.model.step(size, self.batch_joints(start, size)))
+        return self.cache
 
     def publish_batch(self, count: int) -> None:
         first = self.next_index
-        ground, foundation = self.model.step(count)
+        start, ground_block, foundation_block = self.block()
+        part = slice(first - start, first - start + count)
+        ground = {name: (data[part], unit) for name, (data, unit) in ground_block.items()}
+        foundation = {name: (data[part], unit) for name, (data, unit) in foundation_block.items()}
         clock = Clock()
         stamp_ns = int(rc.sample_stamp_ns(first + count - 1, self.rate_hz))
         clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)

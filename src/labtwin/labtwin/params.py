@@ -9,6 +9,7 @@ node, the parameter, the value and what was expected.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -129,13 +130,24 @@ def flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+class _ScenarioLoader(yaml.SafeLoader):
+    """YAML 1.1 reads `10e6` (no dot, or no exponent sign) as a string; ROS 2's parameter
+    parser reads it as a double. Resolve such plain scalars as floats too, as ROS does."""
+
+
+_ScenarioLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
 def load_scenario(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameters file into {node_name: {param: value}} with `/**` merged in."""
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"scenario file {path} does not exist")
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml.load(path.read_text(), Loader=_ScenarioLoader)  # noqa: S506 (a SafeLoader)
     except yaml.YAMLError as exc:
         raise ParameterError(f"scenario file {path} is not valid YAML: {exc}") from exc
     if not isinstance(doc, Mapping):

@@ -4,7 +4,8 @@ and the sample counts of every stream (`run.samples`, `run.lost_samples`).
 
 Schema (later issues add keys, never rename): gyro / accel each with bias (3; rad/s resp.
 m/s^2), scale_factor (3, -), misalignment (3x3, zero diagonal, -); sigma (same shape, 1-sigma);
-truth and error (same shape); poses; run.
+truth and error (same shape); poses; run; environment (peak UUT disturbance, see
+environment_report).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from labtwin import bag as bagio
 from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, IMU_INJECTED_ERRORS, SAMPLE_TOPICS
+from labtwin_cli import environment_report
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
 
@@ -75,6 +77,9 @@ def assemble(calibration_yaml: Path, bag_dir: Path, scenario: Path, seed: int | 
         doc["error"] = error_block(doc, truth)
     doc["run"].update({"scenario": str(scenario), "seed": seed, "samples": samples,
                        "lost_samples": lost})
+    environment = environment_report.report(bag_dir, calibration_yaml.parent, scenario.stem)
+    if environment is not None:
+        doc["environment"] = environment
     calibration_yaml.unlink()
     return doc
 

@@ -3,8 +3,9 @@
 Per DOF stiffness, damping coefficient, natural frequency and damping ratio from
 lab_env_node.foundation_report.foundation_table (Gazetas 1991 springs, disc-analogue radiation
 damping, DGGT 1998) for the Table 1 foundation, or for the `lab_env_node` block of a scenario
-(a ROS 2 parameters file; its dotted LabEnvironment keys, environment.py). `--sweep` writes the
-Figure 4 analogue (natural frequency and damping ratio against block mass) as PNG.
+(a ROS 2 parameters file; its `environment.*` parameters, environment.py's config keys).
+`--sweep` writes the Figure 4 analogue (natural frequency and damping ratio against block mass)
+as PNG.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from labtwin.params import COMMON, ParameterError, load_scenario
+from labtwin.params import ParameterError, load_scenario, validate
 
 NAME = "foundation"
 HELP = "natural frequencies and damping of the foundation per DOF (Figure 4 analogue)"
@@ -34,20 +35,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def scenario_config(path: str | None) -> dict[str, Any]:
-    """LabEnvironment config from a scenario's lab_env_node block ({} without a scenario).
+    """Validated LabEnvironment config of a scenario's lab_env_node block (defaults without a
+    scenario): the node's `environment.*` parameters, checked as the node checks them."""
+    from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, checked_config
 
-    Node-level parameters (lab_env_node.schema and the common ones: batch_size, consumers,
-    pace_rtf, batch_topic_depth, use_sim_time, sample_rate_hz, seed) are dropped; every other
-    key goes to validate_config, which refuses (and names) a misspelt one.
-    """
     if path is None:
-        return {}
-    from lab_env_node.schema import SCHEMA
-
+        return checked_config({})
     scenario = load_scenario(path)
     block = scenario.get("lab_env_node", scenario["/**"])
-    node_level = set(SCHEMA) | set(COMMON)
-    return {key: value for key, value in block.items() if key not in node_level}
+    return checked_config(validate("lab_env_node", SCHEMA, block, OPEN_PREFIXES))
 
 
 def print_table(table: dict[str, Any], source: str) -> None:
@@ -72,13 +68,13 @@ def _fail(message: str) -> int:
 
 def main(args: argparse.Namespace) -> int:
     """Print the modal table (and write the sweep PNG); 2 with one line on stderr on error."""
-    from lab_env_node.environment import foundation_params, validate_config
+    from lab_env_node.environment import foundation_params
     from lab_env_node.foundation_report import foundation_table, plot_sweep
 
     if args.out and not args.sweep:
         return _fail("--out is the path of the --sweep PNG: give --sweep too")
     try:
-        config = validate_config(scenario_config(args.scenario))
+        config = scenario_config(args.scenario)
         table = foundation_table(config)
     except (ParameterError, ValueError) as exc:
         return _fail(str(exc))
