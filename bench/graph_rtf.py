@@ -1,13 +1,19 @@
 """Real-time factor of a full calibration scenario through the separate node processes,
 beside the raw rclpy cross-process pipeline ceiling measured in the same run.
 
-    .venv/bin/python bench/graph_rtf.py [--scenario scenarios/ideal.yaml] [--messages 100000]
+    .venv/bin/python bench/graph_rtf.py [--scenario scenarios/ideal.yaml] [--samples 100000]
 
 RTF = sim time of the calibration / wall time from its first to its last pose (start-up and
-shutdown excluded). Ceiling: one process publishing pre-serialized sensor_msgs/Imu, another
-receiving raw bytes on an EventsExecutor, with the same credit-window flow control as the
-graph; its rate in msg/s divided by the 400 Hz sample rate is the RTF a single per-sample
-stream could reach on this machine.
+shutdown excluded).
+
+Ceiling: the raw rclpy cross-process pipeline of the graph's per-sample transport, no physics:
+one process publishing pre-serialized sensor_msgs/Imu and sensor_msgs/JointState per sample,
+two subscriber processes (the calibration node's and the recorder's places) taking both as raw
+bytes on an EventsExecutor, with the graph's credit-window flow control. Its samples/s divided
+by 400 Hz is the RTF no graph that keeps the per-sample topics (a real IMU driver's /imu/data
+and a real table driver's /joint_states, both recorded) could beat on this machine; the
+twin-only truth chain travels in batches and costs little beside it. A single-stream figure
+(one Imu topic, one subscriber) is printed too, for scale.
 """
 
 from __future__ import annotations
@@ -23,74 +29,98 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 PUBLISHER = r"""
-import sys, time, numpy as np, rclpy
+import sys, numpy as np, rclpy
 from rclpy.experimental import EventsExecutor
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, JointState
 from lab_interfaces.msg import FlowCredit
 from labtwin import ros_common as rc
 from imu_node.node import imu_serializer
-n, window = int(sys.argv[1]), int(sys.argv[2])
+from turntable_node.node import joint_state_serializer
+n, window, topics, consumers = (int(a) for a in sys.argv[1:5])
 rclpy.init(); node = rclpy.create_node("ceiling_pub")
-pub = node.create_publisher(Imu, "/ceiling/imu", rc.stream_qos(2 * window + 10))
-credit = [0]
-node.create_subscription(FlowCredit, "/ceiling/credit", lambda m: credit.__setitem__(0, m.credit),
-                         rc.control_qos())
-ser = imu_serializer("uut")
-bufs = ser.build(rc.sample_stamp_ns(np.arange(n), 400.0),
-                 {"angular_velocity": np.zeros((n, 3)), "linear_acceleration": np.zeros((n, 3))})
+qos = rc.stream_qos(2 * window + 10)
+stamps = rc.sample_stamp_ns(np.arange(n), 400.0)
+zeros = np.zeros((n, 3))
+streams = [(node.create_publisher(Imu, "/ceiling/imu", qos), imu_serializer("uut").build(
+    stamps, {"angular_velocity": zeros, "linear_acceleration": zeros}))]
+if topics == 2:
+    streams.append((node.create_publisher(JointState, "/ceiling/joints", qos),
+                    joint_state_serializer().build(stamps, {"position": zeros,
+                                                            "velocity": zeros})))
+credit = {}
+node.create_subscription(FlowCredit, "/ceiling/credit",
+                         lambda m: credit.__setitem__(m.consumer, m.credit), rc.control_qos())
 ex = EventsExecutor(); ex.add_node(node)
 k = 0
 while k < n:
     ex.spin_once(timeout_sec=0.001)
-    while k < min(credit[0], n):
-        pub.publish(bufs[k]); k += 1
-pub.wait_for_all_acked()
+    allowed = min(credit.values()) if len(credit) == consumers else 0
+    while k < min(allowed, n):
+        for pub, bufs in streams:
+            pub.publish(bufs[k])
+        k += 1
+for pub, _ in streams:
+    pub.wait_for_all_acked()
 """
 
 SUBSCRIBER = r"""
 import sys, time, rclpy
 from rclpy.experimental import EventsExecutor
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, JointState
 from lab_interfaces.msg import FlowCredit
 from labtwin import ros_common as rc
-n, window = int(sys.argv[1]), int(sys.argv[2])
-rclpy.init(); node = rclpy.create_node("ceiling_sub")
+n, window, topics, name = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+rclpy.init(); node = rclpy.create_node(name)
 cred = node.create_publisher(FlowCredit, "/ceiling/credit", rc.control_qos())
-got = [0, None]
-def on_msg(raw):
-    got[0] += 1
-    if got[1] is None: got[1] = time.monotonic()
-    if got[0] % (window // 4) == 0: cred.publish(FlowCredit(consumer="c", credit=got[0] + window))
-node.create_subscription(Imu, "/ceiling/imu", on_msg, rc.stream_qos(2 * window + 10), raw=True)
+qos = rc.stream_qos(2 * window + 10)
+got, first = [0] * topics, [None]
+def on_msg(i):
+    def callback(raw):
+        got[i] += 1
+        if first[0] is None: first[0] = time.monotonic()
+        done = min(got)
+        if i == 0 and done % (window // 4) == 0:
+            cred.publish(FlowCredit(consumer=name, credit=done + window))
+    return callback
+node.create_subscription(Imu, "/ceiling/imu", on_msg(0), qos, raw=True)
+if topics == 2:
+    node.create_subscription(JointState, "/ceiling/joints", on_msg(1), qos, raw=True)
 ex = EventsExecutor(); ex.add_node(node)
 while node.count_publishers("/ceiling/imu") == 0: ex.spin_once(timeout_sec=0.05)
-deadline = time.monotonic() + 120
-while got[0] < n and time.monotonic() < deadline:
-    if got[0] == 0: cred.publish(FlowCredit(consumer="c", credit=window))
+deadline = time.monotonic() + 300
+while min(got) < n and time.monotonic() < deadline:
+    if got[0] == 0: cred.publish(FlowCredit(consumer=name, credit=window))
     ex.spin_once(timeout_sec=0.05)
-print(got[0], (got[0] - 1) / (time.monotonic() - got[1]))
+print(min(got), (min(got) - 1) / (time.monotonic() - first[0]))
 """
 
 
-def ceiling(messages: int, window: int = 400) -> float:
-    """msg/s of the raw one-stream pipeline (publisher and subscriber processes)."""
+def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400) -> float:
+    """Samples/s of a raw pipeline: one process publishing `topics` pre-serialized per-sample
+    streams (sensor_msgs/Imu, then sensor_msgs/JointState) to `consumers` subscriber
+    processes that each take every stream, gated by the slowest consumer's credit."""
     from labtwin_cli.runner import DomainLease, graph_env
 
     lease = DomainLease()
     env = graph_env(lease.domain, Path(tempfile.mkdtemp(prefix="labtwin-ceiling-")))
     try:
-        sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(messages), str(window)],
-                               env=env, stdout=subprocess.PIPE, text=True)
-        pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(messages), str(window)],
-                               env=env)
-        out, _ = sub.communicate(timeout=300)
+        subs = [subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(samples), str(window),
+                                  str(topics), f"consumer_{i}"],
+                                 env=env, stdout=subprocess.PIPE, text=True)
+                for i in range(consumers)]
+        pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(samples), str(window),
+                                str(topics), str(consumers)], env=env)
+        outs = [sub.communicate(timeout=600)[0] for sub in subs]
         pub.wait(timeout=60)
     finally:
         lease.release()
-    received, rate = out.split()
-    if int(received) != messages:
-        raise RuntimeError(f"ceiling run lost messages: {received} of {messages}")
-    return float(rate)
+    rates = []
+    for out in outs:
+        received, rate = out.split()
+        if int(received) != samples:
+            raise RuntimeError(f"ceiling run lost samples: {received} of {samples}")
+        rates.append(float(rate))
+    return min(rates)
 
 
 def graph_rtf(scenario: Path) -> tuple[float, dict]:
@@ -114,26 +144,22 @@ def graph_rtf(scenario: Path) -> tuple[float, dict]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal.yaml")
-    parser.add_argument("--messages", type=int, default=100_000)
+    parser.add_argument("--samples", type=int, default=100_000)
     args = parser.parse_args()
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
     rtf, detail = graph_rtf(args.scenario)
-    rate = ceiling(args.messages)
-    ceiling_rtf = rate / 400.0
+    single = ceiling(args.samples) / 400.0
+    shaped = ceiling(args.samples, topics=2, consumers=2) / 400.0
     print(f"graph: {args.scenario.name}: {detail['sim_time_s']:.1f} s sim in "
           f"{detail['wall_s']:.1f} s wall -> RTF {rtf:.1f}x (target >= 30x)")
     for node, usage in detail.items():
         if node.endswith("_node"):
             print(f"  {node:17s} {usage}")
-    print(f"raw ceiling: one Imu stream across two processes, {rate:,.0f} msg/s -> "
-          f"RTF {ceiling_rtf:.1f}x at 400 Hz")
-    print(f"graph / ceiling: {100 * rtf / ceiling_rtf:.0f}% of the single-stream RTF "
-          "(target >= 50%)")
-    # The graph moves /imu/data and /joint_states, each to two subscribers: 4 deliveries of a
-    # per-sample message per sample, against the ceiling's 1 delivery per message.
-    deliveries = 4 * rtf * 400.0
-    print(f"graph message throughput: {deliveries:,.0f} per-sample deliveries/s = "
-          f"{100 * deliveries / rate:.0f}% of the ceiling's msg/s")
+    print(f"raw pipeline ceiling, the graph's per-sample transport (/imu/data and "
+          f"/joint_states, each to 2 subscriber processes): RTF {shaped:.1f}x at 400 Hz")
+    print(f"  graph / ceiling: {100 * rtf / shaped:.0f}% (target >= 50%)")
+    print(f"raw single stream (one Imu stream, one subscriber): RTF {single:.1f}x; the graph "
+          f"reaches {100 * rtf / single:.0f}% of it with 4 per-sample deliveries per sample")
     return 0
 
 

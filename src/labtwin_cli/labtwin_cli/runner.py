@@ -42,6 +42,10 @@ class RunError(RuntimeError):
     """The run failed: a node died, the calibration failed, or it was interrupted."""
 
 
+class RunInterrupted(RunError):
+    """Ctrl-C: the run was stopped cleanly before it finished."""
+
+
 def schema_modules() -> dict:
     """node name -> its schema module (SCHEMA, optional OPEN_PREFIXES and validate_extra)."""
     import importlib
@@ -229,6 +233,13 @@ class Run:
             p.log.close()
 
 
+def write_status(out: Path, status: str, reason: str = "") -> None:
+    """DIR/status.yaml: running, stopping (a fault was noticed, the nodes are being stopped),
+    completed, failed or interrupted, and why. Only a completed run has a results.yaml."""
+    doc = {"status": status, "reason": reason, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    (out / "status.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
 def run(scenario: Path, out: Path, seed: int | None = None,
         on_progress: Callable[[dict], None] | None = None,
         overrides: dict[str, dict[str, str]] | None = None) -> dict:
@@ -238,7 +249,6 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     for stale in ("results.yaml", "bag"):
         if (out / stale).exists():
             raise RunError(f"{out / stale} exists: choose a new --out directory")
-    results_path = out / "results.yaml"
     node_overrides = {"recorder_node": {"bag_path": str(out / "bag")},
                       "calibration_node": {"results_path": str(out / "calibration.yaml")}}
     for node, values in (overrides or {}).items():
@@ -246,28 +256,41 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     # The scenario travels with its bag: `labtwin calibrate` reads the surveyed lab from it.
     if scenario.resolve() != (out / "scenario.yaml").resolve():
         shutil.copyfile(scenario, out / "scenario.yaml")
-    lease = DomainLease()
-    the_run = Run(scenario, out, seed, node_overrides, on_progress)
+    write_status(out, "running")
     try:
-        the_run.start(graph_env(lease.domain, out / "logs"))
-        the_run.watch()
+        doc = _run_graph(Run(scenario, out, seed, node_overrides, on_progress))
     except KeyboardInterrupt:
-        the_run.stop(graceful=False)
-        raise RunError("interrupted (Ctrl-C): every node stopped, the bag closed") from None
-    except RunError:
+        write_status(out, "interrupted", "Ctrl-C: every node stopped, the bag closed")
+        raise RunInterrupted("interrupted (Ctrl-C): every node stopped, the bag closed") from None
+    except (RunError, results.ResultsError) as exc:
+        write_status(out, "failed", str(exc))
+        raise
+    (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    write_status(out, "completed")
+    return doc
+
+
+def _run_graph(the_run: Run) -> dict:
+    """Start, watch and stop the processes; the results document of a clean run."""
+    lease = DomainLease()
+    try:
+        the_run.start(graph_env(lease.domain, the_run.out / "logs"))
+        the_run.watch()
+    except BaseException as exc:  # a dead node, a timeout or Ctrl-C: stop every process first
+        write_status(the_run.out, "stopping", str(exc) or type(exc).__name__)
         the_run.stop(graceful=False)
         raise
     else:
         the_run.stop(graceful=True)
     finally:
         lease.release()
+    out = the_run.out
     failed = [p for p in the_run.procs if p.popen.returncode != 0]
     if failed:
         raise RunError(", ".join(f"{p.node} exited {p.popen.returncode}" for p in failed)
                        + f" while stopping; see {out / 'logs'}")
-    doc = results.assemble(out / "calibration.yaml", out / "bag", scenario, seed)
-    results_path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return doc
+    return results.assemble(out / "calibration.yaml", out / "bag", the_run.scenario,
+                            the_run.seed)
 
 
 def main_run(scenario: str, out: str | None, seed: int | None) -> int:
@@ -281,6 +304,10 @@ def main_run(scenario: str, out: str | None, seed: int | None) -> int:
     try:
         with view:
             doc = run(scenario_path, out_path, seed, view.update)
+    except RunInterrupted as exc:
+        print(f"labtwin run: INTERRUPTED: {exc}; partial bag in {out_path / 'bag'}",
+              file=sys.stderr)
+        return 130
     except (RunError, ParameterError, results.ResultsError) as exc:
         print(f"labtwin run: FAILED: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,110 @@
+"""Faults across the node graph (issue 6): a node killed mid-run, Ctrl-C on the runner.
+Real processes started by `labtwin run`, real signals, the real bag."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from harness import SCENARIOS
+from labtwin import bag as bagio
+
+LABTWIN = [sys.executable, "-m", "labtwin_cli.cli"]
+NODES = ("lab_env_node", "turntable_node", "imu_node", "calibration_node", "recorder_node")
+
+
+def children(pid: int) -> dict[str, int]:
+    """Node name -> pid of the runner's child processes (from /proc)."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        names = [Path(arg.decode()).name for arg in cmdline[:2]]  # python, then the script
+        node = next((n for n in names if n.endswith("_node")), None)
+        if ppid == pid and node:
+            found[node] = int(entry.name)
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def status(out: Path) -> dict:
+    path = out / "status.yaml"
+    return yaml.safe_load(path.read_text()) if path.is_file() else {}
+
+
+def start_run(out: Path) -> tuple[subprocess.Popen, dict[str, int]]:
+    """`labtwin run ideal.yaml` until its calibration is under way; its node pids."""
+    runner = subprocess.Popen([*LABTWIN, "run", str(SCENARIOS / "ideal.yaml"), "--out",
+                               str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        log = out / "logs" / "calibration_node.log"
+        if log.is_file() and "PROGRESS step=2" in log.read_text():
+            pids = children(runner.pid)
+            assert set(NODES) <= set(pids), pids
+            return runner, pids
+        time.sleep(0.05)
+    runner.kill()
+    pytest.fail("the calibration never reached its second pose")
+
+
+@pytest.mark.graph
+def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_path):
+    out = tmp_path / "run"
+    runner, pids = start_run(out)
+    os.kill(pids["imu_node"], signal.SIGKILL)
+    killed = time.monotonic()
+    while "imu_node" not in status(out).get("reason", ""):
+        assert time.monotonic() - killed < 2.0, f"not noticed within 2 s: {status(out)}"
+        time.sleep(0.02)
+    _, err = runner.communicate(timeout=60)
+    assert runner.returncode == 1
+    assert "FAILED" in err and "imu_node died" in err
+    assert status(out)["status"] == "failed" and "imu_node" in status(out)["reason"]
+    assert not (out / "results.yaml").exists()  # never a results.yaml that looks valid
+    assert not any(alive(pid) for pid in pids.values())
+    reader = bagio.open_bag(out / "bag")  # closed with its index by the recorder
+    try:
+        imu = sum(1 for _ in bagio.iter_raw(reader, ["/imu/data"]))
+    finally:
+        reader.close()
+    assert imu > 400 * 30  # the poses done before the kill are in the bag
+
+
+@pytest.mark.graph
+def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path):
+    out = tmp_path / "run"
+    runner, pids = start_run(out)
+    runner.send_signal(signal.SIGINT)
+    _, err = runner.communicate(timeout=60)
+    assert runner.returncode == 130, err
+    assert "INTERRUPTED" in err
+    assert status(out)["status"] == "interrupted"
+    assert not (out / "results.yaml").exists()
+    assert not any(alive(pid) for pid in pids.values())
+    reader = bagio.open_bag(out / "bag")
+    try:
+        assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * 30
+    finally:
+        reader.close()
