@@ -15,6 +15,7 @@ import yaml
 
 from harness import SCENARIOS
 from labtwin import bag as bagio
+from labtwin_cli import shm
 
 LABTWIN = [sys.executable, "-m", "labtwin_cli.cli"]
 NODES = ("lab_env_node", "turntable_node", "imu_node", "calibration_node", "recorder_node")
@@ -84,6 +85,7 @@ def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_pat
     assert status(out)["status"] == "failed" and "imu_node" in status(out)["reason"]
     assert not (out / "results.yaml").exists()  # never a results.yaml that looks valid
     assert not any(alive(pid) for pid in pids.values())
+    assert shm.zombies(min_age_s=0.0) == []  # the killed node's segments were removed
     reader = bagio.open_bag(out / "bag")  # closed with its index by the recorder
     try:
         imu = sum(1 for _ in bagio.iter_raw(reader, ["/imu/data"]))

@@ -22,7 +22,7 @@ from typing import IO
 import yaml
 
 from labtwin.params import ParameterError, load_scenario, validate
-from labtwin_cli import results
+from labtwin_cli import results, shm
 
 # (package, executable, node name): consumers first so they are up before data flows.
 GRAPH = (
@@ -284,6 +284,7 @@ def _run_graph(the_run: Run) -> dict:
         the_run.stop(graceful=True)
     finally:
         lease.release()
+        shm.clean()  # a killed node leaves its shared-memory segments behind
     out = the_run.out
     failed = [p for p in the_run.procs if p.popen.returncode != 0]
     if failed:
