@@ -60,7 +60,7 @@ def test_unbalance_quasi_static_deflection():
     # F = m r w^2 = 16 * 0.2 * 0.69813^2 = 1.5596 N along +x at angle 0, applied at the mount
     # (1.5, 1.0, 2.0) from the base centre P. Springs at P: u_P = F / K, tilt = (r x F) / K_r:
     # mount x = F_x (1/K_x + 4/K_ry + 1/K_t) - 1.5 F_y / K_t, F = F (cos a, sin a, 0)
-    cfg = {**ALL_OFF, "loads.unbalance.enabled": True}
+    cfg = {**ALL_OFF, "loads.unbalance.enabled": True, "loads.unbalance.center_height": 0.0}
     env = LabEnvironment(cfg, dt=1 / 400)
     rate = math.radians(40.0)
     n = 400 * 18  # two full turns

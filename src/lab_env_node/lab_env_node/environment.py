@@ -71,7 +71,9 @@ refused, values are type- and range-checked)::
   loads.unbalance.enabled            False              -       needs gimbal states
   loads.unbalance.mass               16.0               kg      paper worst case
   loads.unbalance.offset             [0.2, 0.0, 0.0]    m       inner-gimbal frame
-  loads.unbalance.center_height      0.0                m       gimbal centre above mount
+  loads.unbalance.center_height      1.0                m       gimbal centre above mount,
+                                                               ASSUMED (= turntable_node
+                                                               table.center_height_m)
 """
 
 from __future__ import annotations
@@ -112,7 +114,7 @@ DEFAULTS: dict[str, Any] = {
     "loads.walking.vertical_phases": [0.0, math.pi / 2, math.pi / 2],
     "loads.walking.lateral_factor": 0.1, "loads.walking.longitudinal_factor": 0.2,
     "loads.unbalance.enabled": False, "loads.unbalance.mass": 16.0,
-    "loads.unbalance.offset": [0.2, 0.0, 0.0], "loads.unbalance.center_height": 0.0,
+    "loads.unbalance.offset": [0.2, 0.0, 0.0], "loads.unbalance.center_height": 1.0,
 }
 
 # (low, high, low_inclusive): range checks done here so errors name the config key

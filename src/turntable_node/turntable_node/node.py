@@ -4,6 +4,11 @@ Steps the gimbal servos in lockstep with the foundation batches of lab_env_node 
 timer when use_sim_time is false), serves the table's command services, publishes the measured
 joint states per sample and, for the twin only, the true joint states and the true UUT motion
 (eq (3)/(4)) in batches.
+
+The servo trajectory is ideal; the error models of section 5 (turntable_node.imperfections)
+turn it into the TRUE joint motion (rate stability, tracking error), which drives eq (3)/(4)
+with the TRUE lab (section 4), the gimbals' non-orthogonality and wobble (Figure 9) and the
+foundation's motion; /joint_states carry the MEASURED (resolver) view of it.
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
-from labtwin.kinematics import JointMotion, Lab, Mount, rot_zyx, uut_motion
+from labtwin.kinematics import BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
+from turntable_node import config
+from turntable_node.imperfections import apply
 from turntable_node.schema import SCHEMA
 from turntable_node.servo import AxisLimits, AxisServo
 
@@ -52,7 +59,7 @@ class TurntableNode(Node):
         accels = np.radians(self.p["max_accel_deg_s2"])
         self.servos = {name: AxisServo(AxisLimits(float(r), float(a)))
                        for name, r, a in zip(rc.JOINT_NAMES, rates, accels)}
-        self.lab = Lab(math.radians(self.p["lab.latitude_deg"]), self.p["lab.gravity"])
+        self.lab, self.gimbals, self.imperfections = config.build(self.p)
         roll, pitch, yaw = np.radians(self.p["uut.mount_rpy_deg"])
         self.mount = Mount(rot_zyx(yaw, pitch, roll), np.array(self.p["uut.lever_arm_m"]))
         self.next_index = 0
@@ -101,36 +108,53 @@ class TurntableNode(Node):
             self.get_logger().error(f"foundation batch starts at sample {msg.first_index}, "
                                     f"expected {self.next_index}: samples lost upstream")
         self.next_index = msg.first_index
-        self.step(msg.count)
+        self.step(msg.count, config.base_motion(rc.unpack_batch(msg),
+                                                self.p["table.center_height_m"]))
 
     def on_wall_tick(self) -> None:
         due = round(time.time() * self.rate_hz)
         if due > self.next_index:
             self.step(min(due - self.next_index, 10 * self.p["wall_batch_size"]))
 
-    def step(self, count: int) -> None:
+    def joints(self, times: np.ndarray, first: int) -> tuple[JointMotion, JointMotion]:
+        """(true, measured) joint motion at `times` (s); `first` = index of the first sample."""
+        pva = [servo.evaluate(times) for servo in self.servos.values()]
+        ideal = JointMotion(*(np.stack([axis[i] for axis in pva], -1) for i in range(3)))
+        return apply(times, ideal, self.imperfections, first)
+
+    def motion(self, true: JointMotion, base: BaseMotion | None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """UUT rate and specific force (eq (3)/(4), true lab, gimbals, base), and the part of
+        each due to the foundation's motion (with base minus without; zeros without base)."""
+        omega, force = uut_motion(true, self.lab, self.mount, base=base, gimbals=self.gimbals)
+        if base is None:
+            return omega, force, np.zeros_like(omega), np.zeros_like(force)
+        still_omega, still_force = uut_motion(true, self.lab, self.mount, gimbals=self.gimbals)
+        return omega, force, omega - still_omega, force - still_force
+
+    def step(self, count: int, base: BaseMotion | None = None) -> None:
         first = self.next_index
         index = first + np.arange(count)
         times = index / self.rate_hz
-        pva = [servo.evaluate(times) for servo in self.servos.values()]
-        joints = JointMotion(*(np.stack([axis[i] for axis in pva], -1) for i in range(3)))
-        omega, force = uut_motion(joints, self.lab, self.mount)
-        measured_position = wrap_angle(joints.position)
+        true, measured = self.joints(times, first)
+        motion = self.motion(true, base)
         stamps = rc.sample_stamp_ns(index, self.rate_hz)
-        for buf in self.js_serializer.build(stamps, {"position": measured_position,
-                                                     "velocity": joints.velocity}):
+        for buf in self.js_serializer.build(stamps, {"position": wrap_angle(measured.position),
+                                                     "velocity": measured.velocity}):
             self.pub_js.publish(buf)
-        self._publish_batches(first, (joints, omega, force))
+        self._publish_batches(first, (true, *motion))
         self.next_index = first + count
 
     def _publish_batches(self, first: int, data: tuple | None) -> None:
         if data is None:
             true_js, motion = {}, {}
         else:
-            joints, omega, force = data
+            joints, omega, force, d_omega, d_force = data
             true_js = {"position": (joints.position, "rad"), "velocity": (joints.velocity, "rad/s"),
                        "acceleration": (joints.acceleration, "rad/s^2")}
-            motion = {"angular_rate": (omega, "rad/s"), "specific_force": (force, "m/s^2")}
+            motion = {"angular_rate": (omega, "rad/s"), "specific_force": (force, "m/s^2"),
+                      "disturbance_angular_rate": (d_omega, "rad/s"),
+                      "disturbance_specific_force": (d_force, "m/s^2")}
         self.pub_true_js.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, true_js))
         self.pub_motion.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, motion))
 
@@ -196,9 +220,10 @@ class TurntableNode(Node):
         response.axes = list(rc.JOINT_NAMES)
         response.modes = [s.mode for s in self.servos.values()]
         response.settled = [s.settled(t) for s in self.servos.values()]
-        states = [s.state(t) for s in self.servos.values()]
-        response.position = [float(wrap_angle(p)) for p, _, _ in states]
-        response.velocity = [v for _, v, _ in states]
+        # the resolver's view of the last produced sample, as a real table reports it
+        _, measured = self.joints(np.array([t]), round(t * self.rate_hz))
+        response.position = [float(p) for p in wrap_angle(measured.position[0])]
+        response.velocity = [float(v) for v in measured.velocity[0]]
         response.all_settled = all(response.settled)
         return response
 

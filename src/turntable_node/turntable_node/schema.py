@@ -2,10 +2,16 @@
 
 Limits of the AC3350 marked ASSUMED are placeholders of the right order, not datasheet
 values; payload 16 kg and the 0.4 m x 0.4 m free space at the inner gimbal are from the paper
-(section 3).
+(section 3). The error models (true-lab survey extras, gimbal non-orthogonality and wobble,
+per-axis resolver / tracking / rate-stability errors) are all off by default, so the ideal
+scenario is bit-identical to the ideal table; angles in arcsec or deg, rates in ppm at this
+boundary (turntable_node.config converts them to SI).
 """
 
+from typing import Any
+
 from labtwin.params import Param
+from turntable_node.config import build
 
 SCHEMA = {
     "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
@@ -30,4 +36,69 @@ SCHEMA = {
     "uut.lever_arm_m": Param("float[]", [0.0, 0.0, 0.0],
                              "UUT centre of gravity in the inner gimbal frame r_t1 (m)",
                              -1.0, 1.0, length=3),
+    "lab.deflection_arcsec": Param("float[]", [0.0, 0.0],
+                                   "true deflection of the vertical xi, eta (arcsec; paper "
+                                   "EGM2008: -2.70, -0.97)", -600.0, 600.0, length=2),
+    "lab.levelling_error_arcsec": Param("float[]", [0.0, 0.0],
+                                        "true tilt of the table base from the gravity-levelled "
+                                        "frame, about E and N (arcsec; spirit level ~1)",
+                                        -2000.0, 2000.0, length=2),
+    "lab.north_error_arcsec": Param("float", 0.0, "true rotation of the table base about the "
+                                    "plumb line, counter-clockwise from above (arcsec)",
+                                    -3600.0, 3600.0),
+    "table.center_height_m": Param("float", 1.0, "centre of rotation above the foundation's "
+                                   "mount point (m; ASSUMED)", 0.0, 10.0),
+    "gimbals.non_orthogonality_arcsec": Param(
+        "float[]", [0.0, 0.0, 0.0], "axis non-orthogonality outer-middle, middle-inner, "
+        "inner-outer (arcsec; typ. < 5)", -2000.0, 2000.0, length=3),
 }
+
+AXES = ("outer", "middle", "inner")
+
+
+def _axis_params(axis: str) -> dict[str, Param]:
+    """Wobble and servo imperfections of one axis (lists: one entry per harmonic order)."""
+    w, r = f"gimbals.{axis}.wobble.", f"imperfections.{axis}."
+    return {
+        w + "orders": Param("float[]", [], f"{axis} wobble harmonic orders (integers >= 0)",
+                            0.0, 1000.0),
+        w + "amplitude_arcsec": Param("float[]", [], f"{axis} wobble tilt amplitudes, a (u, v) "
+                                      "pair per order (arcsec)", -2000.0, 2000.0),
+        w + "phase_deg": Param("float[]", [], f"{axis} wobble phases, a (u, v) pair per order "
+                               "(deg)", -360.0, 360.0),
+        r + "resolver.orders": Param("float[]", [], f"{axis} resolver error harmonic orders "
+                                     "(integers >= 0)", 0.0, 1000.0),
+        r + "resolver.amplitude_arcsec": Param("float[]", [], f"{axis} resolver harmonic "
+                                               "amplitudes (arcsec)", -200.0, 200.0),
+        r + "resolver.phase_deg": Param("float[]", [], f"{axis} resolver harmonic phases (deg)",
+                                        -360.0, 360.0),
+        r + "resolver.noise_arcsec": Param("float", 0.0, f"{axis} resolver white noise, 1 sigma "
+                                           "(arcsec)", 0.0, 200.0),
+        r + "resolver.resolution_arcsec": Param("float", 0.0, f"{axis} resolver quantum "
+                                                "(arcsec; 0 = none)", 0.0, 2000.0),
+        r + "resolver.seed": Param("int", -1, f"{axis} resolver noise seed (-1 = seed)",
+                                   -1, 2**31 - 1),
+        r + "tracking.rms_arcsec": Param("float", 0.0, f"{axis} controller tracking error RMS "
+                                         "(arcsec)", 0.0, 200.0),
+        r + "tracking.bandwidth_hz": Param("float", 1.0, f"{axis} tracking error bandwidth (Hz)",
+                                           1e-6, 1e4),
+        r + "tracking.seed": Param("int", -1, f"{axis} tracking error seed (-1 = seed)",
+                                   -1, 2**31 - 1),
+        r + "rate.orders": Param("float[]", [], f"{axis} rate ripple harmonic orders of the "
+                                 "angle (integers >= 1)", 1.0, 1000.0),
+        r + "rate.ripple_ppm": Param("float[]", [], f"{axis} relative rate ripple amplitudes "
+                                     "(ppm)", -1e4, 1e4),
+        r + "rate.phase_deg": Param("float[]", [], f"{axis} rate ripple phases (deg)",
+                                    -360.0, 360.0),
+        r + "rate.mean_error_ppm": Param("float", 0.0, f"{axis} mean rate error (ppm; spec: "
+                                         "turn average < 2)", -1000.0, 1000.0),
+    }
+
+
+SCHEMA.update({name: spec for axis in AXES for name, spec in _axis_params(axis).items()})
+
+
+def validate_extra(values: dict[str, Any]) -> None:
+    """Cross-parameter checks (list lengths, integer orders, model limits): builds the models
+    once so the runner refuses what the node would refuse."""
+    build(values)

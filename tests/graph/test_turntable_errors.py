@@ -1,0 +1,190 @@
+"""turntable_node with its error models on (issue 4), in-process on real rclpy: resolver view
+of /joint_states, foundation motion into the disturbance channels, refusals that change
+nothing, parameters refused at construction. Expected values are hand calculations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from harness import overrides
+from lab_interfaces.msg import SampleBatch
+from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from labtwin import ros_common as rc
+from labtwin.params import ParameterError
+from turntable_node.node import TurntableNode
+
+RATE = 400.0
+ARCSEC = math.pi / 648000.0  # rad per arc second, by hand
+
+
+def collect(node, topic, msg_type, depth=4000):
+    got = []
+    node.create_subscription(msg_type, topic, got.append, rc.stream_qos(depth))
+    return got
+
+
+def call(harness, client, request):
+    assert harness.spin_until(client.service_is_ready, 10.0)
+    future = client.call_async(request)
+    assert harness.spin_until(future.done, 10.0)
+    return future.result()
+
+
+def foundation_batch(first: int, count: int, rate=(0.0, 0.0, 0.0)) -> SampleBatch:
+    """A /lab/foundation_state batch as lab_env_node sends it: six (n, 3) channels, constant
+    angular rate (so zero angular acceleration), everything else zero."""
+    zeros = np.zeros((count, 3))
+    channels = {"attitude": (zeros, "rad"),
+                "angular_rate": (np.tile(np.asarray(rate, float), (count, 1)), "rad/s"),
+                "angular_acceleration": (zeros, "rad/s^2"), "position": (zeros, "m"),
+                "velocity": (zeros, "m/s"), "acceleration": (zeros, "m/s^2")}
+    return rc.pack_batch(SampleBatch(), first, RATE, channels)
+
+
+def feed(harness, publisher, first, count, done, rate=(0.0, 0.0, 0.0), batch=40):
+    """Publish samples first .. first + count - 1 in batches, spin until done()."""
+    for start in range(first, first + count, batch):
+        publisher.publish(foundation_batch(start, batch, rate))
+    assert harness.spin_until(done)
+
+
+def true_positions(batches) -> np.ndarray:
+    return np.concatenate([rc.unpack_batch(b)["position"] for b in batches])
+
+
+def test_joint_states_carry_the_resolver_view_of_the_true_angle(ros):
+    # inner resolver: e(theta) = a sin(theta), a = 2"; at theta = 30 deg, e = a / 2 = 1"
+    ros.add(TurntableNode(context=ros.context, **overrides({
+        "use_sim_time": True, "imperfections.inner.resolver.orders": [1.0],
+        "imperfections.inner.resolver.amplitude_arcsec": [2.0],
+        "imperfections.inner.resolver.phase_deg": [0.0]})))
+    probe = ros.node("probe")
+    joints = collect(probe, rc.JOINT_STATES, JointState)
+    truth = collect(probe, rc.TRUE_JOINT_STATES, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
+    status = probe.create_client(GetAxesStatus, rc.SRV_STATUS)
+    assert call(ros, move, MoveAxes.Request(axes=["inner"], positions=[math.pi / 6])).success
+    # the 30 deg move takes 2 sqrt(30 / 500) = 0.49 s of the 1 s fed
+    feed(ros, pub, 0, 400, lambda: len(joints) == 400)
+    assert ros.spin_until(lambda: sum(b.count for b in truth) == 400)
+    true_pos = true_positions(truth)
+    last = joints[-1]
+    assert true_pos[-1, 2] == pytest.approx(math.pi / 6, abs=1e-15)
+    assert last.position[2] - true_pos[-1, 2] == pytest.approx(1.0 * ARCSEC, abs=1e-13)
+    assert last.velocity[2] == 0.0
+    assert list(last.position[:2]) == list(true_pos[-1, :2]) == [0.0, 0.0]  # no error there
+    state = call(ros, status, GetAxesStatus.Request())
+    assert state.position[2] == last.position[2]  # the status reports the resolver too
+
+
+def test_foundation_rate_appears_in_the_disturbance_channels(ros):
+    ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
+    probe = ros.node("probe")
+    motion = collect(probe, rc.TRUE_UUT_MOTION, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
+    w = (1e-4, -2e-4, 3e-4)  # rad/s, constant: no angular acceleration
+    # table at zero angles: R_b_l = I, so the disturbance rate is w itself; the centre of
+    # rotation 1 m above the mount (table.center_height_m default) feels w x (w x rho) =
+    # w (w . rho) - rho |w|^2 = [3, -6, 9 - 14] 1e-8 m/s^2 with rho = [0, 0, 1] m
+    feed(ros, pub, 0, 40, lambda: len(motion) == 1, rate=w)
+    got = rc.unpack_batch(motion[0])
+    np.testing.assert_allclose(got["disturbance_angular_rate"], np.tile(w, (40, 1)),
+                               rtol=0, atol=1e-18)
+    np.testing.assert_allclose(got["disturbance_specific_force"],
+                               np.tile([3e-8, -6e-8, -5e-8], (40, 1)), rtol=0, atol=1e-15)
+    # outer at 90 deg (passive Rz: components [v_y, -v_x, v_z]); zeros while the base is still
+    assert call(ros, move, MoveAxes.Request(axes=["outer"], positions=[math.pi / 2])).success
+    feed(ros, pub, 40, 400, lambda: len(motion) == 11)  # the move takes 2 sqrt(90 / 500) = 0.85 s
+    still = [rc.unpack_batch(b) for b in motion[1:]]
+    assert all(not np.any(b["disturbance_angular_rate"]) and
+               not np.any(b["disturbance_specific_force"]) for b in still)
+    feed(ros, pub, 440, 40, lambda: len(motion) == 12, rate=w)
+    rotated = rc.unpack_batch(motion[-1])["disturbance_angular_rate"]
+    np.testing.assert_allclose(rotated, np.tile([w[1], -w[0], w[2]], (40, 1)), rtol=0,
+                               atol=1e-18)
+    assert set(still[0]) == {"angular_rate", "specific_force", "disturbance_angular_rate",
+                             "disturbance_specific_force"}
+
+
+ERRORS = {"imperfections.inner.resolver.orders": [1.0, 2.0],
+          "imperfections.inner.resolver.amplitude_arcsec": [1.0, 0.5],
+          "imperfections.inner.resolver.phase_deg": [0.0, 60.0],
+          "imperfections.inner.resolver.noise_arcsec": 0.2,
+          "imperfections.inner.tracking.rms_arcsec": 0.3,
+          "imperfections.inner.rate.orders": [1.0], "imperfections.inner.rate.ripple_ppm": [10.0],
+          "imperfections.inner.rate.phase_deg": [0.0]}
+REF = "/ref"  # a twin table on remapped names that never sees the refused requests
+REMAPS = (rc.JOINT_STATES, rc.TRUE_JOINT_STATES, rc.TRUE_UUT_MOTION, rc.SRV_MOVE, rc.SRV_SPIN,
+          rc.SRV_STOP, rc.SRV_STATUS)
+
+
+def reference_table(ros):
+    args = ["--ros-args", "-r", "__node:=turntable_ref"]
+    for name in REMAPS:
+        args += ["-r", f"{name}:={REF}{name}"]
+    return TurntableNode(context=ros.context, cli_args=args, **overrides(
+        {"use_sim_time": True, **ERRORS}))
+
+
+def test_refused_requests_leave_the_motion_unchanged(ros):
+    ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True, **ERRORS})))
+    ros.add(reference_table(ros))
+    probe = ros.node("probe")
+    joints = collect(probe, rc.JOINT_STATES, JointState)
+    ref = collect(probe, REF + rc.JOINT_STATES, JointState)
+    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
+    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
+    stop = probe.create_client(StopAxes, rc.SRV_STOP)
+    for name in ("", REF):
+        request = SpinAxis.Request(axis="inner", rate=math.radians(40.0))
+        assert call(ros, probe.create_client(SpinAxis, name + rc.SRV_SPIN), request).success
+    feed(ros, pub, 0, 200, lambda: len(joints) == 200)
+    refusals = [(spin, SpinAxis.Request(axis="inner", rate=math.radians(2000.0)), "rate limit"),
+                (spin, SpinAxis.Request(axis="outer", rate=math.nan), "rate limit"),
+                (spin, SpinAxis.Request(axis="roll", rate=0.1), "unknown axis 'roll'"),
+                (move, MoveAxes.Request(axes=["middle"], positions=[math.nan]), "finite angle"),
+                (stop, StopAxes.Request(axes=["inner", "yaw"]), "unknown axis 'yaw'")]
+    for client, request, reason in refusals:
+        response = call(ros, client, request)
+        assert not response.success and reason in response.reason
+    feed(ros, pub, 200, 400, lambda: len(joints) == 600)
+    assert ros.spin_until(lambda: len(ref) == 600)
+    mine = np.array([j.position for j in joints] + [j.velocity for j in joints])
+    theirs = np.array([j.position for j in ref] + [j.velocity for j in ref])
+    assert np.array_equal(mine, theirs)  # bit for bit the table that never saw the requests
+    assert abs(joints[-1].velocity[2] - math.radians(40.0)) < math.radians(40.0) * 1e-4
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"imperfections.inner.resolver.orders": [1.0, 2.0],
+      "imperfections.inner.resolver.amplitude_arcsec": [1.0],
+      "imperfections.inner.resolver.phase_deg": [0.0, 0.0]},
+     r"turntable_node\.imperfections\.inner\.resolver\.amplitude_arcsec has 1 values"),
+    ({"imperfections.outer.resolver.orders": [1.5],
+      "imperfections.outer.resolver.amplitude_arcsec": [1.0],
+      "imperfections.outer.resolver.phase_deg": [0.0]},
+     r"turntable_node\.imperfections\.outer\.resolver\.orders = \[1\.5\]: expected integers"),
+    ({"imperfections.middle.resolver.noise_arcsec": -1.0},
+     r"imperfections\.middle\.resolver\.noise_arcsec = -1\.0 is out of range: expected float "
+     r"in \[0, 200\]"),
+    ({"imperfections.middle.rate.orders": [0.0], "imperfections.middle.rate.ripple_ppm": [1.0],
+      "imperfections.middle.rate.phase_deg": [0.0]},
+     r"imperfections\.middle\.rate\.orders\[0\] = 0\.0 is out of range"),
+    ({"imperfections.inner.tracking.rms_arcsec": math.nan},
+     r"imperfections\.inner\.tracking\.rms_arcsec = nan: not a finite number"),
+    ({"gimbals.outer.wobble.orders": [1.0], "gimbals.outer.wobble.amplitude_arcsec": [0.27],
+      "gimbals.outer.wobble.phase_deg": [0.0, 0.0]},
+     r"gimbals\.outer\.wobble\.amplitude_arcsec has 1 values: expected 2 per order"),
+    ({"gimbals.non_orthogonality_arcsec": [5.0, 5.0]},
+     r"gimbals\.non_orthogonality_arcsec has 2 values"),
+])
+def test_bad_imperfection_parameters_are_refused_at_construction(ros, params, message):
+    with pytest.raises(ParameterError, match=message):
+        TurntableNode(context=ros.context, **overrides({"use_sim_time": True, **params}))
