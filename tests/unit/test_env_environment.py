@@ -80,7 +80,10 @@ def test_walking_person_excites_step_harmonics():
     az = out["acceleration"][:, 2]
     spec = np.abs(np.fft.rfft(az - az.mean()))
     freq = np.fft.rfftfreq(az.size, 1 / 220)
-    assert freq[np.argmax(spec)] in (pytest.approx(2.2), pytest.approx(4.4), pytest.approx(6.6))
+    # the strongest line is a step harmonic; walking to and fro modulates it into sidebands
+    # (the load's point moves), so allow the 0.2 Hz of the nearest sideband at 10 s / 0.1 Hz
+    peak = freq[np.argmax(spec)]
+    assert min(abs(peak - h) for h in (2.2, 4.4, 6.6)) <= 0.2 + 1e-9
     assert np.abs(out["position"][:, 2]).max() > 0.0
 
 

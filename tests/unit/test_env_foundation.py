@@ -109,6 +109,17 @@ def test_static_vertical_deflection_is_weight_over_stiffness():
     assert np.abs(out["attitude"][-1]).max() < 1e-15
 
 
+def test_a_load_present_from_the_start_gives_the_static_deflection_at_once():
+    found = Foundation(CENTRED, dt=1 / 400)
+    weight = np.array([0.0, 0.0, -1000 * 9.80665])
+    u = found.inputs(400, loads=[(np.tile(weight, (400, 1)), found.cg)])
+    found.settle(u[0])
+    out = found.step_inputs(u)
+    # no start-up ringing: weight / stiffness from the first sample on, at rest
+    np.testing.assert_allclose(out["position"][:, 2], weight[2] / K_HAND[2], rtol=1e-6)
+    assert np.abs(out["velocity"]).max() < 1e-15 and np.abs(out["angular_rate"]).max() < 1e-15
+
+
 def test_static_horizontal_force_and_moment_at_base():
     # force at the base centre P: springs at P take it directly, u = F / K_x, no tilt;
     # moment M_y: tilt M / K_ry (true for the eccentric default table too)

@@ -334,7 +334,10 @@ class LabEnvironment:
         if self.config["loads.unbalance.enabled"] and gimbal_angles is not None:
             loads.append((self._unbalance(n, gimbal_angles, gimbal_rates,
                                           gimbal_accelerations), self.unbalance_point))
-        out = self.foundation.step(disp, vel, loads, n=n * sub)
+        u = self.foundation.inputs(n * sub, disp, vel, loads)
+        if self._k == 0 and loads:  # the loads were there before t = 0: start in equilibrium
+            self.foundation.settle(u[0])
+        out = self.foundation.step_inputs(u)
         self._k += n
         result = {"ground_displacement": disp, "ground_velocity": vel,
                   "ground_acceleration": acc, **out}

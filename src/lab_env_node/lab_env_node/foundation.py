@@ -357,6 +357,15 @@ class Foundation:
         self._x0 = np.zeros(12) if x0 is None else np.asarray(x0, dtype=float).copy()
         self._xi: np.ndarray | None = None  # set on the first sample (needs u0)
 
+    def settle(self, u0: np.ndarray) -> None:
+        """Restart at rest in static equilibrium under the external loads of the input row u0
+        (18,), ground inputs ignored: A x0 + B u0 = 0 with zero velocity. A load that is
+        already there when the simulation starts (a person standing on the block) then
+        causes no start-up transient."""
+        u = np.zeros(self.n_inputs)
+        u[12:] = np.asarray(u0, dtype=float)[12:]
+        self.reset(np.linalg.solve(self.a, -(self.b @ u)))
+
     # -- inputs --
     def wrench(self, force: np.ndarray, point: np.ndarray) -> np.ndarray:
         """(n, 6) generalised force about the CG of forces (n,3) at points (n,3)|(3,)."""
