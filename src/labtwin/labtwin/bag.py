@@ -1,13 +1,24 @@
 """rosbag2 (MCAP storage) writing and reading with rosbags, and the type store that knows
 the twin's own interfaces (their .msg files from the ament index, or from src/ when the
-package is not installed)."""
+package is not installed).
+
+Truncated recordings (`BagSource`): rosbags writes chunked MCAP (one chunk per ~1 MiB of
+uncompressed messages, held in memory until full; schemas and channels in the first chunk)
+and the summary, footer and metadata.yaml only on close. A recorder killed with SIGKILL
+leaves an .mcap of whole chunks (plus maybe half a chunk) without footer and no
+metadata.yaml: everything up to the last whole chunk is recovered by streaming the file
+with mcap's NonSeekingReader; the messages of the unfinished chunk (<= ~1 MiB) are lost.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+import struct
+from collections.abc import Iterable, Iterator, Sequence
 from functools import lru_cache
 from pathlib import Path
 
+from mcap.exceptions import InvalidMagic, McapError
+from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -84,3 +95,88 @@ def iter_raw(reader: Reader, topics: Sequence[str]) -> Iterator[tuple[str, int, 
     connections = [c for c in reader.connections if c.topic in topics]
     for connection, timestamp, raw in reader.messages(connections=connections):
         yield connection.topic, timestamp, raw
+
+
+def imu_errors_block(raw: bytes) -> dict:
+    """truth block (gyro/accel: bias, scale_factor, misalignment 3x3) of a serialized
+    lab_interfaces/ImuErrors (/imu/injected_errors)."""
+    msg = typestore().deserialize_cdr(raw, "lab_interfaces/msg/ImuErrors")
+    return {name: {"bias": getattr(msg, name).bias.tolist(),
+                   "scale_factor": getattr(msg, name).scale_factor.tolist(),
+                   "misalignment": getattr(msg, name).misalignment.reshape(3, 3).tolist()}
+            for name in ("gyro", "accel")}
+
+
+def _check_bag_dir(path: Path) -> list[Path]:
+    """The directory's .mcap files; BagError for a path that cannot be a bag at all."""
+    if not path.exists():
+        raise BagError(f"bag {path} does not exist: expected a rosbag2 directory")
+    if not path.is_dir():
+        raise BagError(f"bag {path} is a file: expected a rosbag2 directory "
+                       "(metadata.yaml and .mcap files)")
+    mcaps = sorted(path.glob("*.mcap"))
+    if not mcaps and not (path / "metadata.yaml").is_file():
+        what = "is empty" if not any(path.iterdir()) else "has no metadata.yaml and no .mcap file"
+        raise BagError(f"{path} {what}: expected a rosbag2 bag (metadata.yaml and .mcap files)")
+    return mcaps
+
+
+class BagSource:
+    """The messages of a bag directory: through its index when the bag was closed, else
+    streamed from its .mcap files in file order (a truncated recording, see the module
+    docstring). `problem` says why the index was not used; `recovered` counts the messages
+    read from a truncated file, `truncation` names where reading stopped."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._mcaps = _check_bag_dir(self.path)
+        self.problem: str | None = None
+        self.truncation: str | None = None
+        self.recovered = 0
+        self._reader: Reader | None = None
+        try:
+            self._reader = open_bag(self.path)
+        except BagError as exc:
+            if not self._mcaps:
+                raise
+            self.problem = str(exc)
+        self.complete = self._reader is not None  # closed properly: read through its index
+
+    def topic_types(self) -> dict[str, str] | None:
+        """topic -> message type of a complete bag; None for a truncated one (known only
+        once read)."""
+        if self._reader is None:
+            return None
+        return {c.topic: c.msgtype for c in self._reader.connections}
+
+    def messages(self, topics: Iterable[str]) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time ns, serialized bytes): log-time order from the index, file order
+        from a truncated bag."""
+        topics = set(topics)
+        if self._reader is not None:
+            yield from iter_raw(self._reader, sorted(topics))
+            return
+        for mcap in self._mcaps:
+            yield from self._stream(mcap, topics)
+
+    def _stream(self, mcap: Path, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        count = 0
+        with mcap.open("rb") as stream:
+            records = NonSeekingReader(stream).iter_messages(log_time_order=False)
+            try:
+                for _, channel, message in records:
+                    count += 1
+                    self.recovered += 1
+                    if channel.topic in topics:
+                        yield channel.topic, message.log_time, message.data
+            except InvalidMagic as exc:
+                raise BagError(f"{mcap} is not an MCAP file ({exc}): expected rosbag2 MCAP "
+                               "storage") from exc
+            except (McapError, struct.error) as exc:  # a record cut off by the kill
+                self.truncation = (f"{mcap.name} ends inside a record after {count} messages, "
+                                   f"{type(exc).__name__}: not closed by its recorder")
+
+    def close(self) -> None:
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None

@@ -1,0 +1,241 @@
+"""Offline calibration from a recorded bag (pure, no rclpy): the same Sequencer as the
+online node, driven by the bag's /imu/data and /joint_states samples, and the same estimate
+and results document (`procedure.results_document`).
+
+Windows: command k + 1 acts from sample window_end(k) + 1, step 0 from the first sample
+(the twin's lockstep rule, sequencer.py docstring): on the twin's bag the replay averages
+exactly the online samples; on a real-hardware bag windows come from the schedule and
+settle detection on the recorded joint states.
+
+Reading is streaming: per stream only the samples of the current step (settle + window)
+are held, and the two streams are merged into sample-index order through a small reorder
+buffer (a truncated bag is read in file order, not log-time order).
+
+Bad input never gives a silent result: OfflineError (one line naming what is wrong and
+what was expected) for a bag that cannot be calibrated, a warning per refused pose (a gap
+or a repeat inside its window), per pose the bag ends in, and for a truncated file.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from calibration_node import procedure
+from calibration_node.schema import SCHEMA
+from calibration_node.sequencer import STREAMS, Event, Sequencer, run_block, sequencer_from_params
+from labtwin.bag import BagError, BagSource, imu_errors_block
+from labtwin.cdr import CdrError, header_stamp_ns
+from labtwin.estimation import TriadEstimate, UnderdeterminedError
+from labtwin.params import ParameterError, load_scenario, validate
+from labtwin.sampling import sample_index
+from labtwin.schedule import BUILTIN_SCHEDULES
+from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
+
+NODE = "calibration_node"
+EXPECTED_TYPES = {IMU_DATA: "sensor_msgs/msg/Imu", JOINT_STATES: "sensor_msgs/msg/JointState"}
+
+
+class OfflineError(ValueError):
+    """A bag that gives no calibration (one line, names the value). `notes`: the warnings
+    of the replay so far (truncation, refused poses), to show before the error."""
+
+    notes: tuple[str, ...] = ()
+
+
+@dataclass
+class StreamCount:
+    """Samples of a stream and how many are missing or repeated (results.stream_counts'
+    accounting, but streaming: no set of all indices)."""
+
+    samples: int = 0
+    lost: int = 0
+    repeats: int = 0
+    last: int | None = None
+
+    def add(self, index: int) -> None:
+        self.samples += 1
+        if self.last is not None:
+            self.lost += index - self.last - 1 if index > self.last else 1
+            self.repeats += index <= self.last
+        self.last = index if self.last is None else max(self.last, index)
+
+
+@dataclass
+class Replay:
+    """What the replay of one bag found."""
+
+    seq: Sequencer
+    counts: dict[str, StreamCount] = field(
+        default_factory=lambda: {t: StreamCount() for t in STREAMS})
+    warnings: list[str] = field(default_factory=list)
+    gaps: int = 0
+    truth_raw: bytes | None = None
+
+
+def calibration_params(scenario: str | Path | None = None, schedule: str | None = None
+                       ) -> dict:
+    """calibration_node parameters from a scenario file (its calibration_node section with
+    `/**` merged in), else the schema defaults; `schedule` overrides the schedule name."""
+    given: dict = {}
+    if scenario is not None:
+        doc = load_scenario(scenario)
+        given = dict(doc.get(NODE, doc["/**"]))
+    if schedule is not None:
+        if schedule not in BUILTIN_SCHEDULES:
+            raise ParameterError(f"schedule {schedule!r}: expected a built-in schedule, one of "
+                                 f"{', '.join(BUILTIN_SCHEDULES)} (schedule files are not "
+                                 "supported yet)")
+        given["schedule"] = schedule
+    return validate(NODE, SCHEMA, given)
+
+
+def calibrate_bag(bag_dir: str | Path, params: Mapping) -> tuple[dict, list[str], BagSource]:
+    """Replay a bag: (results document with `truth` if recorded, warnings, the bag source
+    with its recovery counts). OfflineError / BagError for a bag that gives no result."""
+    source = BagSource(bag_dir)
+    replay = Replay(sequencer_from_params(params))
+    try:
+        check_topics(source)
+        run_replay(source, replay)
+        check_streams(source, replay)
+        doc = document(replay, params, source)
+    except OfflineError as exc:
+        exc.notes = tuple(iter_warnings(source, replay.warnings))
+        raise
+    finally:
+        source.close()
+    return doc, replay.warnings, source
+
+
+def check_topics(source: BagSource) -> None:
+    """A complete bag must have both streams with their types (a truncated one: after)."""
+    types = source.topic_types()
+    if types is None:
+        return
+    for topic, msgtype in EXPECTED_TYPES.items():
+        if topic not in types:
+            raise OfflineError(f"bag {source.path} has no {topic} topic: expected {msgtype} on "
+                               f"{IMU_DATA} and {JOINT_STATES}; it has {', '.join(sorted(types))}")
+        if types[topic] != msgtype:
+            raise OfflineError(f"bag {source.path}: {topic} is {types[topic]}, expected {msgtype}")
+
+
+def check_streams(source: BagSource, replay: Replay) -> None:
+    rate = replay.seq.rate_hz
+    for topic, count in replay.counts.items():
+        if count.samples == 0:
+            where = (f"; recovered {source.recovered} messages of a truncated file"
+                     if not source.complete else "")
+            raise OfflineError(f"bag {source.path} has no {topic} messages: expected "
+                               f"{EXPECTED_TYPES[topic]} samples at the sample rate{where}")
+        if count.repeats * 4 > count.samples:  # not an odd repeat: the wrong rate
+            raise OfflineError(f"bag {source.path}: {count.repeats} of {count.samples} {topic} "
+                               f"stamps repeat a sample index at sample_rate_hz = {rate:g}: "
+                               f"expected one sample per 1/{rate:g} s (is the scenario's "
+                               "sample rate the bag's?)")
+
+
+def run_replay(source: BagSource, replay: Replay) -> None:
+    """Feed the bag's samples to the sequencer in sample-index order."""
+    seq = replay.seq
+    seq.command_effective(seq.lockstep_index())  # step 0: from the first sample
+    for topic, index, raw in merged_samples(source, replay):
+        if seq.phase in ("done", "failed"):
+            continue  # keep counting the streams
+        try:
+            events = seq.sample(topic, index, raw)
+        except CdrError as exc:
+            raise OfflineError(f"bag {source.path}, {topic} sample {index}: {exc}") from exc
+        for event in events:
+            on_event(replay, event)
+    if seq.phase not in ("done", "failed"):
+        replay.warnings.append(
+            f"bag ends at sample {seq.processed()} in phase '{seq.phase}' of pose "
+            f"'{seq.step.label}' (step {seq.step_index + 1} of {len(seq.steps)}): expected the "
+            "whole schedule; the remaining poses are missing")
+
+
+def on_event(replay: Replay, event: Event) -> None:
+    seq = replay.seq
+    if event.kind == "command":  # the twin's lockstep rule (sequencer docstring)
+        seq.command_effective(seq.lockstep_index())
+    elif event.kind == "gap":
+        replay.gaps += 1
+    elif event.kind in ("refused", "timeout"):
+        replay.warnings.append(event.message)
+
+
+def merged_samples(source: BagSource, replay: Replay) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, sample index, raw) of both streams in index order (log time need not be the
+    stamp order: a truncated bag is read in file order, another recorder logs receive
+    time); counts every sample and keeps the first /imu/injected_errors message."""
+    rate = replay.seq.rate_hz
+    imu, js = deque(), deque()
+    queues = {IMU_DATA: imu, JOINT_STATES: js}
+    for topic, _, raw in source.messages((*STREAMS, IMU_INJECTED_ERRORS)):
+        queue = queues.get(topic)
+        if queue is None:
+            replay.truth_raw = replay.truth_raw or raw
+            continue
+        index = sample_index(header_stamp_ns(raw), rate)
+        replay.counts[topic].add(index)
+        queue.append((index, topic, raw))
+        while imu and js:
+            index, topic, raw = (imu if imu[0][0] < js[0][0] else js).popleft()
+            yield topic, index, raw
+    for index, topic, raw in imu or js:  # the stream that outlasted the other
+        yield topic, index, raw
+
+
+def estimates_of(poses: list[procedure.PoseMean], warnings: list[str]
+                 ) -> dict[str, TriadEstimate]:
+    """procedure.estimate per sensor, so a bag that lost the static poses still gives the
+    gyro (a warning names what is missing); OfflineError if neither sensor can be estimated."""
+    out, reasons = {}, []
+    for kind in ("rate", "static"):
+        subset = [p for p in poses if p.kind == kind]
+        try:
+            out.update(procedure.estimate(subset))
+        except UnderdeterminedError as exc:
+            reasons.append(str(exc))
+    if not out:
+        raise OfflineError("no calibration from this bag: " + "; ".join(reasons or [
+            "no pose was averaged"]))
+    warnings.extend(reasons)
+    return out
+
+
+def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
+    """results.yaml content: the online node's document and run block, plus the bag's
+    truth and what the replay found (stream counts, recovery, warnings)."""
+    estimates = estimates_of(replay.seq.poses, replay.warnings)
+    doc = procedure.results_document(estimates, replay.seq.poses)
+    if replay.truth_raw is not None:
+        doc["truth"] = imu_errors_block(replay.truth_raw)
+    run = run_block(params, replay.seq)
+    complete = replay.seq.phase == "done" and not replay.warnings and source.complete
+    run.update({"status": "ok" if complete else "partial", "source": "offline",
+                "bag": str(source.path),
+                "samples": {t: c.samples for t, c in replay.counts.items()},
+                "lost_samples": {t: c.lost for t, c in replay.counts.items()},
+                "warnings": list(replay.warnings)})
+    if not source.complete:
+        run["recovered_messages"] = source.recovered
+        run["truncation"] = source.truncation or source.problem
+    doc["run"] = run
+    return doc
+
+
+def iter_warnings(source: BagSource, warnings: Iterable[str]) -> Iterator[str]:
+    """The lines a user must see about a replay: truncation first, then per pose."""
+    if not source.complete:
+        yield (f"{source.problem}: read as a truncated recording, recovered "
+               f"{source.recovered} messages" + (f" ({source.truncation})"
+                                                 if source.truncation else ""))
+    yield from warnings
+
+
+__all__ = ["BagError", "OfflineError", "calibrate_bag", "calibration_params", "iter_warnings"]

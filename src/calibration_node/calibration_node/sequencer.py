@@ -1,0 +1,216 @@
+"""Step sequencing of a calibration in sample-index terms (pure, no rclpy): ONE implementation
+that the online node drives from its subscriptions and the offline replay (`offline.py`)
+drives from the samples of a bag, so both average exactly the same samples.
+
+Per step of the schedule:
+  command  the step's table command is due. The driver sends it (node) or not (replay) and
+           calls `command_effective(index)` with the first sample the command acts on.
+  settle   measured /joint_states samples from that index on feed a SettleDetector; at the
+           first sample j where every commanded axis has held its command for `hold`
+           samples the window is [j + 1, j + N] (N = Step.window_samples). No settle by
+           command index + timeout samples: the pose fails ("timeout", terminal).
+  window   /imu/data and /joint_states samples in the window are kept; once both streams
+           have passed its end the pose is averaged (procedure.pose_mean), or refused if a
+           stream has a gap or a repeat in it (never averaged over a gap); then the next
+           step's command is due.
+
+When a command takes effect (`lockstep_index`):
+  twin (use_sim_time, lockstep): step 0 acts from the first sample produced (the node
+    commands the table before it grants the clock any credit); step k + 1 acts from
+    window_end(k) + 1, because the node holds the clock's flow credit at window_end + 1
+    until the table has answered. The offline replay uses this rule, so on the twin's bag
+    it reproduces the online windows sample for sample (estimates bit-identical). The recorded
+    /calibration/progress messages are not needed (and carry no sample stamp).
+  real table (wall time): the node uses the first sample after the table's answer, which a
+    bag does not record. The replay of such a bag still starts settle detection at
+    window_end + 1: the table holds the previous pose until the command acts, and no step
+    of the built-in schedules accepts the previous step's pose as settled (different
+    positions, spin axis or spin rate), so the window starts after the real settle. Only
+    the settle timeout then counts from window_end + 1 instead of the real command time.
+    Windows come from the schedule + settle detection on the recorded joint states alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from calibration_node.procedure import PoseMean, SettleDetector, pose_mean
+from labtwin.cdr import parse_imu, parse_joint_states
+from labtwin.kinematics import Lab, Mount, rot_zyx
+from labtwin.schedule import Step, builtin
+from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
+
+STREAMS = (IMU_DATA, JOINT_STATES)
+
+
+@dataclass(frozen=True)
+class SettleRule:
+    """When a pose counts as settled, in SI and samples."""
+
+    position_tol: float  # rad
+    rate_tol: float  # rad/s
+    hold: int  # samples the command must be held
+    timeout: int  # samples from the command to give up
+    timeout_s: float  # the same, as the parameter was given (for messages)
+
+    @classmethod
+    def from_params(cls, p: Mapping, rate_hz: float) -> SettleRule:
+        """From calibration_node parameters (schema.SCHEMA names, degrees and seconds)."""
+        return cls(math.radians(p["settle_position_tol_deg"]),
+                   math.radians(p["settle_rate_tol_deg_s"]),
+                   max(1, round(p["settle_hold_s"] * rate_hz)),
+                   round(p["settle_timeout_s"] * rate_hz), p["settle_timeout_s"])
+
+
+@dataclass(frozen=True)
+class Event:
+    """What a sample caused. kind: 'gap', 'settle' (settling opened at the first sample),
+    'window' (window opened), 'pose' (averaged), 'refused' (gap in a window, not averaged),
+    'timeout' (did not settle; terminal), 'command' (next step's command due), 'done'."""
+
+    kind: str
+    message: str = ""
+    index: int = 0
+
+
+class Sequencer:
+    """State of a schedule run, advanced one sample at a time (see the module docstring)."""
+
+    def __init__(self, steps: Sequence[Step], rate_hz: float, rule: SettleRule, lab: Lab,
+                 mount: Mount) -> None:
+        if not steps:
+            raise ValueError("empty schedule: expected at least one step")
+        self.steps, self.rate_hz, self.rule = list(steps), rate_hz, rule
+        self.lab, self.mount = lab, mount
+        self.step_index = 0
+        self.phase = "command"  # command, settle, window, done, failed
+        self.command_index: int | None = None
+        self.window_start = self.window_end = 0
+        self.deadline = 0
+        self.poses: list[PoseMean] = []
+        self.finished_at = 0  # samples processed when the last window closed
+        self.next_index: dict[str, int | None] = dict.fromkeys(STREAMS)
+        self._buffers: dict[str, list[tuple[int, bytes]]] = {t: [] for t in STREAMS}
+        self._detector: SettleDetector | None = None
+        self._await_first = False
+
+    @property
+    def step(self) -> Step:
+        return self.steps[self.step_index]
+
+    def processed(self) -> int:
+        """Samples received on both streams (the index of the first one still missing)."""
+        if None in self.next_index.values():
+            return 0
+        return min(self.next_index.values())
+
+    def lockstep_index(self) -> int | None:
+        """Sample the current command acts on in lockstep (None: the first sample to come)."""
+        return None if self.step_index == 0 else self.window_end + 1
+
+    def command_effective(self, index: int | None) -> None:
+        """The current step's command acts from sample `index` on; None: from the first
+        sample that arrives (at wall time the first command may precede any data)."""
+        if self.phase != "command":
+            raise RuntimeError(f"command_effective in phase '{self.phase}', expected 'command'")
+        self._detector = SettleDetector(self.step, self.rule.position_tol, self.rule.rate_tol,
+                                        self.rule.hold)
+        self.phase = "settle"
+        self._await_first = index is None
+        if index is not None:
+            self._open(index)
+
+    def _open(self, index: int) -> None:
+        self.command_index = index
+        self.deadline = index + self.rule.timeout
+
+    def sample(self, topic: str, index: int, raw: bytes) -> list[Event]:
+        """Feed one serialized sample of /imu/data or /joint_states (its sample index)."""
+        events = []
+        expected = self.next_index[topic]
+        if expected is not None and index != expected:
+            events.append(Event("gap", f"gap in {topic}: got sample {index}, expected {expected}",
+                                index))
+        self.next_index[topic] = index + 1
+        if self._await_first:
+            self._await_first = False
+            self._open(index)
+            events.append(Event("settle", index=index))
+        if self._keep(topic, index, raw) and topic == JOINT_STATES and self.phase == "settle":
+            events += self._settle(index, raw)
+        if self.phase == "window" and self.processed() > self.window_end:
+            events += self._finish()
+        return events
+
+    def _keep(self, topic: str, index: int, raw: bytes) -> bool:
+        """Buffer a sample from the current command on; True if it was kept."""
+        keep = self.phase in ("settle", "window") and index >= self.command_index
+        if keep:
+            self._buffers[topic].append((index, raw))
+        return keep
+
+    def _settle(self, index: int, raw: bytes) -> list[Event]:
+        _, position, velocity = parse_joint_states([raw], JOINT_NAMES)
+        if self._detector.update(position[0], velocity[0]):
+            self.window_start = index + 1
+            self.window_end = index + self.step.window_samples(self.rate_hz)
+            self.phase = "window"
+            return [Event("window", index=self.window_start)]
+        if index >= self.deadline:
+            self.phase = "failed"
+            return [Event("timeout", f"pose '{self.step.label}' did not settle within "
+                                     f"{self.rule.timeout_s} s of sim time", index)]
+        return []
+
+    def window_problem(self) -> str | None:
+        """Why the current window cannot be averaged (a gap or a repeat), or None."""
+        lo, hi = self.window_start, self.window_end
+        for topic in STREAMS:
+            got = [i for i, _ in self._buffers[topic] if lo <= i <= hi]
+            if got != list(range(lo, hi + 1)):
+                return (f"pose '{self.step.label}': {topic} has {len(got)} of {hi - lo + 1} "
+                        f"samples in the averaging window [{lo}, {hi}] (a gap or a repeat): "
+                        "not averaged")
+        return None
+
+    def _finish(self) -> list[Event]:
+        problem = self.window_problem()
+        if problem is None:
+            lo, hi = self.window_start, self.window_end
+            imu, js = ([raw for i, raw in self._buffers[t] if lo <= i <= hi] for t in STREAMS)
+            self.poses.append(pose_mean(self.step, parse_imu(imu),
+                                        parse_joint_states(js, JOINT_NAMES), self.lab,
+                                        self.mount))
+        events = [Event("refused", problem) if problem else Event("pose", self.step.label)]
+        self._buffers = {t: [] for t in STREAMS}
+        self.finished_at = self.processed()
+        if self.step_index + 1 < len(self.steps):
+            self.step_index += 1
+            self.phase = "command"
+            events.append(Event("command", index=self.window_end + 1))
+        else:
+            self.phase = "done"
+            events.append(Event("done"))
+        return events
+
+
+def run_block(p: Mapping, seq: Sequencer) -> dict:
+    """results.yaml `run` block of a finished calibration (online and offline alike)."""
+    return {"schedule": p["schedule"], "sample_rate_hz": seq.rate_hz,
+            "sim_time_s": seq.finished_at / seq.rate_hz, "status": "ok"}
+
+
+def sequencer_from_params(p: Mapping) -> Sequencer:
+    """The schedule, settle rule and surveyed lab / assumed mount of calibration_node
+    parameters (validated against schema.SCHEMA): one construction for node and replay."""
+    rate = p["sample_rate_hz"]
+    steps = builtin(p["schedule"], math.radians(p["rate_deg_s"]), p["rate_turns"],
+                    p["static_window_s"])
+    lab = Lab(math.radians(p["survey.latitude_deg"]), p["survey.gravity"])
+    roll, pitch, yaw = np.radians(p["uut.mount_rpy_deg"])
+    mount = Mount(rot_zyx(yaw, pitch, roll), np.array(p["uut.lever_arm_m"]))
+    return Sequencer(steps, rate, SettleRule.from_params(p, rate), lab, mount)

@@ -1,0 +1,95 @@
+"""`labtwin calibrate BAG_DIR`: the calibration of a recorded bag, offline (issue 7).
+
+The same sequencing and estimator as the online calibration_node (calibration_node.offline),
+so the twin's own bag gives the online estimates bit for bit. Parameters (surveyed lab,
+mount, schedule, settle rule) from `--scenario FILE`, default the run's copy
+`BAG_DIR/../scenario.yaml` if there is one, else the calibration_node schema defaults.
+`--schedule` takes a built-in schedule name (schedule files do not exist yet).
+
+Writes OUT/results.yaml (the online document plus truth and error when the bag has
+/imu/injected_errors); refuses to overwrite one. Exit 0: a calibration, possibly partial
+(warnings on stderr, run.status 'partial'); 1: the bag gives no calibration; 2: bad input
+(one line on stderr naming the value and what was expected).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+NAME = "calibrate"
+HELP = "calibrate offline from a recorded bag (same estimator as the online node)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """BAG_DIR, --out DIR, --schedule NAME, --scenario FILE."""
+    parser.add_argument("bag", metavar="BAG_DIR", help="rosbag2 MCAP bag directory")
+    parser.add_argument("--out", metavar="DIR",
+                        help="output directory (default runs/calibrate-<bag>-<time>)")
+    parser.add_argument("--schedule", metavar="NAME",
+                        help="built-in schedule (default: the scenario's calibration_node "
+                             "schedule)")
+    parser.add_argument("--scenario", metavar="FILE",
+                        help="scenario with the calibration_node parameters (default "
+                             "BAG_DIR/../scenario.yaml if it exists, else defaults)")
+
+
+def scenario_path(args: argparse.Namespace) -> Path | None:
+    if args.scenario:
+        return Path(args.scenario)
+    copy = Path(args.bag).resolve().parent / "scenario.yaml"
+    return copy if copy.is_file() else None
+
+
+def out_dir(args: argparse.Namespace) -> Path:
+    if args.out:
+        return Path(args.out)
+    bag = Path(args.bag).resolve()
+    name = bag.parent.name if bag.name == "bag" else bag.name
+    return Path("runs") / f"calibrate-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def write_results(doc: dict, out: Path) -> Path:
+    """out/results.yaml, atomically (a reader never sees half a file)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "results.yaml"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
+    tmp.replace(path)
+    return path
+
+
+def main(args: argparse.Namespace) -> int:
+    from calibration_node import offline
+    from labtwin.params import ParameterError
+    from labtwin_cli import results
+
+    out = out_dir(args)
+    if (out / "results.yaml").exists():
+        print(f"labtwin calibrate: {out / 'results.yaml'} exists already: expected a new "
+              "output directory", file=sys.stderr)
+        return 2
+    try:
+        params = offline.calibration_params(scenario_path(args), args.schedule)
+        doc, warnings, source = offline.calibrate_bag(args.bag, params)
+    except (offline.BagError, ParameterError) as exc:
+        print(f"labtwin calibrate: {exc}", file=sys.stderr)
+        return 2
+    except offline.OfflineError as exc:
+        for line in exc.notes:
+            print(f"labtwin calibrate: warning: {line}", file=sys.stderr)
+        print(f"labtwin calibrate: FAILED: {exc}", file=sys.stderr)
+        return 1
+    for line in offline.iter_warnings(source, warnings):
+        print(f"labtwin calibrate: warning: {line}", file=sys.stderr)
+    if "truth" in doc:
+        doc["error"] = results.error_block(doc, doc["truth"])
+    path = write_results(doc, out)
+    print(f"results: {path}  ({len(doc['poses'])} poses, status {doc['run']['status']})")
+    if not source.complete:
+        print(f"recovered {source.recovered} messages")
+    return 0

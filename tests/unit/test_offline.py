@@ -1,0 +1,262 @@
+"""Offline calibration from real MCAP bags written with labtwin.bag.BagWriter: windows by the
+lockstep rule, bad input (missing path, empty dir, not a bag, missing topic, gap in a window)
+and truncated recordings (bytes cut off the end of a real .mcap, metadata.yaml gone)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from calibration_node import offline
+from calibration_node.schema import SCHEMA
+from labtwin.angles import wrap_angle
+from labtwin.bag import BagSource, BagWriter, typestore
+from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.params import validate
+from labtwin.sampling import sample_stamp_ns
+from labtwin.schedule import six_position
+from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_NAMES, JOINT_STATES
+from labtwin_cli.cli import main
+
+RATE = 400.0
+HOLD = 40  # settle_hold_s 0.1 s
+WINDOW = 100  # static_window_s 0.25 s
+BIAS = np.array([1e-3, -2e-3, 3e-3])  # accelerometer bias injected into the generated bag
+PARAMS = {"schedule": "six_position", "static_window_s": WINDOW / RATE,
+          "settle_hold_s": HOLD / RATE}
+TOPICS = [(IMU_DATA, "sensor_msgs/msg/Imu"), (JOINT_STATES, "sensor_msgs/msg/JointState"),
+          (IMU_INJECTED_ERRORS, "lab_interfaces/msg/ImuErrors")]
+
+
+def params(**extra) -> dict:
+    return validate("calibration_node", SCHEMA, {**PARAMS, **extra})
+
+
+def _time(stamp_ns: int):
+    sec, nsec = divmod(int(stamp_ns), 10**9)
+    return typestore().types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
+
+
+def _header(stamp_ns: int, frame: str):
+    return typestore().types["std_msgs/msg/Header"](stamp=_time(stamp_ns), frame_id=frame)
+
+
+def imu_cdr(stamp_ns: int, omega: np.ndarray, force: np.ndarray) -> bytes:
+    t = typestore().types
+    vec = t["geometry_msgs/msg/Vector3"]
+    cov = np.zeros(9)
+    msg = t["sensor_msgs/msg/Imu"](
+        header=_header(stamp_ns, "uut"), orientation=t["geometry_msgs/msg/Quaternion"](
+            x=0.0, y=0.0, z=0.0, w=1.0),
+        orientation_covariance=np.array([-1.0, *[0.0] * 8]),
+        angular_velocity=vec(x=omega[0], y=omega[1], z=omega[2]), angular_velocity_covariance=cov,
+        linear_acceleration=vec(x=force[0], y=force[1], z=force[2]),
+        linear_acceleration_covariance=cov)
+    return bytes(typestore().serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+
+
+def joints_cdr(stamp_ns: int, position: np.ndarray, names=JOINT_NAMES) -> bytes:
+    msg = typestore().types["sensor_msgs/msg/JointState"](
+        header=_header(stamp_ns, "turntable_base"), name=list(names),
+        position=np.asarray(wrap_angle(position), dtype=float), velocity=np.zeros(3),
+        effort=np.zeros(0))
+    return bytes(typestore().serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+
+
+def errors_cdr() -> bytes:
+    t = typestore().types
+    zero = t["lab_interfaces/msg/SensorErrors"](bias=np.zeros(3), scale_factor=np.zeros(3),
+                                                misalignment=np.zeros(9))
+    accel = t["lab_interfaces/msg/SensorErrors"](bias=BIAS, scale_factor=np.zeros(3),
+                                                 misalignment=np.zeros(9))
+    msg = t["lab_interfaces/msg/ImuErrors"](header=_header(0, ""), gyro=zero, accel=accel)
+    return bytes(typestore().serialize_cdr(msg, "lab_interfaces/msg/ImuErrors"))
+
+
+def expected_windows(window: int = WINDOW, steps: int = 6) -> list[tuple[int, int]]:
+    """The lockstep rule for a table that is at each pose at once: settled after HOLD
+    samples, window of `window`, the next command acts right after the window."""
+    out, command = [], 0
+    for _ in range(steps):
+        out.append((command + HOLD, command + HOLD + window - 1))
+        command += HOLD + window
+    return out
+
+
+def write_bag(path: Path, *, window: int = WINDOW, drop: set[tuple[str, int]] = frozenset(),
+              topics=TOPICS, tail: int = 20, names=JOINT_NAMES) -> list[tuple[str, int, bytes]]:
+    """A static six-position run of an ideal table (each pose reached at its command sample)
+    and an IMU with only an accelerometer bias; `drop` removes (topic, sample) pairs.
+    Returns what was written, in write order."""
+    p = params(static_window_s=window / RATE)
+    lab = Lab(math.radians(p["survey.latitude_deg"]), p["survey.gravity"])
+    mount = Mount(np.eye(3), np.zeros(3))
+    poses = [np.array([s.positions[a] for a in JOINT_NAMES])
+             for s in six_position(window / RATE)]
+    n_pose = HOLD + window
+    kept = {t for t, _ in topics}
+    writer, written = BagWriter(path, topics), []
+    if IMU_INJECTED_ERRORS in kept:
+        written.append((IMU_INJECTED_ERRORS, 0, errors_cdr()))
+    zeros = np.zeros((len(poses), 3))
+    omega, force = uut_motion(JointMotion(np.array(poses), zeros, zeros), lab, mount)
+    for k in range(len(poses) * n_pose + tail):
+        i = min(k // n_pose, len(poses) - 1)
+        stamp = int(sample_stamp_ns(k, RATE))
+        for topic, raw in ((JOINT_STATES, joints_cdr(stamp, poses[i], names)),
+                           (IMU_DATA, imu_cdr(stamp, omega[i], force[i] + BIAS))):
+            if topic in kept and (topic, k) not in drop:
+                written.append((topic, stamp, raw))
+    for topic, stamp, raw in written:
+        writer.write(topic, stamp, raw)
+    writer.close()
+    return written
+
+
+def starts(doc: dict) -> list[int]:
+    return [round(p["start_time_s"] * RATE) for p in doc["poses"]]
+
+
+def test_windows_follow_the_lockstep_rule_and_recover_the_bias(tmp_path):
+    write_bag(tmp_path / "bag")
+    doc, warnings, source = offline.calibrate_bag(tmp_path / "bag", params())
+    assert warnings == [] and source.complete
+    assert starts(doc) == [lo for lo, _ in expected_windows()]
+    assert [p["samples"] for p in doc["poses"]] == [WINDOW] * 6
+    np.testing.assert_allclose(doc["accel"]["bias"], BIAS, rtol=1e-9)
+    np.testing.assert_allclose(doc["accel"]["scale_factor"], 0.0, atol=1e-12)
+    assert doc["truth"]["accel"]["bias"] == BIAS.tolist()
+    assert doc["run"]["status"] == "ok"
+    assert doc["run"]["lost_samples"] == {IMU_DATA: 0, JOINT_STATES: 0}
+
+
+def test_gap_in_a_window_refuses_that_pose_with_a_warning(tmp_path):
+    lo, hi = expected_windows()[2]  # '+x up'
+    write_bag(tmp_path / "bag", drop={(IMU_DATA, lo + 10)})
+    doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
+    assert warnings == [f"pose '+x up': /imu/data has {WINDOW - 1} of {WINDOW} samples in the "
+                        f"averaging window [{lo}, {hi}] (a gap or a repeat): not averaged"]
+    assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "-x up", "+y up", "-y up"]
+    assert doc["run"]["status"] == "partial"
+    assert doc["run"]["lost_samples"][IMU_DATA] == 1
+    np.testing.assert_allclose(doc["accel"]["bias"], BIAS, rtol=1e-9)  # 5 poses still do
+
+
+def test_gap_outside_every_window_is_harmless(tmp_path):
+    lo, _ = expected_windows()[1]
+    write_bag(tmp_path / "bag", drop={(IMU_DATA, lo - HOLD + 5)})  # while settling
+    doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
+    assert warnings == [] and len(doc["poses"]) == 6
+
+
+@pytest.mark.parametrize("case", ["missing", "file", "empty", "not a bag", "bad mcap",
+                                  "bad metadata"])
+def test_bad_bag_paths_give_one_clear_line(tmp_path, capsys, case):
+    path = tmp_path / "bag"
+    if case == "file":
+        path.write_text("x")
+    elif case != "missing":
+        path.mkdir()
+    if case == "not a bag":
+        (path / "notes.txt").write_text("x")
+    if case == "bad mcap":
+        (path / "bag.mcap").write_bytes(b"not an mcap file at all")
+    if case == "bad metadata":
+        (path / "metadata.yaml").write_text("just: text")
+    code = main(["calibrate", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    expected = {"missing": "does not exist: expected a rosbag2 directory",
+                "file": "is a file: expected a rosbag2 directory",
+                "empty": "is empty: expected a rosbag2 bag",
+                "not a bag": "has no metadata.yaml and no .mcap file: expected a rosbag2 bag",
+                "bad mcap": "is not an MCAP file",
+                "bad metadata": "cannot be read as a rosbag2 bag"}[case]
+    assert code == 2 and len(err) == 1 and expected in err[0], err
+    assert not (tmp_path / "out").exists()  # no partial output
+
+
+@pytest.mark.parametrize("missing", [IMU_DATA, JOINT_STATES])
+def test_bag_without_a_stream_is_refused(tmp_path, missing):
+    write_bag(tmp_path / "bag", topics=[t for t in TOPICS if t[0] != missing])
+    with pytest.raises(offline.OfflineError, match=f"has no {missing} topic: expected"):
+        offline.calibrate_bag(tmp_path / "bag", params())
+
+
+def test_bag_of_another_robot_names_the_joints(tmp_path):
+    write_bag(tmp_path / "bag", names=("a", "b", "c"))
+    with pytest.raises(offline.OfflineError, match=r"names \['a', 'b', 'c'\], expected"):
+        offline.calibrate_bag(tmp_path / "bag", params())
+
+
+def scenario_next_to(bag: Path, window: int) -> None:
+    """The run's copy of the scenario, where `labtwin calibrate` looks by default."""
+    block = {"schedule": "six_position", "static_window_s": window / RATE,
+             "settle_hold_s": HOLD / RATE}
+    (bag.parent / "scenario.yaml").write_text(yaml.safe_dump(
+        {"calibration_node": {"ros__parameters": block}}))
+
+
+def test_wrong_sample_rate_is_named(tmp_path):
+    write_bag(tmp_path / "bag")
+    with pytest.raises(offline.OfflineError, match=r"repeat a sample index at sample_rate_hz "
+                       r"= 200: expected one sample per 1/200 s"):
+        offline.calibrate_bag(tmp_path / "bag", params(sample_rate_hz=200.0))
+
+
+def truncate(bag: Path, keep: float) -> int:
+    """Cut the .mcap to `keep` of its bytes and remove metadata.yaml, as a SIGKILLed
+    recorder leaves it (rosbags writes both only on close). Returns the full size."""
+    mcap = bag / "bag.mcap"
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:int(len(data) * keep)])
+    (bag / "metadata.yaml").unlink()
+    return len(data)
+
+
+def test_truncated_file_recovers_the_whole_chunks_in_order(tmp_path):
+    written = write_bag(tmp_path / "bag", window=2000)  # ~6 MB: several 1 MiB chunks
+    truncate(tmp_path / "bag", 0.6)
+    source = BagSource(tmp_path / "bag")
+    assert not source.complete and "no metadata.yaml" in source.problem
+    got = list(source.messages([IMU_DATA, JOINT_STATES, IMU_INJECTED_ERRORS]))
+    assert got == written[:len(got)]  # a prefix, nothing reordered or corrupted
+    assert 0.3 * len(written) < len(got) < 0.6 * len(written)  # loses < one 1 MiB chunk
+    assert source.recovered == len(got) and "ends inside a record" in source.truncation
+
+
+def test_truncated_bag_is_calibrated_from_what_was_recovered(tmp_path, capsys):
+    written = write_bag(tmp_path / "bag", window=2000)
+    scenario_next_to(tmp_path / "bag", 2000)
+    truncate(tmp_path / "bag", 0.9999)  # only the summary and footer lost
+    code = main(["calibrate", str(tmp_path / "bag"), "--out", str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert f"recovered {len(written)} messages" in out
+    assert "read as a truncated recording" in err
+    doc = yaml.safe_load((tmp_path / "out" / "results.yaml").read_text())
+    assert doc["run"]["status"] == "partial" and doc["run"]["recovered_messages"] == len(written)
+    assert len(doc["poses"]) == 6
+
+
+def test_truncated_bag_missing_poses_fails_with_what_it_recovered(tmp_path, capsys):
+    write_bag(tmp_path / "bag", window=2000)
+    scenario_next_to(tmp_path / "bag", 2000)
+    truncate(tmp_path / "bag", 0.6)  # about 3.5 of 6 poses
+    code = main(["calibrate", str(tmp_path / "bag"), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "recovered" in err and "the remaining poses are missing" in err
+    assert "FAILED: no calibration from this bag: accelerometer" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_unknown_schedule_name_is_refused(tmp_path, capsys):
+    write_bag(tmp_path / "bag")
+    code = main(["calibrate", str(tmp_path / "bag"), "--schedule", "twelve_position.yaml",
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "expected a built-in schedule, one of six_rate_six_position" in err
