@@ -109,3 +109,22 @@ def test_a_node_started_like_ros2_run_refuses_a_bad_parameter(tmp_path):
                             timeout=60)
     assert result.returncode == 2
     assert "turntable_node.lab.latitude_deg = 95.0 is out of range" in result.stderr
+
+
+@pytest.mark.graph
+def test_the_moving_lab_is_reported_and_stays_deterministic(tmp_path):
+    """Ground waves, walking and unbalance loads through the processes: the environment block
+    and its figure, no sample lost, and paced == flat out bit for bit (the environment steps
+    whole aligned blocks, the unbalance waits for the true joint states)."""
+    flat = run(DATA / "tiny_environment.yaml", tmp_path / "flat")
+    paced = run(DATA / "tiny_environment.yaml", tmp_path / "paced",
+                overrides={"lab_env_node": {"pace_rtf": "4.0"}})
+    assert_no_sample_lost(flat)
+    env = flat["environment"]
+    assert env["peak_angular_rate_dph"] > 1.0  # walking and unbalance: deg/h, not 0.01 deg/h
+    assert 0.0 < env["peak_acceleration_mg"] < 100.0
+    assert (tmp_path / "flat" / env["figure"]).read_bytes()[:4] == b"\x89PNG"
+    for sensor in ("gyro", "accel"):
+        assert flat[sensor] == paced[sensor]
+    assert flat["environment"] == paced["environment"]
+    assert np.abs(np.array(flat["error"]["gyro"]["misalignment"])).max() > 1e-9  # it shows
