@@ -1,6 +1,8 @@
 # Paper section 7, test case 'UUT positioning': a 1 kg UUT placed 0.1 m along x_t1 from the
 # rotation axis (the true lever arm r_t1); the calibration assumes it centred
-# (calibration_node.uut.lever_arm_m stays [0, 0, 0]).
+# (calibration_node.uut.lever_arm_m stays [0, 0, 0]). The off-axis mass is also an unbalance:
+# its centrifugal force rocks the floating foundation (lab_env_node, ground waves off), the
+# mechanism through which the paper's 'UUT positioning' case reaches the gyro calibration.
 # Same IMU (bias / scale factor / misalignment, eq (7)/(8), no noise) and schedule as
 # ideal.yaml; the surveyed lab equals the true lab unless stated.
 /**:
@@ -11,6 +13,18 @@
 lab_env_node:
   ros__parameters:
     batch_size: 100
+    environment:
+      enabled: true
+      ground:
+        road:
+          enabled: false
+        subway:
+          enabled: false
+      loads:
+        unbalance:
+          enabled: true
+          mass: 1.0
+          offset: [0.1, 0.0, 0.0]   # = turntable_node uut.lever_arm_m
 turntable_node:
   ros__parameters:
     lab:

@@ -4,6 +4,7 @@ Real processes started by `labtwin run`, real signals, the real bag."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import yaml
 
 from harness import SCENARIOS
 from labtwin import bag as bagio
+from labtwin.sampling import sample_index
 from labtwin_cli import shm
 
 LABTWIN = [sys.executable, "-m", "labtwin_cli.cli"]
@@ -53,15 +55,15 @@ def status(out: Path) -> dict:
     return yaml.safe_load(path.read_text()) if path.is_file() else {}
 
 
-def start_run(out: Path) -> tuple[subprocess.Popen, dict[str, int]]:
-    """`labtwin run ideal.yaml` until its calibration is under way; its node pids."""
-    runner = subprocess.Popen([*LABTWIN, "run", str(SCENARIOS / "ideal.yaml"), "--out",
-                               str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True)
-    deadline = time.monotonic() + 60
+def start_run(out: Path, scenario: Path = SCENARIOS / "ideal.yaml", step: int = 2
+              ) -> tuple[subprocess.Popen, dict[str, int]]:
+    """`labtwin run SCENARIO` until its calibration reaches `step`; its node pids."""
+    runner = subprocess.Popen([*LABTWIN, "run", str(scenario), "--out", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
         log = out / "logs" / "calibration_node.log"
-        if log.is_file() and "PROGRESS step=2" in log.read_text():
+        if log.is_file() and f"PROGRESS step={step}" in log.read_text():
             pids = children(runner.pid)
             assert set(NODES) <= set(pids), pids
             return runner, pids
@@ -110,3 +112,26 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path
         assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * 30
     finally:
         reader.close()
+
+
+@pytest.mark.graph
+def test_a_killed_recorder_leaves_a_bag_that_recovers_what_it_recorded(tmp_path):
+    # The recorder may run 1 s of sim time behind the clock (credit window), so the samples
+    # the graph produced bound what it can have recorded from above.
+    scenario = tmp_path / "ideal_tight.yaml"
+    scenario.write_text((SCENARIOS / "ideal.yaml").read_text() + "recorder_node:\n"
+                        "  ros__parameters:\n    credit_window_s: 1.0\n")
+    out = tmp_path / "run"
+    runner, pids = start_run(out, scenario, step=5)
+    os.kill(pids["recorder_node"], signal.SIGKILL)
+    _, err = runner.communicate(timeout=60)
+    assert runner.returncode == 1 and "recorder_node died" in err
+    assert status(out)["status"] == "failed" and not (out / "results.yaml").exists()
+    produced = int(re.search(r"end of stream after (\d+) samples",
+                             (out / "logs" / "lab_env_node.log").read_text()).group(1))
+    source = bagio.BagSource(out / "bag")
+    assert not source.complete  # no index: the recorder never closed it
+    stamps = [stamp for _, stamp, _ in source.messages(["/imu/data"])]
+    indices = [sample_index(stamp, 400.0) for stamp in stamps]
+    assert indices == list(range(len(indices)))  # a gap-free prefix
+    assert len(indices) >= 0.99 * produced, (len(indices), produced)

@@ -1,7 +1,9 @@
 """recorder_node: writes every topic of the graph, truth included, into a rosbag2 directory
 with MCAP storage, passing the serialized messages through as they arrive (raw subscriptions:
 no decode/encode). Grants flow credit like any final consumer, so the clock never runs ahead
-of what has been written by more than `credit_window_s`."""
+of what has been written by more than `credit_window_s`. The bag is flushed every
+`flush_period_s` of wall time, so a SIGKILL loses at most that much (labtwin.bag.BagSource
+reads such a bag back)."""
 
 from __future__ import annotations
 
@@ -45,6 +47,8 @@ class RecorderNode(Node):
                                      qos[kind], raw=True)
         self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
         rc.steady_timer(self, 0.1, self.housekeeping)
+        # A killed recorder keeps every chunk closed before its death (labtwin.bag.BagWriter).
+        rc.steady_timer(self, self.p["flush_period_s"], self.flush)
 
     def _callback(self, topic: str, kind: str):
         def on_message(raw: bytes) -> None:
@@ -91,6 +95,10 @@ class RecorderNode(Node):
             self.get_logger().error(f"end of stream, but samples missing after "
                                     f"{self.p['drain_timeout_s']} s: {missing}")
             self.close(1)
+
+    def flush(self) -> None:
+        if not self.closing:
+            self.writer.flush()
 
     def close(self, code: int) -> None:
         if self.done.done() or self.closing:

@@ -11,4 +11,6 @@ SCHEMA = {
     "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
     "sample_topic_depth": Param("int", 4000, "queue depth of the per-sample streams", 10,
                                 1000000),
+    "flush_period_s": Param("float", 0.05, "wall time between flushes of the bag: what a "
+                            "killed recorder can lose at most", 0.001, 60.0),
 }

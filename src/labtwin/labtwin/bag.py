@@ -50,8 +50,19 @@ def typestore() -> Typestore:
     return store
 
 
+_MESSAGE = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, seq, 2 times
+CHUNK_BYTES = 256 * 1024  # a chunk is closed at this size (rosbags: 1 MiB)
+
+
 class BagWriter:
-    """rosbag2 directory (metadata.yaml + .mcap) written from serialized messages."""
+    """rosbag2 directory (metadata.yaml + .mcap) written from serialized messages.
+
+    Messages go straight into rosbags' pending MCAP chunk with one struct.pack (rosbags
+    0.11.9's own write costs ~4x more per message, and the recorder writes every per-sample
+    message). `flush()` closes the pending chunk and flushes the file, so a recorder killed
+    later loses at most what came after its last flush: the chunks before it stay readable
+    (read_tolerant). Falls back to rosbags' public write if its MCAP storage ever changes.
+    """
 
     def __init__(self, path: str | Path, topics: Sequence[tuple[str, str]]) -> None:
         path = Path(path)
@@ -63,10 +74,42 @@ class BagWriter:
         self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store)
                              for topic, msgtype in topics}
         self.counts = dict.fromkeys(self._connections, 0)
+        storage = self._writer.storage
+        fast = all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk", "bio"))
+        self._storage = storage if fast and hasattr(storage.chunk, "msgs") else None
 
     def write(self, topic: str, stamp_ns: int, raw: bytes) -> None:
-        self._writer.write(self._connections[topic], stamp_ns, raw)
+        connection = self._connections[topic]
+        storage = self._storage
+        if storage is None:
+            self._writer.write(connection, stamp_ns, raw)
+        else:  # what rosbags' McapWriter.write and Writer.write do, in fewer calls
+            cid, chunk = connection.id, storage.chunk
+            if stamp_ns < storage.message_start_time:
+                storage.message_start_time = stamp_ns
+            if stamp_ns > storage.message_end_time:
+                storage.message_end_time = stamp_ns
+            storage.channel_stats[cid] += 1
+            if stamp_ns < chunk.message_start_time:
+                chunk.message_start_time = stamp_ns
+            if stamp_ns > chunk.message_end_time:
+                chunk.message_end_time = stamp_ns
+            bio = chunk.bio
+            chunk.msgs[cid].append((stamp_ns, bio.tell()))
+            bio.write(_MESSAGE.pack(0x05, 22 + len(raw), cid, 0, stamp_ns, stamp_ns))
+            bio.write(raw)
+            self._writer.counts[cid] += 1
+            if bio.tell() > CHUNK_BYTES:
+                storage.close_chunk()
         self.counts[topic] += 1
+
+    def flush(self) -> None:
+        """Close the pending chunk and push the file to the OS: survives a SIGKILL."""
+        if self._writer is None or self._storage is None:
+            return
+        if self._storage.chunk.bio.tell():
+            self._storage.close_chunk()
+        self._storage.bio.flush()
 
     def close(self) -> None:
         """Write the index and metadata; a second call (e.g. from a signal) does nothing."""
