@@ -1,0 +1,144 @@
+"""`labtwin study influence`: the paper's error-influence study (section 7, Figure 11).
+
+Runs each case's scenario through the node graph (noise-free ideal IMU), computes the
+calibration from the true motion recorded in its bag (labtwin_cli.influence) and writes, per
+case, an `influence` block into its results.yaml (same shape as `error`), and for the study
+`influence.csv`, `influence.md` and the Figure 11 analogue `influence.png` (absolute influence
+on bias, scale factor and misalignment per case, navigation-grade reference lines).
+`--quick` shortens every schedule (one turn per rate pose, 1 s static windows) for a fast look.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+NAME = "study"
+HELP = "error-influence study over the paper's lab cases (Figure 11 analogue)"
+SCENARIOS = Path("scenarios")  # the project's, from its root (as the README's commands run)
+# case -> scenario file: the table cases of section 7, then survey and environment cases.
+CASES = {
+    "controller_resolver": "controller_resolver.yaml", "uut_offset": "uut_offset.yaml",
+    "wobble": "wobble.yaml", "non_orthogonality": "non_orthogonality.yaml",
+    "non_orthogonality_wobble": "non_orthogonality_wobble.yaml",
+    "survey_errors": "survey_errors.yaml", "truck": "truck.yaml", "subway": "subway.yaml",
+    "walking": "walking.yaml", "centrifugal": "centrifugal.yaml",
+}
+QUICK = {"rate_turns": "1", "static_window_s": "1.0", "settle_hold_s": "0.25"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="study", required=True)
+    influence = sub.add_parser("influence", help="influence of each lab error on the "
+                               "calibration (estimated-motion minus true-motion calibration)")
+    influence.add_argument("--out", help="output directory (default runs/study-<time>)")
+    influence.add_argument("--cases", nargs="+", choices=sorted(CASES), metavar="CASE",
+                           help=f"cases to run (default all: {', '.join(CASES)})")
+    influence.add_argument("--scenarios", type=Path, default=SCENARIOS,
+                           help="folder of the case scenarios (default: the project's)")
+    influence.add_argument("--quick", action="store_true",
+                           help="short schedules (one turn per rate pose, 1 s static windows)")
+
+
+def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
+    """One case through the graph; its results.yaml gains the `influence` block."""
+    from labtwin_cli import influence
+    from labtwin_cli.runner import run
+
+    overrides = {"calibration_node": dict(QUICK)} if quick else None
+    doc = run(scenario, out, overrides=overrides)
+    doc["influence"] = influence.influence_block(
+        doc, influence.true_motion_calibration(out / "bag", doc))
+    (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    return doc
+
+
+def write_tables(rows: dict[str, dict], out: Path) -> None:
+    """influence.csv (every component, SI and display units) and influence.md (peaks)."""
+    from labtwin_cli.influence import BLOCKS, UNITS, peaks
+
+    with open(out / "influence.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["case", "sensor", "block", "component", "influence_si",
+                         "influence", "unit"])
+        for case, block in rows.items():
+            for sensor, values in block.items():
+                for name in BLOCKS:
+                    factor, unit = UNITS[(sensor, name)]
+                    flat = [v for row in values[name] for v in row] if name == "misalignment" \
+                        else values[name]
+                    for i, v in enumerate(flat):
+                        writer.writerow([case, sensor, name, i, f"{v:.6e}",
+                                         f"{v * factor:.6g}", unit])
+    header = [f"{s} {b} [{UNITS[(s, b)][1]}]" for s in ("gyro", "accel") for b in BLOCKS]
+    lines = ["| case | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
+    for case, block in rows.items():
+        p = peaks(block)
+        lines.append(f"| {case} | " + " | ".join(f"{p[(s, b)]:.3g}" for s in ("gyro", "accel")
+                                                 for b in BLOCKS) + " |")
+    (out / "influence.md").write_text(
+        "# Influence of the lab errors on the calibration (max |influence| per block)\n\n"
+        + "\n".join(lines) + "\n")
+
+
+def plot(rows: dict[str, dict], path: Path) -> Path:
+    """Figure 11 analogue: bars per case, log scale, navigation-grade reference lines."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from labtwin_cli.influence import BLOCKS, NAV_GRADE, UNITS, peaks
+
+    cases = list(rows)
+    fig = Figure(figsize=(14, 7.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 3)
+    for r, sensor in enumerate(("gyro", "accel")):
+        for c, block in enumerate(BLOCKS):
+            ax = axes[r][c]
+            ref = NAV_GRADE[(sensor, block)]
+            values = np.array([peaks(rows[case]).get((sensor, block), 0.0) for case in cases])
+            floor = ref * 1e-6  # zero influence drawn at the floor of the log axis
+            ax.bar(range(len(cases)), np.maximum(values, floor), color="tab:blue")
+            ax.axhline(ref, color="tab:red", ls="--", label=f"navigation grade {ref:g}")
+            ax.set_yscale("log")
+            ax.set_ylim(floor, max(values.max(), ref) * 5)
+            ax.set_xticks(range(len(cases)), cases, rotation=60, ha="right", fontsize=8)
+            ax.set_title(f"{sensor} {block.replace('_', ' ')} [{UNITS[(sensor, block)][1]}]")
+            ax.grid(True, axis="y", alpha=0.3)
+            ax.legend(fontsize=8)
+    fig.suptitle("Influence of lab errors on the calibration (|estimated - true motion|)")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def main(args: argparse.Namespace) -> int:
+    from labtwin.params import ParameterError
+    from labtwin_cli.influence import InfluenceError
+    from labtwin_cli.runner import RunError
+
+    out = Path(args.out) if args.out else Path("runs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
+    cases = args.cases or list(CASES)
+    missing = [c for c in cases if not (args.scenarios / CASES[c]).is_file()]
+    if missing:
+        print(f"labtwin study: no scenario for {missing} in {args.scenarios}", file=sys.stderr)
+        return 2
+    rows = {}
+    for case in cases:
+        print(f"study influence: {case} ...", flush=True)
+        try:
+            doc = run_case(case, args.scenarios / CASES[case], out / case, args.quick)
+        except (RunError, ParameterError, InfluenceError) as exc:
+            print(f"labtwin study: case {case} FAILED: {exc}", file=sys.stderr)
+            return 1
+        rows[case] = doc["influence"]
+    write_tables(rows, out)
+    plot(rows, out / "influence.png")
+    print((out / "influence.md").read_text())
+    print(f"study: {out / 'influence.csv'}, {out / 'influence.png'}")
+    return 0

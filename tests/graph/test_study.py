@@ -1,0 +1,49 @@
+"""`labtwin study influence` (issue 7, Figure 11) through the node graph, short schedules."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import yaml
+
+from harness import DATA, SCENARIOS
+from labtwin_cli.cli import main
+from labtwin_cli.commands.study import run_case
+
+ARCSEC = np.pi / 180 / 3600
+TABLE_CASES = ["controller_resolver", "wobble", "non_orthogonality", "non_orthogonality_wobble"]
+
+
+@pytest.mark.graph
+def test_an_ideal_lab_has_no_influence(tmp_path):
+    doc = run_case("ideal", DATA / "tiny.yaml", tmp_path / "ideal", quick=False)
+    for sensor in ("gyro", "accel"):
+        for block, value in doc["influence"][sensor].items():
+            assert np.abs(value).max() < 1e-11, (sensor, block, value)
+
+
+@pytest.mark.graph
+def test_the_table_cases_have_the_shape_of_figure_11(tmp_path, capsys):
+    out = tmp_path / "study"
+    assert main(["study", "influence", "--quick", "--scenarios", str(SCENARIOS), "--out",
+                 str(out), "--cases", *TABLE_CASES]) == 0
+    influence = {case: yaml.safe_load((out / case / "results.yaml").read_text())["influence"]
+                 for case in TABLE_CASES}
+    for case, block in influence.items():  # scale factor far below navigation grade (1 ppm)
+        assert np.abs(block["gyro"]["scale_factor"]).max() < 0.1e-6, case
+    mis = {case: np.array(block["gyro"]["misalignment"]) for case, block in influence.items()}
+    peak = np.abs(mis["non_orthogonality"]).max() / ARCSEC
+    assert 2.5 < peak < 10.0  # of the order of the 5" non-orthogonality
+    # Figure 11 plots absolute values: the combined case is not the sum of the single ones...
+    single = {case: np.abs(m).max() / ARCSEC for case, m in mis.items()}
+    together = single["non_orthogonality"] + single["wobble"]
+    assert abs(single["non_orthogonality_wobble"] - together) > 0.05
+    # ...because the small axis errors superpose as vectors (first order), signs and all
+    summed = mis["non_orthogonality"] + mis["wobble"]
+    assert np.abs(mis["non_orthogonality_wobble"] - summed).max() < 1e-3 * ARCSEC
+    rows = list(csv.DictReader((out / "influence.csv").open()))
+    assert {r["case"] for r in rows} == set(TABLE_CASES) and len(rows) == 4 * 2 * 12
+    assert (out / "influence.png").read_bytes()[:4] == b"\x89PNG"
+    assert "non_orthogonality" in (out / "influence.md").read_text()
