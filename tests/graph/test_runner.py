@@ -128,3 +128,8 @@ def test_the_moving_lab_is_reported_and_stays_deterministic(tmp_path):
         assert flat[sensor] == paced[sensor]
     assert flat["environment"] == paced["environment"]
     assert np.abs(np.array(flat["error"]["gyro"]["misalignment"])).max() > 1e-9  # it shows
+    report = (tmp_path / "flat" / "report.md").read_text()  # the run's report and figures
+    assert "| gyro bias x | deg/h |" in report and "![environment](environment.png)" in report
+    for figure in ("residuals.png", "uut_motion.png"):
+        assert f"({figure})" in report
+        assert (tmp_path / "flat" / figure).read_bytes()[:4] == b"\x89PNG"

@@ -22,7 +22,7 @@ from typing import IO
 import yaml
 
 from labtwin.params import ParameterError, load_scenario, validate
-from labtwin_cli import results, shm
+from labtwin_cli import report, results, shm
 
 # (package, executable, node name): consumers first so they are up before data flows.
 GRAPH = (
@@ -266,6 +266,7 @@ def run(scenario: Path, out: Path, seed: int | None = None,
         write_status(out, "failed", str(exc))
         raise
     (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    report.write(out, doc, scenario)
     write_status(out, "completed")
     return doc
 

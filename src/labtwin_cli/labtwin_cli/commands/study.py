@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
     """One case through the graph; its results.yaml gains the `influence` block."""
-    from labtwin_cli import influence
+    from labtwin_cli import influence, report
     from labtwin_cli.runner import run
 
     overrides = {"calibration_node": dict(QUICK)} if quick else None
@@ -55,6 +55,7 @@ def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
     doc["influence"] = influence.influence_block(
         doc, influence.true_motion_calibration(out / "bag", doc))
     (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    report.write(out, doc, scenario)
     return doc
 
 
@@ -139,6 +140,9 @@ def main(args: argparse.Namespace) -> int:
         rows[case] = doc["influence"]
     write_tables(rows, out)
     plot(rows, out / "influence.png")
+    (out / "report.md").write_text((out / "influence.md").read_text() + "\nPer case: "
+                                   + ", ".join(f"[{c}]({c}/report.md)" for c in rows)
+                                   + ".\n\n![influence](influence.png)\n")
     print((out / "influence.md").read_text())
     print(f"study: {out / 'influence.csv'}, {out / 'influence.png'}")
     return 0

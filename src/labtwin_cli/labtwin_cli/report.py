@@ -1,0 +1,168 @@
+"""report.md of a run (issue 7 "Report"): the scenario, the lab (true and as surveyed), the
+sensor, the schedule, every estimate beside its truth, error and 1-sigma in the units an
+inertial engineer reads (deg/h, ug, ppm, arcsec), and the figures that apply: residuals per
+pose (`residuals.png`), the UUT's true motion over the run (`uut_motion.png`) and the lab
+environment's disturbance (`environment.png`, written by environment_report).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from labtwin import bag as bagio
+from labtwin.params import load_scenario
+from labtwin.topics import TRUE_UUT_MOTION
+from labtwin_cli.influence import BLOCKS, UNITS
+
+DPH = 180.0 / math.pi * 3600.0
+MOTION_POINTS = 4000  # samples drawn of the UUT motion (the run is decimated to this many)
+
+
+def _components(block: str, value: object) -> list[tuple[str, float]]:
+    """(label, value) per component; misalignment without its zero diagonal."""
+    if block == "misalignment":
+        m = np.asarray(value, dtype=float)
+        return [(f"{'xyz'[i]}{'xyz'[j]}", float(m[i, j]))
+                for i in range(3) for j in range(3) if i != j]
+    return [("xyz"[i], float(v)) for i, v in enumerate(value)]  # type: ignore[arg-type]
+
+
+def estimate_table(doc: dict) -> str:
+    """Markdown table: estimate, truth, error and 1-sigma of every parameter."""
+    lines = ["| parameter | unit | estimate | truth | error | 1-sigma |",
+             "|---|---|---|---|---|---|"]
+    for sensor in ("gyro", "accel"):
+        if sensor not in doc:
+            continue
+        for block in BLOCKS:
+            factor, unit = UNITS[(sensor, block)]
+            columns = [doc[sensor][block], doc.get("truth", {}).get(sensor, {}).get(block),
+                       doc.get("error", {}).get(sensor, {}).get(block),
+                       doc.get("sigma", {}).get(sensor, {}).get(block)]
+            parts = [_components(block, c) if c is not None else None for c in columns]
+            for k, (label, _) in enumerate(parts[0]):
+                cells = ["-" if p is None else f"{p[k][1] * factor:.6g}" for p in parts]
+                lines.append(f"| {sensor} {block} {label} | {unit} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_residuals(doc: dict, path: Path) -> Path | None:
+    """Residual per pose and axis (deg/h for gyro poses, ug for static poses)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    panels = [(s, k, [p for p in doc.get("poses", []) if f"{s}_residual" in p])
+              for s, k in (("gyro", "bias"), ("accel", "bias"))]
+    panels = [p for p in panels if p[2]]
+    if not panels:
+        return None
+    fig = Figure(figsize=(10, 3.2 * len(panels)), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(len(panels), 1))
+    for ax, (sensor, block, poses) in zip(axes, panels):
+        factor, unit = UNITS[(sensor, block)]
+        res = np.array([p[f"{sensor}_residual"] for p in poses]) * factor
+        x = np.arange(len(poses))
+        for i in range(3):
+            ax.bar(x + (i - 1) * 0.27, res[:, i], width=0.27, label="xyz"[i])
+        ax.set_xticks(x, [p["label"] for p in poses], fontsize=8)
+        ax.set_ylabel(f"{sensor} residual ({unit})")
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(ncols=3, fontsize=8)
+    fig.suptitle("Least-squares residual per pose")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
+    """The UUT's true angular rate (deg/s) and specific force (m/s^2) over the run."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    store = bagio.typestore()
+    reader = bagio.open_bag(bag_dir)
+    batches = []
+    try:
+        for _, _, raw in bagio.iter_raw(reader, [TRUE_UUT_MOTION]):
+            msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
+            if msg.count:
+                values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
+                names = list(msg.channels)
+                batches.append(((msg.first_index + np.arange(msg.count)) / msg.rate_hz,
+                                values[names.index("angular_rate")],
+                                values[names.index("specific_force")]))
+    finally:
+        reader.close()
+    if not batches:
+        return None
+    t, rate, force = (np.concatenate(part) for part in zip(*batches))
+    step = max(1, len(t) // MOTION_POINTS)
+    fig = Figure(figsize=(10, 6), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax_rate, ax_force = fig.subplots(2, 1, sharex=True)
+    for i in range(3):
+        ax_rate.plot(t[::step], np.degrees(rate[::step, i]), lw=0.8, label=f"$\\omega_{'xyz'[i]}$")
+        ax_force.plot(t[::step], force[::step, i], lw=0.8, label=f"$f_{'xyz'[i]}$")
+    ax_rate.set_ylabel("angular rate (deg/s)")
+    ax_force.set_ylabel("specific force (m/s$^2$)")
+    ax_force.set_xlabel("sim time (s)")
+    for ax in (ax_rate, ax_force):
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncols=3, fontsize=8, loc="upper right")
+    fig.suptitle("True UUT motion over the calibration (UUT frame)")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _setup(scenario: Path) -> list[str]:
+    """The lab, the sensor and the schedule as the scenario sets them."""
+    blocks = load_scenario(scenario)
+    table, calib = blocks.get("turntable_node", {}), blocks.get("calibration_node", {})
+    imu, env = blocks.get("imu_node", {}), blocks.get("lab_env_node", {})
+    lab = {k: v for k, v in table.items() if k.startswith(("lab.", "gimbals.", "imperfections."))}
+    survey = {k: v for k, v in calib.items() if k.startswith("survey.")}
+    environment = {k: v for k, v in env.items() if k.startswith("environment.")}
+    schedule = {k: v for k, v in calib.items() if not k.startswith(("survey.", "uut."))
+                and k not in ("use_sim_time", "sample_rate_hz", "seed")}
+    sensor = {k: v for k, v in imu.items() if k not in ("use_sim_time", "sample_rate_hz")}
+
+    def listing(title: str, values: dict) -> list[str]:
+        items = [f"- `{k}`: {v}" for k, v in sorted(values.items())] or ["- (defaults)"]
+        return [f"**{title}**", "", *items, ""]
+
+    return [*listing("True lab and table (turntable_node)", lab),
+            *listing("Lab as surveyed (calibration_node)", survey),
+            *listing("Environment (lab_env_node)", environment),
+            *listing("Sensor (imu_node)", sensor),
+            *listing("Schedule (calibration_node)", schedule)]
+
+
+def write(out: Path, doc: dict, scenario: Path) -> Path:
+    """report.md (and its figures) next to results.yaml."""
+    figures = [plot_residuals(doc, out / "residuals.png"), plot_uut_motion(out / "bag",
+                                                                           out / "uut_motion.png")]
+    if "figure" in doc.get("environment", {}):
+        figures.append(out / doc["environment"]["figure"])
+    run = doc.get("run", {})
+    lines = [f"# labtwin run: {scenario.name}", "",
+             f"Scenario `{run.get('scenario', scenario)}`, seed {run.get('seed')}, schedule "
+             f"`{run.get('schedule')}`, {run.get('sim_time_s', 0):.1f} s of sim time at "
+             f"{run.get('sample_rate_hz')} Hz; lost samples: "
+             f"{sum(run.get('lost_samples', {}).values())}.", "", "## Setup", "",
+             *_setup(scenario), "## Estimates", "", estimate_table(doc), ""]
+    if "environment" in doc:
+        env = doc["environment"]
+        lines += ["## Lab environment", "",
+                  f"Peak disturbance at the UUT: {env['peak_angular_rate_dph']:.3g} deg/h, "
+                  f"{env['peak_acceleration_mg']:.3g} mg.", ""]
+    if "influence" in doc:
+        lines += ["## Influence of the lab errors (estimated minus true-motion calibration)", "",
+                  estimate_table({**doc["influence"], "truth": {}, "error": {}, "sigma": {}}),
+                  ""]
+    lines += ["## Figures", ""] + [f"![{f.stem}]({f.name})" for f in figures if f is not None]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
