@@ -20,6 +20,8 @@ from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, SAMPLE_TOPICS
 
+UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
+
 
 class RecorderNode(Node):
     def __init__(self, **node_options: object) -> None:
@@ -38,6 +40,8 @@ class RecorderNode(Node):
         self.drain_deadline: float | None = None
         self.granted = -1
         self.closing = False
+        self.since_update = 0
+        self.update_every = max(1, min(UPDATE_EVERY, self.window // 8))
         qos = {"sample": rc.stream_qos(self.p["sample_topic_depth"]),
                "batch": rc.stream_qos(self.p["batch_topic_depth"]),
                "latched": rc.latched_qos(), "control": rc.control_qos(), "clock": 10,
@@ -59,12 +63,14 @@ class RecorderNode(Node):
             self.writer.write(topic, stamp, raw)
             if kind == "sample":
                 self.next_sample[topic] = sample_index(stamp, self.rate_hz) + 1
+                self.since_update += 1
+                if self.since_update >= self.update_every:  # credit bookkeeping: not per sample
+                    self.update()
             elif kind == "batch":
                 first, count = parse_batch_header(raw)
                 self.next_sample[topic] = first + count
                 if count == 0:
                     self.end_index[topic] = first
-            if kind in ("sample", "batch"):
                 self.update()
         return on_message
 
@@ -72,6 +78,7 @@ class RecorderNode(Node):
         return min(self.next_sample.values())
 
     def update(self) -> None:
+        self.since_update = 0
         processed = self.processed()
         if processed + self.window >= self.granted + self.window // 4:
             self.grant(processed + self.window)
@@ -88,6 +95,8 @@ class RecorderNode(Node):
                                            processed=self.processed()))
 
     def housekeeping(self) -> None:
+        if self.granted >= 0 and not self.closing:
+            self.update()  # the last samples after end of stream, fewer than UPDATE_EVERY
         if self.granted < 0:
             self.grant(self.window)  # announce ourselves before any data flows
         elif self.drain_deadline is not None and time.monotonic() > self.drain_deadline:
