@@ -1,6 +1,7 @@
 # Every source of the lab environment together (paper sections 2 and 3): trucks on the road
 # (one per 60 s, ASSUMED), the subway, the wind tunnel and machinery (ASSUMED values, see
-# lab_env_node/environment.py), a walking person and the 16 kg / 0.2 m unbalance at 400 deg/s.
+# lab_env_node/environment.py), a walking person, the 16 kg / 0.2 m unbalance at 400 deg/s
+# and the reaction moments of the table's drives.
 /**:
   ros__parameters:
     use_sim_time: true
@@ -28,6 +29,8 @@ lab_env_node:
           enabled: true
           mass: 16.0
           offset: [0.2, 0.0, 0.0]
+        reaction:
+          enabled: true
 turntable_node:
   ros__parameters:
     uut:

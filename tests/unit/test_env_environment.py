@@ -112,3 +112,15 @@ def test_from_config_refuses_bad_keys_and_values(cfg, key):
 def test_bad_time_step_refused():
     with pytest.raises(ValueError, match="dt"):
         LabEnvironment({}, dt=0.0)
+
+
+def test_drive_reaction_twists_the_block_by_moment_over_torsion_stiffness():
+    # the outer drive spinning up at 1 rad/s^2 (J = 50 kg m^2): M_z = -50 N m; once the
+    # torsion mode has died out the block stands twisted by M / K_t (Gazetas, Table 1)
+    env = LabEnvironment({**ALL_OFF, "loads.reaction.enabled": True}, dt=1 / 400)
+    n = 800
+    t = np.arange(n) / 400
+    angles = np.stack([0.5 * t**2, np.zeros(n), np.zeros(n)], -1)
+    rates = np.stack([t, np.zeros(n), np.zeros(n)], -1)
+    out = env.step(n, angles, rates, np.tile([1.0, 0.0, 0.0], (n, 1)))
+    assert out["attitude"][-1, 2] == pytest.approx(-50.0 / K_T, rel=1e-3)

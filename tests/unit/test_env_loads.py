@@ -87,3 +87,18 @@ def test_three_gimbal_load_matches_finite_differences():
 def test_invalid_walking_refused(kw, name):
     with pytest.raises(ValueError, match=name):
         WalkingPerson(**kw)
+
+
+def test_drive_reaction_moment_hand_values():
+    from lab_env_node.loads import drive_reaction_moment
+
+    j = [50.0, 20.0, 5.0]
+    # outer axis accelerating: -J_o alpha about the vertical
+    m = drive_reaction_moment(j, np.zeros((1, 3)), np.array([[2.0, 0.0, 0.0]]))
+    np.testing.assert_allclose(m, [[0.0, 0.0, -100.0]], atol=1e-12)
+    # middle axis with the outer gimbal at 90 deg: its axis x_outer points North (y)
+    m = drive_reaction_moment(j, np.array([[np.pi / 2, 0.0, 0.0]]), np.array([[0.0, 3.0, 0.0]]))
+    np.testing.assert_allclose(m, [[0.0, -60.0, 0.0]], atol=1e-12)
+    # inner axis with the middle gimbal at 90 deg: z_middle = -y of the outer frame
+    m = drive_reaction_moment(j, np.array([[0.0, np.pi / 2, 0.0]]), np.array([[0.0, 0.0, 4.0]]))
+    np.testing.assert_allclose(m, [[0.0, 20.0, 0.0]], atol=1e-12)

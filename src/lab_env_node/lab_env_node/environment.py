@@ -71,6 +71,9 @@ refused, values are type- and range-checked)::
   loads.unbalance.enabled            False              -       needs gimbal states
   loads.unbalance.mass               16.0               kg      paper worst case
   loads.unbalance.offset             [0.2, 0.0, 0.0]    m       inner-gimbal frame
+  loads.reaction.enabled             False              -       drive reaction moments
+  loads.reaction.inertia             [50, 20, 5]        kg m^2  outer, middle, inner axis
+                                                               (what each drive turns), ASSUMED
   loads.unbalance.center_height      1.0                m       gimbal centre above mount,
                                                                ASSUMED (= turntable_node
                                                                table.center_height_m)
@@ -85,7 +88,7 @@ import numpy as np
 
 from .foundation import Foundation, FoundationParams
 from .ground import GroundField, RayleighSource, machinery
-from .loads import WalkingPerson, unbalance_force
+from .loads import WalkingPerson, drive_reaction_moment, unbalance_force
 
 DEFAULTS: dict[str, Any] = {
     "seed": 0, "substeps": 0,
@@ -115,6 +118,7 @@ DEFAULTS: dict[str, Any] = {
     "loads.walking.lateral_factor": 0.1, "loads.walking.longitudinal_factor": 0.2,
     "loads.unbalance.enabled": False, "loads.unbalance.mass": 16.0,
     "loads.unbalance.offset": [0.2, 0.0, 0.0], "loads.unbalance.center_height": 1.0,
+    "loads.reaction.enabled": False, "loads.reaction.inertia": [50.0, 20.0, 5.0],
 }
 
 # (low, high, low_inclusive): range checks done here so errors name the config key
@@ -133,8 +137,8 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
 _POSITIVE = ("soil.shear_modulus", "soil.density", "foundation.length_x",
              "foundation.length_y", "foundation.height", "foundation.density", "table.mass",
              "loads.walking.weight", "loads.walking.step_frequency", "loads.walking.speed")
-_NONNEG_LISTS = ("table.inertia", "ground.road.band", "ground.subway.band",
-                 "ground.wind_tunnel.band", "ground.machinery.band",
+_NONNEG_LISTS = ("table.inertia", "loads.reaction.inertia", "ground.road.band",
+                 "ground.subway.band", "ground.wind_tunnel.band", "ground.machinery.band",
                  "ground.machinery.distance", "loads.walking.vertical_factors")
 _NONNEG = ("ground.road.amplitude", "ground.subway.amplitude",
            "ground.wind_tunnel.amplitude", "ground.machinery.amplitude")
@@ -295,6 +299,8 @@ class LabEnvironment:
         self.foundation = Foundation(foundation_params(self.config), self.dt / self.substeps)
         mount = self.foundation.mount
         self.unbalance_point = mount + [0.0, 0.0, self.config["loads.unbalance.center_height"]]
+        self.needs_gimbals = bool(self.config["loads.unbalance.enabled"]
+                                  or self.config["loads.reaction.enabled"])
         self._k = 0  # index of the next output sample
         self._prev_rates: np.ndarray | None = None
 
@@ -321,7 +327,8 @@ class LabEnvironment:
         """Advance n output samples and return the outputs (module docstring).
 
         gimbal_*: TRUE joint states [outer, middle, inner] at the n output samples, (n,) or
-        (n, k<=3), rad, rad/s, rad/s^2; they drive the unbalance load (zero when not given).
+        (n, k<=3), rad, rad/s, rad/s^2; they drive the unbalance load and the drives'
+        reaction moments (zero when not given).
         """
         n, sub = int(n), self.substeps
         if n <= 0:
@@ -331,10 +338,12 @@ class LabEnvironment:
         loads = []
         if self.walker is not None:
             loads.append(self.walker.load(t))
-        if self.config["loads.unbalance.enabled"] and gimbal_angles is not None:
-            loads.append((self._unbalance(n, gimbal_angles, gimbal_rates,
-                                          gimbal_accelerations), self.unbalance_point))
-        u = self.foundation.inputs(n * sub, disp, vel, loads)
+        moment = None
+        if self.needs_gimbals and gimbal_angles is not None:
+            forces, moment = self._gimbal_loads(n, gimbal_angles, gimbal_rates,
+                                                gimbal_accelerations)
+            loads += forces
+        u = self.foundation.inputs(n * sub, disp, vel, loads, moment)
         if self._k == 0 and loads:  # the loads were there before t = 0: start in equilibrium
             self.foundation.settle(u[0])
         out = self.foundation.step_inputs(u)
@@ -343,9 +352,10 @@ class LabEnvironment:
                   "ground_acceleration": acc, **out}
         return {key: np.ascontiguousarray(value[::sub]) for key, value in result.items()}
 
-    def _unbalance(self, n: int, angles: np.ndarray, rates: np.ndarray | None,
-                   accels: np.ndarray | None) -> np.ndarray:
-        """Unbalance force on the internal grid: joint states propagated within a step."""
+    def _gimbal_grid(self, n: int, angles: np.ndarray, rates: np.ndarray | None,
+                     accels: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint angles, rates, accelerations on the internal grid, (n * substeps, k) each:
+        the output-sample states propagated within a step at constant acceleration."""
         ang = np.asarray(angles, dtype=float).reshape(n, -1)
         rate = (np.zeros_like(ang) if rates is None
                 else np.asarray(rates, dtype=float).reshape(n, -1))
@@ -360,6 +370,17 @@ class LabEnvironment:
         rate_i = rate[:, None] + acc[:, None] * s
         acc_i = np.broadcast_to(acc[:, None], rate_i.shape)
         m = n * self.substeps
-        return unbalance_force(self.config["loads.unbalance.mass"],
-                               self.config["loads.unbalance.offset"], ang_i.reshape(m, -1),
-                               rate_i.reshape(m, -1), acc_i.reshape(m, -1))
+        return ang_i.reshape(m, -1), rate_i.reshape(m, -1), acc_i.reshape(m, -1)
+
+    def _gimbal_loads(self, n: int, angles: np.ndarray, rates: np.ndarray | None,
+                      accels: np.ndarray | None) -> tuple[list, np.ndarray | None]:
+        """Unbalance force (at its point) and drive reaction moment of the gimbals."""
+        ang, rate, acc = self._gimbal_grid(n, angles, rates, accels)
+        c = self.config
+        forces = []
+        if c["loads.unbalance.enabled"]:
+            forces.append((unbalance_force(c["loads.unbalance.mass"], c["loads.unbalance.offset"],
+                                           ang, rate, acc), self.unbalance_point))
+        moment = (drive_reaction_moment(c["loads.reaction.inertia"], ang, acc)
+                  if c["loads.reaction.enabled"] else None)
+        return forces, moment

@@ -149,3 +149,25 @@ def unbalance_force(mass: float, offset: np.ndarray, angles: np.ndarray,
                  + np.cross(w_om, rate[:, 2:3] * e_i))
     accel = np.cross(omega_dot, p) + np.cross(omega, np.cross(omega, p))
     return -mass * accel
+
+
+def drive_reaction_moment(inertia: np.ndarray, angles: np.ndarray,
+                          accelerations: np.ndarray) -> np.ndarray:
+    """(n, 3) moment [N m] the table's drives put on the foundation, lab frame.
+
+    Each drive accelerating its gimbal (and what it carries) by alpha_k about its axis e_k
+    pushes back on its parent: M = -sum_k J_k alpha_k e_k, J_k the moment of inertia about
+    axis k (outer about z; middle about x of the outer gimbal; inner about z of the middle).
+    Simplified: the gyroscopic and cross-coupling terms of the full gimbal dynamics are left
+    out, as are the drives' friction torques.
+    """
+    j = np.asarray(inertia, dtype=float).reshape(3)
+    if not (np.all(np.isfinite(j)) and np.all(j >= 0.0)):
+        raise ValueError(f"reaction.inertia={inertia!r} outside allowed range [0, inf) kg m^2")
+    n = np.asarray(angles).shape[0]
+    ang, acc = _as_gimbal(angles, n), _as_gimbal(accelerations, n)
+    r_o = _rot_z(ang[:, 0])
+    r_om = r_o @ _rot_x(ang[:, 1])
+    e_o = np.broadcast_to([0.0, 0.0, 1.0], (n, 3))
+    e_m, e_i = r_o[:, :, 0], r_om[:, :, 2]
+    return -(j[0] * acc[:, :1] * e_o + j[1] * acc[:, 1:2] * e_m + j[2] * acc[:, 2:3] * e_i)

@@ -6,7 +6,8 @@ foundation of Figure 3). Lockstep: sample k is produced only while k < the flow 
 consumer named in `consumers`, so nothing is dropped and the result does not depend on the
 machine's speed (README "Time and lockstep").
 
-The unbalance (centrifugal) load needs the gimbal angles: the node then also waits, before each
+The unbalance (centrifugal) load and the drives' reaction moments need the gimbal states:
+the node then also waits, before each
 batch, for the turntable's true joint states up to the sample before it, and propagates that
 last state through the batch at constant acceleration. A batch is thus one batch behind any
 change of the servo's acceleration (0.25 s at 100 samples and 400 Hz; smaller batches, less
@@ -49,7 +50,7 @@ class SimulatedLab:
 
     def __init__(self, config: dict, rate_hz: float) -> None:
         self.env = LabEnvironment(config, 1.0 / rate_hz)
-        self.needs_joints = bool(config["loads.unbalance.enabled"])
+        self.needs_joints = self.env.needs_gimbals
 
     def step(self, n: int, joints: tuple | None = None) -> tuple[dict, dict]:
         out = self.env.step(n, *(joints or ()))
