@@ -260,3 +260,37 @@ def test_unknown_schedule_name_is_refused(tmp_path, capsys):
                  "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and "expected a built-in schedule, one of six_rate_six_position" in err
+
+
+def test_schedule_file_replays_like_the_builtin(tmp_path, capsys):
+    """`labtwin calibrate --schedule FILE` with the six-position schedule written as YAML
+    averages the same windows as `--schedule six_position` (same estimate, bit for bit)."""
+    write_bag(tmp_path / "bag")
+    scenario_next_to(tmp_path / "bag", WINDOW)
+    schedule = tmp_path / "six.yaml"
+    faces = [("+z up", 0, 0), ("-z up", 180, 0), ("+x up", 90, 90), ("-x up", 90, -90),
+             ("+y up", 90, 0), ("-y up", 90, 180)]
+    schedule.write_text("steps:\n" + "".join(
+        f"  - {{label: '{label}', move: {{outer: 0, middle: {m}, inner: {i}}}, "
+        f"average: {{seconds: {WINDOW / RATE}}}}}\n" for label, m, i in faces))
+    docs = []
+    for name, arg in (("file", str(schedule)), ("builtin", "six_position")):
+        assert main(["calibrate", str(tmp_path / "bag"), "--schedule", arg,
+                     "--out", str(tmp_path / name)]) == 0, capsys.readouterr().err
+        docs.append(yaml.safe_load((tmp_path / name / "results.yaml").read_text()))
+    assert docs[0]["accel"] == docs[1]["accel"] and docs[0]["poses"] == docs[1]["poses"]
+    assert docs[0]["run"]["schedule"] == str(schedule)
+    assert all("residual_rms" in p for p in docs[0]["poses"])
+
+
+def test_bad_schedule_file_is_one_line_and_no_output(tmp_path, capsys):
+    write_bag(tmp_path / "bag")
+    schedule = tmp_path / "bad.yaml"
+    schedule.write_text("steps:\n  - {label: p, move: {outer: 0, middle: 0}}\n")
+    code = main(["calibrate", str(tmp_path / "bag"), "--schedule", str(schedule),
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "step 1 ('p'): move = {'outer': 0, 'middle': 0}: expected a position (deg) for " \
+           "'inner'" in err[0]
+    assert not (tmp_path / "out").exists()

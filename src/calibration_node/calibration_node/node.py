@@ -18,7 +18,9 @@ import time
 from pathlib import Path
 
 import yaml
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
@@ -35,6 +37,26 @@ from labtwin.schedule import Step
 
 SERVICE_TIMEOUT_S = 2.0  # wall time to wait for the table's answer before asking again
 SERVICE_RETRIES = 5
+STREAM_TYPES = {rc.IMU_DATA: "sensor_msgs/msg/Imu", rc.JOINT_STATES: "sensor_msgs/msg/JointState"}
+
+
+def qos_text(qos: QoSProfile) -> str:
+    """'RELIABLE, TRANSIENT_LOCAL, KEEP_LAST depth 4000' (names as ros2 topic info shows)."""
+    return (f"{qos.reliability.name}, {qos.durability.name}, {qos.history.name} "
+            f"depth {qos.depth}")
+
+
+def incompatibility(offered: QoSProfile, expected: QoSProfile) -> str | None:
+    """Why a publisher's QoS cannot feed a subscription of `expected` QoS, or None (the
+    DDS request/offer rules for reliability and durability)."""
+    reasons = []
+    if (expected.reliability == ReliabilityPolicy.RELIABLE
+            and offered.reliability == ReliabilityPolicy.BEST_EFFORT):
+        reasons.append("reliability BEST_EFFORT, expected RELIABLE")
+    if (expected.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            and offered.durability == DurabilityPolicy.VOLATILE):
+        reasons.append("durability VOLATILE, expected TRANSIENT_LOCAL")
+    return "; ".join(reasons) or None
 
 
 class CalibrationNode(Node):
@@ -52,10 +74,14 @@ class CalibrationNode(Node):
         shortest = min(s.window_samples(self.rate_hz) for s in self.steps)
         self.window = min(max(1, round(self.p["credit_window_s"] * self.rate_hz)), shortest)
         rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
-        depth = self.p["sample_topic_depth"]
-        self.create_subscription(Imu, rc.IMU_DATA, self.on_imu, rc.stream_qos(depth), raw=True)
-        self.create_subscription(JointState, rc.JOINT_STATES, self.on_joints,
-                                 rc.stream_qos(depth), raw=True)
+        self.stream_qos = rc.stream_qos(self.p["sample_topic_depth"])
+        self.qos_events: dict[str, str] = {}  # topic -> incompatible policy DDS reported
+        for msg_type, topic, callback in ((Imu, rc.IMU_DATA, self.on_imu),
+                                          (JointState, rc.JOINT_STATES, self.on_joints)):
+            events = SubscriptionEventCallbacks(
+                incompatible_qos=lambda status, topic=topic: self.on_incompatible(topic, status))
+            self.create_subscription(msg_type, topic, callback, self.stream_qos, raw=True,
+                                     event_callbacks=events)
         self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
         self.pub_progress = self.create_publisher(CalibrationProgress, rc.CALIBRATION_PROGRESS,
                                                   rc.control_qos())
@@ -66,6 +92,7 @@ class CalibrationNode(Node):
                         "stop": self.create_client(StopAxes, rc.SRV_STOP)}
         self.started_schedule = False
         self.failed = False
+        self.failure = ""  # why the calibration failed (also on /calibration/result)
         self.credit = 0
         self.started = time.monotonic()
         self.startup_timer = rc.steady_timer(self, 0.05, self.check_startup)
@@ -85,8 +112,7 @@ class CalibrationNode(Node):
             return
         missing = [f"service {c.srv_name}" for c in self.table.values()
                    if not c.service_is_ready()]
-        missing += [f"topic {t} (sensor_msgs, RELIABLE, TRANSIENT_LOCAL-compatible)"
-                    for t in (rc.IMU_DATA, rc.JOINT_STATES) if self.count_publishers(t) == 0]
+        missing += [problem for t in STREAM_TYPES if (problem := self.stream_problem(t))]
         if not missing:
             self.startup_timer.cancel()
             self.started_schedule = True
@@ -95,6 +121,35 @@ class CalibrationNode(Node):
         elif time.monotonic() - self.started > self.p["startup_timeout_s"]:
             self.fail(f"timed out after {self.p['startup_timeout_s']} s waiting for "
                       + ", ".join(missing))
+
+    def stream_problem(self, topic: str) -> str | None:
+        """None if `topic` has a publisher this node can match, else what is wrong with it:
+        no publisher, or only publishers of another type or incompatible QoS (named)."""
+        expected = f"{STREAM_TYPES[topic]} with QoS {qos_text(self.stream_qos)}"
+        infos = self.get_publishers_info_by_topic(topic)
+        bad = []
+        for info in infos:
+            why = incompatibility(info.qos_profile, self.stream_qos)
+            if info.topic_type != STREAM_TYPES[topic]:
+                why = f"type {info.topic_type}"
+            if why is None:
+                return None
+            offered = info.qos_profile  # discovery carries no history / depth
+            bad.append(f"node '{info.node_namespace.rstrip('/')}/{info.node_name}' offers "
+                       f"{offered.reliability.name}, {offered.durability.name} ({why})")
+        if not infos:
+            return f"topic {topic} (no publisher; expected {expected})"
+        event = self.qos_events.get(topic)
+        return (f"topic {topic} (publisher(s) with incompatible QoS: {'; '.join(bad)}; "
+                f"expected {expected}" + (f"; DDS reports incompatible {event}" if event
+                                          else "") + ")")
+
+    def on_incompatible(self, topic: str, status: object) -> None:
+        """DDS found a publisher on `topic` whose QoS cannot match ours: say so at once."""
+        policy = qos_policy_name_from_kind(status.last_policy_kind)
+        self.qos_events[topic] = policy
+        self.get_logger().warning(f"{topic}: a publisher offers an incompatible {policy} QoS "
+                                  f"policy: expected {qos_text(self.stream_qos)}")
 
     def check_stall(self) -> None:
         """Wall-clock watchdog: data must keep coming while a pose settles or averages."""
@@ -237,7 +292,8 @@ class CalibrationNode(Node):
 
     def complete(self) -> None:
         try:
-            estimates = procedure.estimate(self.seq.poses)
+            estimates = procedure.estimate(self.seq.poses,
+                                           self.p["estimate_g_sensitivity"])
         except UnderdeterminedError as exc:
             self.fail(str(exc))
             return
@@ -269,6 +325,7 @@ class CalibrationNode(Node):
         if self.failed:
             return
         self.failed = True
+        self.failure = reason
         self.get_logger().error(f"calibration failed: {reason}")
         print(f"CALIBRATION FAILED {reason}", flush=True)
         self.pub_result.publish(CalibrationResult(success=False, reason=reason))

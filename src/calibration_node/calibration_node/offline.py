@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from calibration_node import procedure
-from calibration_node.schema import SCHEMA
+from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import STREAMS, Event, Sequencer, run_block, sequencer_from_params
 from labtwin.bag import BagError, BagSource, imu_errors_block
 from labtwin.cdr import CdrError, header_stamp_ns
@@ -78,18 +78,25 @@ class Replay:
 def calibration_params(scenario: str | Path | None = None, schedule: str | None = None
                        ) -> dict:
     """calibration_node parameters from a scenario file (its calibration_node section with
-    `/**` merged in), else the schema defaults; `schedule` overrides the schedule name."""
+    `/**` merged in), else the schema defaults; `schedule` overrides the schedule: a
+    built-in name or a schedule YAML file. Checked as the runner checks a scenario
+    (schema.validate_extra: the schedule loads and determines its unknowns)."""
     given: dict = {}
     if scenario is not None:
         doc = load_scenario(scenario)
         given = dict(doc.get(NODE, doc["/**"]))
     if schedule is not None:
-        if schedule not in BUILTIN_SCHEDULES:
-            raise ParameterError(f"schedule {schedule!r}: expected a built-in schedule, one of "
-                                 f"{', '.join(BUILTIN_SCHEDULES)} (schedule files are not "
-                                 "supported yet)")
-        given["schedule"] = schedule
-    return validate(NODE, SCHEMA, given)
+        if schedule in BUILTIN_SCHEDULES:
+            given.update(schedule=schedule, schedule_file="")
+        elif Path(schedule).is_file():
+            given["schedule_file"] = schedule
+        else:
+            raise ParameterError(f"schedule {schedule!r} is neither a file nor a built-in "
+                                 "schedule: expected a built-in schedule, one of "
+                                 f"{', '.join(BUILTIN_SCHEDULES)}, or a schedule YAML file")
+    values = validate(NODE, SCHEMA, given)
+    validate_extra(values)
+    return values
 
 
 def calibrate_bag(bag_dir: str | Path, params: Mapping) -> tuple[dict, list[str], BagSource]:
@@ -190,15 +197,15 @@ def merged_samples(source: BagSource, replay: Replay) -> Iterator[tuple[str, int
         yield topic, index, raw
 
 
-def estimates_of(poses: list[procedure.PoseMean], warnings: list[str]
-                 ) -> dict[str, TriadEstimate]:
+def estimates_of(poses: list[procedure.PoseMean], warnings: list[str],
+                 g_sensitivity: bool = False) -> dict[str, TriadEstimate]:
     """procedure.estimate per sensor, so a bag that lost the static poses still gives the
     gyro (a warning names what is missing); OfflineError if neither sensor can be estimated."""
     out, reasons = {}, []
     for kind in ("rate", "static"):
         subset = [p for p in poses if p.kind == kind]
         try:
-            out.update(procedure.estimate(subset))
+            out.update(procedure.estimate(subset, g_sensitivity))
         except UnderdeterminedError as exc:
             reasons.append(str(exc))
     if not out:
@@ -211,7 +218,8 @@ def estimates_of(poses: list[procedure.PoseMean], warnings: list[str]
 def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
     """results.yaml content: the online node's document and run block, plus the bag's
     truth and what the replay found (stream counts, recovery, warnings)."""
-    estimates = estimates_of(replay.seq.poses, replay.warnings)
+    estimates = estimates_of(replay.seq.poses, replay.warnings,
+                             params["estimate_g_sensitivity"])
     doc = procedure.results_document(estimates, replay.seq.poses)
     if replay.truth_raw is not None:
         doc["truth"] = imu_errors_block(replay.truth_raw)

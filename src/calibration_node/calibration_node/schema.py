@@ -4,12 +4,17 @@ The `survey.*` and `uut.*` values are the lab and the mount AS THE CALIBRATION A
 (the surveyed lab), not the twin's truth: survey errors show up in the result.
 """
 
+from typing import Any
+
 from labtwin.params import Param
 from labtwin.schedule import BUILTIN_SCHEDULES
 
 SCHEMA = {
     "schedule": Param("str", "six_rate_six_position", "built-in pose schedule",
                       choices=BUILTIN_SCHEDULES),
+    "schedule_file": Param("str", "", "pose schedule YAML file ('' = the built-in `schedule`)"),
+    "estimate_g_sensitivity": Param("bool", False, "also estimate the gyro g-sensitivity "
+                                    "(9 more unknowns; the schedule must excite it)"),
     "rate_deg_s": Param("float", 40.0, "table rate of the gyro poses (deg/s)", 1e-3, 1000.0),
     "rate_turns": Param("int", 10, "whole turns averaged per rate pose (10 at 40 deg/s = 90 s)",
                         1, 100000),
@@ -38,3 +43,12 @@ SCHEMA = {
     "uut.lever_arm_m": Param("float[]", [0.0, 0.0, 0.0], "assumed UUT lever arm r_t1 (m)",
                              -1.0, 1.0, length=3),
 }
+
+
+def validate_extra(values: dict[str, Any]) -> None:
+    """The schedule (built-in or file) loads and determines every unknown it calibrates:
+    refused before any process starts (plan.checked_steps; ScheduleError names the step,
+    key and value, or the unknowns that cannot be separated)."""
+    from calibration_node.plan import checked_steps
+
+    checked_steps(values)

@@ -2,17 +2,22 @@
 that the online node drives from its subscriptions and the offline replay (`offline.py`)
 drives from the samples of a bag, so both average exactly the same samples.
 
-Per step of the schedule:
+Per step of the schedule (its settle rule: the parameters' SettleRule with the step's own
+`settle` values, SettleRule.for_step):
   command  the step's table command is due. The driver sends it (node) or not (replay) and
            calls `command_effective(index)` with the first sample the command acts on.
   settle   measured /joint_states samples from that index on feed a SettleDetector; at the
            first sample j where every commanded axis has held its command for `hold`
            samples the window is [j + 1, j + N] (N = Step.window_samples). No settle by
            command index + timeout samples: the pose fails ("timeout", terminal).
-  window   /imu/data and /joint_states samples in the window are kept; once both streams
-           have passed its end the pose is averaged (procedure.pose_mean), or refused if a
+  window   /imu/data and /joint_states samples in the window are folded into a streaming
+           average (procedure.WindowMean: the arithmetic of procedure.pose_mean, a few
+           blocks of memory however long the window); the indices are checked as they come
+           (a window is averaged only if each stream brings exactly lo, lo + 1, ..., hi);
+           once both streams have passed its end the pose is averaged, or refused if a
            stream has a gap or a repeat in it (never averaged over a gap); then the next
-           step's command is due.
+           step's command is due. While settling, only the samples past the settle check's
+           current joint sample are held (the IMU may run ahead of the joint states).
 
 When a command takes effect (`lockstep_index`):
   twin (use_sim_time, lockstep): step 0 acts from the first sample produced (the node
@@ -25,7 +30,8 @@ When a command takes effect (`lockstep_index`):
     bag does not record. The replay of such a bag still starts settle detection at
     window_end + 1: the table holds the previous pose until the command acts, and no step
     of the built-in schedules accepts the previous step's pose as settled (different
-    positions, spin axis or spin rate), so the window starts after the real settle. Only
+    positions, spin axis or spin rate), so the window starts after the real settle (a
+    schedule file that repeats a pose in consecutive steps gives this up for such a bag). Only
     the settle timeout then counts from window_end + 1 instead of the real command time.
     Windows come from the schedule + settle detection on the recorded joint states alone.
 """
@@ -33,15 +39,14 @@ When a command takes effect (`lockstep_index`):
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-import numpy as np
-
-from calibration_node.procedure import PoseMean, SettleDetector, pose_mean
-from labtwin.cdr import parse_imu, parse_joint_states
-from labtwin.kinematics import Lab, Mount, rot_zyx
-from labtwin.schedule import Step, builtin
+from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
+from labtwin.cdr import parse_joint_states
+from labtwin.kinematics import Lab, Mount
+from labtwin.schedule import Step
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
@@ -64,6 +69,21 @@ class SettleRule:
                    math.radians(p["settle_rate_tol_deg_s"]),
                    max(1, round(p["settle_hold_s"] * rate_hz)),
                    round(p["settle_timeout_s"] * rate_hz), p["settle_timeout_s"])
+
+    def for_step(self, step: Step, rate_hz: float) -> SettleRule:
+        """This rule with the step's own settle values (a schedule file's `settle`)."""
+        own = step.settle
+        rule = self
+        if own.position_tol is not None:
+            rule = replace(rule, position_tol=own.position_tol)
+        if own.rate_tol is not None:
+            rule = replace(rule, rate_tol=own.rate_tol)
+        if own.hold_s is not None:
+            rule = replace(rule, hold=max(1, round(own.hold_s * rate_hz)))
+        if own.timeout_s is not None:
+            rule = replace(rule, timeout=round(own.timeout_s * rate_hz),
+                           timeout_s=own.timeout_s)
+        return rule
 
 
 @dataclass(frozen=True)
@@ -94,8 +114,12 @@ class Sequencer:
         self.poses: list[PoseMean] = []
         self.finished_at = 0  # samples processed when the last window closed
         self.next_index: dict[str, int | None] = dict.fromkeys(STREAMS)
-        self._buffers: dict[str, list[tuple[int, bytes]]] = {t: [] for t in STREAMS}
+        self._early: dict[str, deque[tuple[int, bytes]]] = {t: deque() for t in STREAMS}
+        self._mean: WindowMean | None = None
+        self._window_count: dict[str, int] = dict.fromkeys(STREAMS, 0)
+        self._window_bad: dict[str, bool] = dict.fromkeys(STREAMS, False)
         self._detector: SettleDetector | None = None
+        self._rule = rule
         self._await_first = False
 
     @property
@@ -117,8 +141,9 @@ class Sequencer:
         sample that arrives (at wall time the first command may precede any data)."""
         if self.phase != "command":
             raise RuntimeError(f"command_effective in phase '{self.phase}', expected 'command'")
-        self._detector = SettleDetector(self.step, self.rule.position_tol, self.rule.rate_tol,
-                                        self.rule.hold)
+        self._rule = self.rule.for_step(self.step, self.rate_hz)
+        self._detector = SettleDetector(self.step, self._rule.position_tol,
+                                        self._rule.rate_tol, self._rule.hold)
         self.phase = "settle"
         self._await_first = index is None
         if index is not None:
@@ -126,7 +151,7 @@ class Sequencer:
 
     def _open(self, index: int) -> None:
         self.command_index = index
-        self.deadline = index + self.rule.timeout
+        self.deadline = index + self._rule.timeout
 
     def sample(self, topic: str, index: int, raw: bytes) -> list[Event]:
         """Feed one serialized sample of /imu/data or /joint_states (its sample index)."""
@@ -147,32 +172,62 @@ class Sequencer:
         return events
 
     def _keep(self, topic: str, index: int, raw: bytes) -> bool:
-        """Buffer a sample from the current command on; True if it was kept."""
+        """Hold or fold a sample from the current command on; True if it was kept."""
         keep = self.phase in ("settle", "window") and index >= self.command_index
-        if keep:
-            self._buffers[topic].append((index, raw))
-        return keep
+        if not keep:
+            return False
+        if self.phase == "window":
+            self._window_sample(topic, index, raw)
+        else:
+            self._early[topic].append((index, raw))  # may lie in the window to come
+        return True
+
+    def _window_sample(self, topic: str, index: int, raw: bytes) -> None:
+        """Fold a window sample; any index out of the sequence lo, lo + 1, ... marks the
+        stream's window as not averageable (counted, no longer folded)."""
+        lo, hi = self.window_start, self.window_end
+        if not lo <= index <= hi:
+            return
+        count = self._window_count[topic]
+        self._window_count[topic] = count + 1
+        if index != lo + count:
+            self._window_bad[topic] = True
+        if not any(self._window_bad.values()):
+            self._mean.add("imu" if topic == IMU_DATA else "js", raw)
 
     def _settle(self, index: int, raw: bytes) -> list[Event]:
         _, position, velocity = parse_joint_states([raw], JOINT_NAMES)
+        for queue in self._early.values():  # the window opens after this sample at the soonest
+            while queue and queue[0][0] <= index:
+                queue.popleft()
         if self._detector.update(position[0], velocity[0]):
-            self.window_start = index + 1
-            self.window_end = index + self.step.window_samples(self.rate_hz)
-            self.phase = "window"
+            self._open_window(index + 1)
             return [Event("window", index=self.window_start)]
         if index >= self.deadline:
             self.phase = "failed"
             return [Event("timeout", f"pose '{self.step.label}' did not settle within "
-                                     f"{self.rule.timeout_s} s of sim time", index)]
+                                     f"{self._rule.timeout_s} s of sim time", index)]
         return []
+
+    def _open_window(self, start: int) -> None:
+        n = self.step.window_samples(self.rate_hz)
+        self.window_start, self.window_end = start, start + n - 1
+        self.phase = "window"
+        self._mean = WindowMean(self.step, n, self.lab, self.mount)
+        self._window_count = dict.fromkeys(STREAMS, 0)
+        self._window_bad = dict.fromkeys(STREAMS, False)
+        early, self._early = self._early, {t: deque() for t in STREAMS}
+        for topic, queue in early.items():
+            for index, raw in queue:
+                self._window_sample(topic, index, raw)
 
     def window_problem(self) -> str | None:
         """Why the current window cannot be averaged (a gap or a repeat), or None."""
         lo, hi = self.window_start, self.window_end
         for topic in STREAMS:
-            got = [i for i, _ in self._buffers[topic] if lo <= i <= hi]
-            if got != list(range(lo, hi + 1)):
-                return (f"pose '{self.step.label}': {topic} has {len(got)} of {hi - lo + 1} "
+            got = self._window_count[topic]
+            if self._window_bad[topic] or got != hi - lo + 1:
+                return (f"pose '{self.step.label}': {topic} has {got} of {hi - lo + 1} "
                         f"samples in the averaging window [{lo}, {hi}] (a gap or a repeat): "
                         "not averaged")
         return None
@@ -180,13 +235,10 @@ class Sequencer:
     def _finish(self) -> list[Event]:
         problem = self.window_problem()
         if problem is None:
-            lo, hi = self.window_start, self.window_end
-            imu, js = ([raw for i, raw in self._buffers[t] if lo <= i <= hi] for t in STREAMS)
-            self.poses.append(pose_mean(self.step, parse_imu(imu),
-                                        parse_joint_states(js, JOINT_NAMES), self.lab,
-                                        self.mount))
+            self.poses.append(self._mean.result())
         events = [Event("refused", problem) if problem else Event("pose", self.step.label)]
-        self._buffers = {t: [] for t in STREAMS}
+        self._mean = None
+        self._early = {t: deque() for t in STREAMS}
         self.finished_at = self.processed()
         if self.step_index + 1 < len(self.steps):
             self.step_index += 1
@@ -200,17 +252,19 @@ class Sequencer:
 
 def run_block(p: Mapping, seq: Sequencer) -> dict:
     """results.yaml `run` block of a finished calibration (online and offline alike)."""
-    return {"schedule": p["schedule"], "sample_rate_hz": seq.rate_hz,
-            "sim_time_s": seq.finished_at / seq.rate_hz, "status": "ok"}
+    block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": seq.rate_hz,
+             "sim_time_s": seq.finished_at / seq.rate_hz, "status": "ok"}
+    if p["estimate_g_sensitivity"]:
+        block["estimate_g_sensitivity"] = True
+    return block
 
 
 def sequencer_from_params(p: Mapping) -> Sequencer:
-    """The schedule, settle rule and surveyed lab / assumed mount of calibration_node
-    parameters (validated against schema.SCHEMA): one construction for node and replay."""
+    """The schedule (checked: plan.checked_steps), settle rule and surveyed lab / assumed
+    mount of calibration_node parameters (validated against schema.SCHEMA): one
+    construction for node and replay."""
+    from calibration_node.plan import checked_steps, lab_and_mount
+
     rate = p["sample_rate_hz"]
-    steps = builtin(p["schedule"], math.radians(p["rate_deg_s"]), p["rate_turns"],
-                    p["static_window_s"])
-    lab = Lab(math.radians(p["survey.latitude_deg"]), p["survey.gravity"])
-    roll, pitch, yaw = np.radians(p["uut.mount_rpy_deg"])
-    mount = Mount(rot_zyx(yaw, pitch, roll), np.array(p["uut.lever_arm_m"]))
-    return Sequencer(steps, rate, SettleRule.from_params(p, rate), lab, mount)
+    lab, mount = lab_and_mount(p)
+    return Sequencer(checked_steps(p), rate, SettleRule.from_params(p, rate), lab, mount)

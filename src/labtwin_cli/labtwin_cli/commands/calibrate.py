@@ -4,7 +4,8 @@ The same sequencing and estimator as the online calibration_node (calibration_no
 so the twin's own bag gives the online estimates bit for bit. Parameters (surveyed lab,
 mount, schedule, settle rule) from `--scenario FILE`, default the run's copy
 `BAG_DIR/../scenario.yaml` if there is one, else the calibration_node schema defaults.
-`--schedule` takes a built-in schedule name (schedule files do not exist yet).
+`--schedule` takes a built-in schedule name or a schedule YAML file (format:
+labtwin.schedule.parse_schedule; examples in scenarios/schedules/).
 
 Writes OUT/results.yaml (the online document plus truth and error when the bag has
 /imu/injected_errors); refuses to overwrite one. Exit 0: a calibration, possibly partial
@@ -26,13 +27,13 @@ HELP = "calibrate offline from a recorded bag (same estimator as the online node
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """BAG_DIR, --out DIR, --schedule NAME, --scenario FILE."""
+    """BAG_DIR, --out DIR, --schedule FILE|NAME, --scenario FILE."""
     parser.add_argument("bag", metavar="BAG_DIR", help="rosbag2 MCAP bag directory")
     parser.add_argument("--out", metavar="DIR",
                         help="output directory (default runs/calibrate-<bag>-<time>)")
-    parser.add_argument("--schedule", metavar="NAME",
-                        help="built-in schedule (default: the scenario's calibration_node "
-                             "schedule)")
+    parser.add_argument("--schedule", metavar="FILE|NAME",
+                        help="schedule YAML file or built-in schedule name (default: the "
+                             "scenario's calibration_node schedule / schedule_file)")
     parser.add_argument("--scenario", metavar="FILE",
                         help="scenario with the calibration_node parameters (default "
                              "BAG_DIR/../scenario.yaml if it exists, else defaults)")
