@@ -133,3 +133,14 @@ def test_the_moving_lab_is_reported_and_stays_deterministic(tmp_path):
     for figure in ("residuals.png", "uut_motion.png"):
         assert f"({figure})" in report
         assert (tmp_path / "flat" / figure).read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.graph
+def test_runner_overrides_beat_the_scenarios_own_node_block(tmp_path):
+    """tiny.yaml sets calibration_node.rate_turns: 1 (1 s at 360 deg/s); the override wins."""
+    doc = run(DATA / "tiny.yaml", tmp_path / "run", seed=5,
+              overrides={"calibration_node": {"rate_turns": "2"}})
+    rate_poses = [p for p in doc["poses"] if p["kind"] == "rate"]
+    assert [p["samples"] for p in rate_poses] == [800] * 6  # 2 turns x 1 s x 400 Hz
+    assert doc["run"]["seed"] == 5
+    assert_recovered(doc)

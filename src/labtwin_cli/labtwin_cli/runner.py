@@ -141,6 +141,18 @@ class Proc:
     log_path: Path
 
 
+def nest(values: dict[str, object]) -> dict:
+    """Dotted parameter names as the nested mappings of a ROS 2 parameters file."""
+    out: dict = {}
+    for name, value in values.items():
+        *parents, leaf = name.split(".")
+        level = out
+        for part in parents:
+            level = level.setdefault(part, {})
+        level[leaf] = value
+    return out
+
+
 @dataclass
 class Run:
     scenario: Path
@@ -151,15 +163,28 @@ class Run:
     timeout_s: float = 3600.0
     procs: list[Proc] = field(default_factory=list)
 
+    def overrides_file(self) -> Path:
+        """A second parameters file with the runner's values (seed, paths, overrides) in
+        node blocks: it comes after the scenario, so it wins even over the scenario's own node
+        block (a `-p name:=value` would not: rcl applies it as `/**`, below a node block)."""
+        doc = {}
+        for _, _, node in GRAPH:
+            values = {name: yaml.safe_load(value)  # typed as `-p name:=value` would be
+                      for name, value in self.overrides.get(node, {}).items()}
+            if self.seed is not None:
+                values["seed"] = self.seed
+            if values:
+                doc[node] = {"ros__parameters": nest(values)}
+        path = self.out / "logs" / "runner_overrides.yaml"
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        return path
+
     def start(self, env: dict[str, str]) -> None:
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        extra = self.overrides_file()
         for package, exe, node in GRAPH:
             args = [str(executable(package, exe)), "--ros-args", "--params-file",
-                    str(self.scenario.resolve())]
-            if self.seed is not None:
-                args += ["-p", f"seed:={self.seed}"]
-            for name, value in self.overrides.get(node, {}).items():
-                args += ["-p", f"{name}:={value}"]
+                    str(self.scenario.resolve()), "--params-file", str(extra.resolve())]
             log_path = self.out / "logs" / f"{node}.log"
             log = open(log_path, "w")  # noqa: SIM115
             popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,

@@ -16,6 +16,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,8 @@ DEFAULT_DURATION_S = 7200.0
 MIN_SAMPLES = 16
 MAX_SAMPLES = 10_000_000  # ~240 MB per (N, 3) float64 stream
 CHUNK = 1 << 18  # samples per ImuModel.apply call (the model streams its noise state)
+PARSE_BLOCK = 1 << 16  # /imu/data messages parsed at a time
+IMU_TOPIC, IMU_TYPE = "/imu/data", "sensor_msgs/msg/Imu"
 STOP_RATIO = 4  # largest tau = record / 4 (Stable32, oadev)
 TAUS_PER_DECADE = 10
 DEG_PER_H = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
@@ -63,16 +66,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def classify(path: str | None) -> str:
-    """'synthetic' (no path), 'bag' (directory with metadata.yaml), 'scenario' (.yaml file)."""
+    """'synthetic' (no path), 'scenario' (a .yaml/.yml path that is no directory), else 'bag'
+    (labtwin.bag.BagSource then names whatever is wrong with the path)."""
     if path is None:
         return "synthetic"
     p = Path(path)
-    if p.is_dir() and (p / "metadata.yaml").is_file():
-        return "bag"
-    if p.is_file() and p.suffix in (".yaml", ".yml"):
+    if p.suffix in (".yaml", ".yml") and not p.is_dir():
         return "scenario"
-    raise AllanError(f"{path} is neither a rosbag2 bag (a directory with metadata.yaml) nor a "
-                     "scenario (.yaml file)")
+    return "bag"
 
 
 def settings(args: argparse.Namespace, kind: str) -> dict[str, Any]:
@@ -128,24 +129,71 @@ def synthesise(params: Any, rate_hz: float, samples: int, seed: int
     return gyro, accel
 
 
-def read_bag(path: str) -> tuple[float, np.ndarray, np.ndarray]:
-    """(rate Hz from the median stamp step, gyro rad/s, accel m/s^2) of a bag's /imu/data."""
-    from labtwin.bag import iter_raw, open_bag
-    from labtwin.cdr import parse_imu
+def read_bag(path: str) -> tuple[float, np.ndarray, np.ndarray, str | None]:
+    """(rate Hz from the median stamp step, gyro rad/s, accel m/s^2, a note on a truncated
+    recording or None) of a bag's /imu/data; a bag killed before its index is streamed
+    (labtwin.bag.BagSource). AllanError/BagError, one line, for anything not such a bag."""
+    from labtwin.bag import BagError, BagSource
 
-    reader = open_bag(path)
     try:
-        raw = [msg for _, _, msg in iter_raw(reader, ["/imu/data"])]
+        source = BagSource(path)
+    except BagError as exc:
+        p = Path(path)
+        looks_like_bag = p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap")))
+        raise AllanError(str(exc) if looks_like_bag
+                         else f"{exc} (or give a scenario .yaml file)") from None
+    try:
+        types = source.topic_types()  # None: truncated, the topics are known once read
+        if types is not None and types.get(IMU_TOPIC) != IMU_TYPE:
+            raise AllanError(_not_imu_bag(path, types))
+        try:
+            stamps, gyro, accel = _parse_imu_stream(source.messages([IMU_TOPIC]))
+        except (AllanError, BagError):
+            raise
+        except Exception as exc:  # rosbags/mcap errors of a damaged file
+            raise AllanError(f"bag {path} cannot be read: {type(exc).__name__}: {exc}") from exc
     finally:
-        reader.close()
-    if len(raw) < MIN_SAMPLES:
-        raise AllanError(f"bag {path} has {len(raw)} /imu/data messages; need at least "
-                         f"{MIN_SAMPLES}")
-    stamps, gyro, accel = parse_imu(raw)
+        source.close()
+    if len(stamps) < MIN_SAMPLES:
+        what = "no" if len(stamps) == 0 else f"only {len(stamps)}"
+        raise AllanError(f"bag {path} has {what} {IMU_TOPIC} messages: need at least "
+                         f"{MIN_SAMPLES} {IMU_TYPE} samples of a static IMU")
     step = float(np.median(np.diff(stamps)))
     if not step > 0:
-        raise AllanError(f"bag {path}: /imu/data stamps do not increase")
-    return 1e9 / step, gyro, accel
+        raise AllanError(f"bag {path}: {IMU_TOPIC} stamps do not increase")
+    note = None
+    if not source.complete:
+        note = (f"note: bag {path} was not closed ({source.problem}); read "
+                f"{source.recovered} messages from its .mcap"
+                + (f", {source.truncation}" if source.truncation else ""))
+    return 1e9 / step, gyro, accel, note
+
+
+def _not_imu_bag(path: str, types: dict[str, str]) -> str:
+    """The line for a bag without /imu/data of type sensor_msgs/msg/Imu."""
+    if IMU_TOPIC in types:
+        return f"bag {path}: {IMU_TOPIC} is {types[IMU_TOPIC]}: expected {IMU_TYPE}"
+    names = sorted(types)
+    listed = ", ".join(names[:8]) + (f" and {len(names) - 8} more" if len(names) > 8 else "")
+    return (f"bag {path} has no {IMU_TOPIC} topic: expected a recording with {IMU_TOPIC} "
+            f"({IMU_TYPE}); its topics: {listed or 'none'}")
+
+
+def _parse_imu_stream(messages: Iterable[tuple[str, int, bytes]]
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """labtwin.cdr.parse_imu in blocks of PARSE_BLOCK messages: a 2 h recording (2.9 M
+    messages) never sits in memory as Python bytes objects."""
+    from labtwin.cdr import parse_imu
+
+    parts, block = [], []
+    for _, _, raw in messages:
+        block.append(raw)
+        if len(block) == PARSE_BLOCK:
+            parts.append(parse_imu(block))
+            block = []
+    if block or not parts:
+        parts.append(parse_imu(block))
+    return tuple(np.concatenate(column) for column in zip(*parts))  # type: ignore[return-value]
 
 
 def tau_grid(rate_hz: float, samples: int) -> np.ndarray:
@@ -217,9 +265,9 @@ def _load(args: argparse.Namespace, kind: str) -> tuple[dict[str, Any], Any, np.
     if kind == "bag":
         grade = args.grade or DEFAULT_GRADE
         params = preset(grade)
-        rate, gyro, accel = read_bag(args.source)
+        rate, gyro, accel, note = read_bag(args.source)
         info = {"kind": "bag", "path": str(args.source), "grade": grade, "rate_hz": rate,
-                "samples": len(gyro), "duration_s": len(gyro) / rate}
+                "samples": len(gyro), "duration_s": len(gyro) / rate, "note": note}
         return info, params, gyro, accel
     s = settings(args, kind)
     params = preset(s["grade"])
@@ -239,17 +287,20 @@ def _describe(info: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> list[Path]:
-    """Compute and write DIR/allan_gyro.png, DIR/allan_accel.png, DIR/allan.json."""
+    """Compute and write DIR/allan_gyro.png, DIR/allan_accel.png, DIR/allan.json. Every input
+    is checked before DIR is created or anything is printed."""
     kind = classify(args.source)
-    if kind == "bag" and (args.rate is not None or args.duration is not None):
-        print("labtwin allan: note: --rate/--duration are ignored for a bag", file=sys.stderr)
     info, params, gyro, accel = _load(args, kind)
-    warning = _static_warning(gyro, info["rate_hz"]) if kind == "bag" else None
-    if warning:
-        print(f"labtwin allan: {warning}", file=sys.stderr)
+    taus = tau_grid(info["rate_hz"], len(gyro))
+    notes = [info.pop("note", None)]  # a truncated bag
+    if kind == "bag":
+        if args.rate is not None or args.duration is not None:
+            notes.append("note: --rate/--duration are ignored for a bag")
+        notes.append(_static_warning(gyro, info["rate_hz"]))
+    for note in filter(None, notes):
+        print(f"labtwin allan: {note}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    taus = tau_grid(info["rate_hz"], len(gyro))
     doc: dict[str, Any] = {"source": info, "estimator": "overlapping ADEV (allantools.oadev, "
                            "NIST SP 1065 eq 11); model: IEEE Std 952-1997 Annex C"}
     paths = []
