@@ -21,7 +21,7 @@ DPH = 180.0 / math.pi * 3600.0
 MOTION_POINTS = 4000  # samples drawn of the UUT motion (the run is decimated to this many)
 
 
-def _components(block: str, value: object) -> list[tuple[str, float]]:
+def components(block: str, value: object) -> list[tuple[str, float]]:
     """(label, value) per component; misalignment without its zero diagonal."""
     if block == "misalignment":
         m = np.asarray(value, dtype=float)
@@ -42,7 +42,7 @@ def estimate_table(doc: dict) -> str:
             columns = [doc[sensor][block], doc.get("truth", {}).get(sensor, {}).get(block),
                        doc.get("error", {}).get(sensor, {}).get(block),
                        doc.get("sigma", {}).get(sensor, {}).get(block)]
-            parts = [_components(block, c) if c is not None else None for c in columns]
+            parts = [components(block, c) if c is not None else None for c in columns]
             for k, (label, _) in enumerate(parts[0]):
                 cells = ["-" if p is None else f"{p[k][1] * factor:.6g}" for p in parts]
                 lines.append(f"| {sensor} {block} {label} | {unit} | " + " | ".join(cells) + " |")

@@ -60,8 +60,10 @@ def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
 
 
 def write_tables(rows: dict[str, dict], out: Path) -> None:
-    """influence.csv (every component, SI and display units) and influence.md (peaks)."""
+    """influence.csv (every parameter: xyz, or xy.. for misalignment; SI and display units)
+    and influence.md (peaks)."""
     from labtwin_cli.influence import BLOCKS, UNITS, peaks
+    from labtwin_cli.report import components
 
     with open(out / "influence.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
@@ -71,10 +73,8 @@ def write_tables(rows: dict[str, dict], out: Path) -> None:
             for sensor, values in block.items():
                 for name in BLOCKS:
                     factor, unit = UNITS[(sensor, name)]
-                    flat = [v for row in values[name] for v in row] if name == "misalignment" \
-                        else values[name]
-                    for i, v in enumerate(flat):
-                        writer.writerow([case, sensor, name, i, f"{v:.6e}",
+                    for label, v in components(name, values[name]):
+                        writer.writerow([case, sensor, name, label, f"{v:.6e}",
                                          f"{v * factor:.6g}", unit])
     header = [f"{s} {b} [{UNITS[(s, b)][1]}]" for s in ("gyro", "accel") for b in BLOCKS]
     lines = ["| case | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
