@@ -49,3 +49,44 @@ def test_joint_states_any_order_and_foreign_messages():
                                                          velocity=[1.0]))], ("outer",))
     with pytest.raises(CdrError, match="little-endian"):
         parse_imu([b"\x00\x00" + ours[0][2:]])
+
+
+def _joint_message(names, position, velocity, stamp_ns, frame="base"):
+    msg = JointState(name=list(names), position=list(position), velocity=list(velocity))
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return serialize_message(msg)
+
+
+def test_joint_states_of_mixed_layouts_read_message_by_message():
+    # one layout is read column-wise, mixed ones one by one: the same values either way
+    a = _joint_message(["outer", "middle", "inner"], [1.0, 2.0, 3.0], [4.0, 5.0, 6.0], 10)
+    b = _joint_message(["inner", "outer", "middle"], [9.0, 7.0, 8.0], [0.3, 0.1, 0.2], 20)
+    c = _joint_message(["outer", "middle", "inner"], [1.5, 2.5, 3.5], [4.5, 5.5, 6.5], 30,
+                       frame="a_longer_frame")
+    assert len(a) == len(b) != len(c)  # a and b differ only in the order of the names
+    for batch in ([a, b] * 6, [a, c] * 6):
+        stamps, pos, vel = parse_joint_states(batch, ("outer", "middle", "inner"))
+        other = [7, 8, 9] if batch[1] is b else [1.5, 2.5, 3.5]
+        np.testing.assert_array_equal(stamps, [10, 20 if batch[1] is b else 30] * 6)
+        np.testing.assert_array_equal(pos, [[1, 2, 3], other] * 6)
+    np.testing.assert_array_equal(parse_joint_states([b] * 12, ("outer", "middle", "inner"))[2],
+                                  [[0.1, 0.2, 0.3]] * 12)  # one layout, reordered columns
+
+
+def test_many_messages_of_one_layout_read_back_exactly():
+    rng = np.random.default_rng(3)
+    n = 1000
+    stamps = 10**9 * 1234 + np.arange(n) * 2_500_000
+    values = {"position": rng.normal(size=(n, 3)), "velocity": rng.normal(size=(n, 3))}
+    got = parse_joint_states(joint_state_serializer().build(stamps, values),
+                             ("outer", "middle", "inner"))
+    np.testing.assert_array_equal(got[0], stamps)
+    np.testing.assert_array_equal(got[1], values["position"])
+    np.testing.assert_array_equal(got[2], values["velocity"])
+    omega = rng.normal(size=(n, 3))
+    imu = parse_imu(imu_serializer("uut").build(stamps, {"angular_velocity": omega,
+                                                         "linear_acceleration": -omega}))
+    np.testing.assert_array_equal(imu[0], stamps)
+    np.testing.assert_array_equal(imu[1], omega)
+    np.testing.assert_array_equal(imu[2], -omega)

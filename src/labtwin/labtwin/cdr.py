@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 CDR_LE = b"\x00\x01"
+COLUMN_WISE = 8  # from this many messages on, numpy column reads beat struct per message
 _HEADER = 4  # encapsulation header; alignment is relative to the byte after it
 
 
@@ -78,15 +79,43 @@ def _stamp_and_frame_end(buf: bytes) -> tuple[int, int]:
     return sec * 1_000_000_000 + nsec, _HEADER + 12 + length
 
 
+def _rows(messages: Sequence[bytes], fixed: int) -> np.ndarray | None:
+    """The messages as an (N, L) byte array when they share their length and their first
+    `fixed` bytes after the stamp (encapsulation, frame_id, names...): then every field sits
+    at the same offset in every message and can be read column-wise. None otherwise."""
+    if len(messages) < COLUMN_WISE or any(len(m) != len(messages[0]) for m in messages):
+        return None
+    rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(len(messages), -1)
+    layout = np.concatenate([rows[:, :_HEADER], rows[:, _HEADER + 8:fixed]], axis=1)
+    return rows if bool((layout == layout[0]).all()) else None
+
+
+def _stamps(rows: np.ndarray) -> np.ndarray:
+    sec_nsec = np.ascontiguousarray(rows[:, _HEADER:_HEADER + 8]).view("<i4").astype(np.int64)
+    return sec_nsec[:, 0] * 1_000_000_000 + (sec_nsec[:, 1] & 0xFFFFFFFF)
+
+
+def _doubles(rows: np.ndarray, offset: int, count: int) -> np.ndarray:
+    return np.ascontiguousarray(rows[:, offset:offset + 8 * count]).view("<f8").astype(float)
+
+
 def parse_imu(messages: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Stamps (ns), angular velocity (N,3) and linear acceleration (N,3) of serialized Imu."""
+    if messages:
+        _check(messages[0], "sensor_msgs/Imu")
+        _, pos = _stamp_and_frame_end(messages[0])
+        start = _align(pos, 8) + 13 * 8  # after orientation (4) and its covariance (9)
+        rows = _rows(messages, pos)
+        if rows is not None:  # one layout: read the columns (the same doubles, ~20x faster)
+            return (_stamps(rows), _doubles(rows, start, 3),
+                    _doubles(rows, start + 12 * 8, 3))
     n = len(messages)
     stamps = np.empty(n, dtype=np.int64)
     data = np.empty((n, 6))
     for i, buf in enumerate(messages):
         _check(buf, "sensor_msgs/Imu")
         stamps[i], pos = _stamp_and_frame_end(buf)
-        start = _align(pos, 8) + 13 * 8  # after orientation (4) and its covariance (9)
+        start = _align(pos, 8) + 13 * 8
         data[i, :3] = struct.unpack_from("<3d", buf, start)
         data[i, 3:] = struct.unpack_from("<3d", buf, start + 12 * 8)
     return stamps, data[:, :3], data[:, 3:]
@@ -115,6 +144,9 @@ def parse_joint_states(messages: Sequence[bytes], joints: Sequence[str]
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Stamps (ns), positions and velocities (N, len(joints)) of serialized JointState, the
     columns in the order of `joints` whatever order the publisher used."""
+    fast = _joint_columns(messages, joints)
+    if fast is not None:
+        return fast
     n = len(messages)
     stamps = np.empty(n, dtype=np.int64)
     pos_out = np.empty((n, len(joints)))
@@ -136,6 +168,35 @@ def parse_joint_states(messages: Sequence[bytes], joints: Sequence[str]
         pos_out[i] = [position[k] for k in order]
         vel_out[i] = [velocity[k] for k in order]
     return stamps, pos_out, vel_out
+
+
+def _joint_columns(messages: Sequence[bytes], joints: Sequence[str]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """parse_joint_states for messages of one layout (same names, same lengths), or None."""
+    if not messages:
+        return None
+    buf = messages[0]
+    _check(buf, "sensor_msgs/JointState")
+    _, pos = _stamp_and_frame_end(buf)
+    names, pos = _parse_strings(buf, pos)
+    if any(j not in names for j in joints):
+        return None  # the per-message path names the problem
+    position, pos_end = _parse_doubles(buf, pos)
+    velocity, _ = _parse_doubles(buf, pos_end)
+    if len(position) != len(names) or len(velocity) != len(names):
+        return None
+    rows = _rows(messages, pos)  # names and the position count are part of the layout
+    if rows is None:
+        return None
+    order = [names.index(j) for j in joints]
+    n_names = len(names)
+    p_at = _align(_align(pos, 4) + 4, 8) if n_names else _align(pos, 4) + 4
+    v_count_at = _align(p_at + 8 * n_names, 4)
+    if not bool((rows[:, v_count_at:v_count_at + 4] == rows[0, v_count_at:v_count_at + 4]).all()):
+        return None
+    v_at = _align(v_count_at + 4, 8) if n_names else v_count_at + 4
+    return (_stamps(rows), _doubles(rows, p_at, n_names)[:, order],
+            _doubles(rows, v_at, n_names)[:, order])
 
 
 def parse_batch_header(buf: bytes) -> tuple[int, int]:
