@@ -1,7 +1,9 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- labtwin: Fast DDS transports for the node graph. The default shared-memory port queue
      overflows under the twin's bursts of per-sample messages (each overflow costs a NACK
-     repair), so the queue and the segment are made larger; UDPv4 stays for discovery. -->
+     repair), so the queue and the segment are made larger; UDPv4 stays for discovery,
+     on the loopback interface only (the graph never talks beyond the machine, whatever
+     ROS_AUTOMATIC_DISCOVERY_RANGE makes of a user-transport profile). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -13,6 +15,9 @@
     <transport_descriptor>
       <transport_id>labtwin_udp</transport_id>
       <type>UDPv4</type>
+      <interfaceWhiteList>
+        <address>127.0.0.1</address>
+      </interfaceWhiteList>
     </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="labtwin_participant" is_default_profile="true">
