@@ -13,6 +13,7 @@ with mcap's NonSeekingReader; the messages of the unfinished chunk (<= ~1 MiB) a
 from __future__ import annotations
 
 import struct
+import sys
 from collections.abc import Iterable, Iterator, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -31,12 +32,21 @@ class BagError(ValueError):
 
 
 def _interface_dir() -> Path:
+    """lab_interfaces' .msg files: through the ament index, else in this Python's prefix (the
+    pip venv is a ROS prefix, even with AMENT_PREFIX_PATH unset), else in the source tree."""
+    candidates = [Path(sys.prefix) / "share" / INTERFACE_PACKAGE / "msg",
+                  Path(__file__).resolve().parents[2] / INTERFACE_PACKAGE / "msg"]
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        return Path(get_package_share_directory(INTERFACE_PACKAGE)) / "msg"
-    except Exception:  # not installed: the source tree next to this package
-        return Path(__file__).resolve().parents[2] / INTERFACE_PACKAGE / "msg"
+        candidates.insert(0, Path(get_package_share_directory(INTERFACE_PACKAGE)) / "msg")
+    except Exception:  # noqa: BLE001, S110 (not in the index: try the others)
+        pass
+    for path in candidates:
+        if path.is_dir():
+            return path
+    raise BagError(f"cannot find the {INTERFACE_PACKAGE} message definitions (looked in "
+                   f"{', '.join(map(str, candidates))}): install the workspace (make install)")
 
 
 @lru_cache(maxsize=1)

@@ -1,0 +1,73 @@
+"""Offline calibration throughput: `labtwin calibrate`'s bag replay and estimation, beside a
+bare rosbags read of the same two topics of the same bag, in the same run.
+
+    .venv/bin/python bench/offline_calibration.py [--bag DIR] [--scenario FILE]
+
+Without --bag it first records one: `labtwin run scenarios/ideal.yaml` (the full six-rate +
+six-position calibration, 2 x 241,000 per-sample messages). Target: replay >= 70% of the bare
+read's messages/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TOPICS = ["/imu/data", "/joint_states"]
+
+
+def bare_read(bag: Path) -> tuple[int, float]:
+    """Messages of the two per-sample topics read through rosbags' index, and the seconds."""
+    from labtwin import bag as bagio
+
+    start = time.perf_counter()
+    reader = bagio.open_bag(bag)
+    try:
+        count = sum(1 for _ in bagio.iter_raw(reader, TOPICS))
+    finally:
+        reader.close()
+    return count, time.perf_counter() - start
+
+
+def replay(bag: Path, scenario: Path) -> tuple[int, float]:
+    """The offline calibration of the bag (the same code as `labtwin calibrate`)."""
+    from calibration_node import offline
+
+    params = offline.calibration_params(scenario)
+    start = time.perf_counter()
+    doc, _, source = offline.calibrate_bag(bag, params)
+    seconds = time.perf_counter() - start
+    source.close()
+    samples = doc["run"]["samples"]
+    return sum(samples.get(t, 0) for t in TOPICS), seconds
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--bag", type=Path, help="a run's bag directory (default: record one)")
+    parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal.yaml")
+    args = parser.parse_args()
+    bag = args.bag
+    if bag is None:
+        from labtwin_cli.runner import run
+
+        out = Path(tempfile.mkdtemp(prefix="labtwin-offline-bench-")) / "run"
+        run(args.scenario, out)
+        bag = out / "bag"
+    bare_n, bare_s = bare_read(bag)
+    replay_n, replay_s = replay(bag, args.scenario)
+    bare_rate, replay_rate = bare_n / bare_s, replay_n / replay_s
+    print(f"bag {bag}: {bare_n:,} messages on {', '.join(TOPICS)}")
+    print(f"  bare rosbags read     : {bare_rate:12,.0f} msg/s ({bare_s:.2f} s)")
+    print(f"  offline calibration   : {replay_rate:12,.0f} msg/s ({replay_s:.2f} s, "
+          f"{replay_n:,} messages replayed and estimated)")
+    print(f"  replay / bare read    : {100 * replay_rate / bare_rate:.0f}% (target >= 70%)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
