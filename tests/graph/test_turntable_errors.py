@@ -188,3 +188,16 @@ def test_refused_requests_leave_the_motion_unchanged(ros):
 def test_bad_imperfection_parameters_are_refused_at_construction(ros, params, message):
     with pytest.raises(ParameterError, match=message):
         TurntableNode(context=ros.context, **overrides({"use_sim_time": True, **params}))
+
+
+def test_a_corrupt_foundation_batch_stops_the_table_with_a_clear_error(ros):
+    table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
+    probe = ros.node("probe")
+    motion = collect(probe, rc.TRUE_UUT_MOTION, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    feed(ros, pub, 0, 40, lambda: len(motion) == 1)
+    pub.publish(foundation_batch(40, 40, rate=(math.nan, 0.0, 0.0)))
+    assert ros.spin_until(table.done.done)
+    assert table.done.result() == 1  # the process exits non-zero: the runner names it
+    ros.spin_for(0.2)
+    assert len(motion) == 1  # nothing computed from the corrupt batch

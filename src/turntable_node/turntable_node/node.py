@@ -108,8 +108,15 @@ class TurntableNode(Node):
             self.get_logger().error(f"foundation batch starts at sample {msg.first_index}, "
                                     f"expected {self.next_index}: samples lost upstream")
         self.next_index = msg.first_index
-        self.step(msg.count, config.base_motion(rc.unpack_batch(msg),
-                                                self.p["table.center_height_m"]))
+        try:
+            base = config.base_motion(rc.unpack_batch(msg), self.p["table.center_height_m"])
+        except ValueError as exc:  # NaN, a tilt beyond small angles, a malformed batch
+            self.get_logger().error(f"foundation batch at sample {msg.first_index} refused: "
+                                    f"{exc}; stopping (no UUT motion from a corrupt base)")
+            if not self.done.done():
+                self.done.set_result(1)
+            return
+        self.step(msg.count, base)
 
     def on_wall_tick(self) -> None:
         due = round(time.time() * self.rate_hz)
