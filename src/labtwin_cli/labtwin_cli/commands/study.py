@@ -1,4 +1,5 @@
-"""`labtwin study influence`: the paper's error-influence study (section 7, Figure 11).
+"""`labtwin study influence`: the paper's error-influence study (section 7, Figure 11), and
+`labtwin study sensitivity`: the schedule check (labtwin_cli.sensitivity).
 
 Runs each case's scenario through the node graph (noise-free ideal IMU), computes the
 calibration from the true motion recorded in its bag (labtwin_cli.influence) and writes, per
@@ -43,6 +44,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="folder of the case scenarios (default: the project's)")
     influence.add_argument("--quick", action="store_true",
                            help="short schedules (one turn per rate pose, 1 s static windows)")
+    check = sub.add_parser("sensitivity", help="schedule check: linearised influence of each "
+                           "table and levelling error on each estimate (pure cores)")
+    check.add_argument("--schedule", default="six_rate_six_position",
+                       help="built-in schedule name or schedule file")
+    check.add_argument("--json", action="store_true", help="print one JSON document")
 
 
 def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
@@ -118,7 +124,41 @@ def plot(rows: dict[str, dict], path: Path) -> Path:
     return path
 
 
+def sensitivity_main(args: argparse.Namespace) -> int:
+    """Per error (1 arcsec), max |d estimate| per sensor and block in display units."""
+    import json
+    import math
+
+    from labtwin.kinematics import ARCSEC
+    from labtwin.schedule import BUILTIN_SCHEDULES, ScheduleError, builtin, load_schedule
+    from labtwin_cli.influence import BLOCKS, UNITS
+    from labtwin_cli.sensitivity import sensitivity
+
+    try:
+        steps = (builtin(args.schedule, math.radians(40.0), 1, 1.0)
+                 if args.schedule in BUILTIN_SCHEDULES else load_schedule(args.schedule))
+    except (ScheduleError, OSError) as exc:
+        print(f"labtwin study sensitivity: {exc}", file=sys.stderr)
+        return 2
+    table = {error: {f"{sensor} {block} [{UNITS[(sensor, block)][1]}/arcsec]":
+                     float(abs(values[block]).max() * ARCSEC * UNITS[(sensor, block)][0])
+                     for sensor, values in by_sensor.items() for block in BLOCKS}
+             for error, by_sensor in sensitivity(steps).items()}
+    if args.json:
+        print(json.dumps({"schedule": args.schedule, "sensitivity": table}, indent=2))
+        return 0
+    columns = list(next(iter(table.values())))
+    print(f"schedule {args.schedule}: max |change of estimate| per 1 arcsec of each error")
+    print(f"{'error':32s}" + "".join(f"{c.split(' [')[0]:>22s}" for c in columns))
+    for error, row in table.items():
+        print(f"{error:32s}" + "".join(f"{row[c]:22.3g}" for c in columns))
+    print("units: " + ", ".join(c.split(" [")[1].rstrip("]") for c in columns))
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
+    if args.study == "sensitivity":
+        return sensitivity_main(args)
     from labtwin.params import ParameterError
     from labtwin_cli.influence import InfluenceError
     from labtwin_cli.runner import RunError

@@ -1,0 +1,92 @@
+"""Schedule check (issue 7): the linearised influence of each table and levelling error on
+each estimated parameter, for a schedule, through the pure cores (no graph, no noise).
+
+For one small error d at a time (1 arcsec), every pose of the schedule is simulated: the
+true UUT motion from eq (3)/(4) with that error (labtwin.kinematics: Gimbals for the axes'
+non-orthogonality and wobble, Lab.base_misalignment for levelling and north), an ideal
+sensor (measured = true), and the reference motion from the same joint angles with the ideal
+table and lab, as the calibration node computes it. The least-squares estimate from those
+pose means is the influence of d; divided by d it is the sensitivity. A rate pose averages
+one whole turn (whole turns give the same mean), a static pose its one attitude.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from labtwin.estimation import estimate_triad
+from labtwin.kinematics import ARCSEC, AxisErrors, Gimbals, JointMotion, Lab, Mount, Wobble
+from labtwin.kinematics import uut_motion
+from labtwin.schedule import AXES, Step
+
+DELTA = 1.0 * ARCSEC  # the size of each error: small enough for the linear regime
+TURN_SAMPLES = 720
+BLOCKS = ("bias", "scale_factor", "misalignment")
+
+
+def _errors(delta: float) -> dict[str, tuple[Gimbals | None, tuple[float, float, float]]]:
+    """error name -> (gimbals, base misalignment) with that one error of size delta."""
+    none = (0.0, 0.0, 0.0)
+    coning = AxisErrors(wobble=Wobble.coning(delta))
+    return {
+        "non_orthogonality outer-middle": (Gimbals.pairwise(outer_middle=delta), none),
+        "non_orthogonality middle-inner": (Gimbals.pairwise(middle_inner=delta), none),
+        "non_orthogonality inner-outer": (Gimbals.pairwise(inner_outer=delta), none),
+        "wobble outer": (Gimbals(outer=coning), none),
+        "wobble middle": (Gimbals(middle=coning), none),
+        "wobble inner": (Gimbals(inner=coning), none),
+        "levelling about east": (None, (delta, 0.0, 0.0)),
+        "levelling about north": (None, (0.0, delta, 0.0)),
+        "north alignment": (None, (0.0, 0.0, delta)),
+    }
+
+
+def pose_joints(step: Step) -> JointMotion:
+    """Joint motion over a rate pose's one whole turn, or the static pose's one attitude."""
+    base = np.array([step.positions.get(axis, 0.0) for axis in AXES])
+    if step.spin_axis is None:
+        zeros = np.zeros((1, 3))
+        return JointMotion(base[None, :], zeros, zeros)
+    k = AXES.index(step.spin_axis)
+    angle = np.arange(TURN_SAMPLES) * (2.0 * math.pi / TURN_SAMPLES)
+    position = np.tile(base, (TURN_SAMPLES, 1))
+    position[:, k] = angle * math.copysign(1.0, step.spin_rate)
+    velocity = np.zeros((TURN_SAMPLES, 3))
+    velocity[:, k] = step.spin_rate
+    return JointMotion(position, velocity, np.zeros((TURN_SAMPLES, 3)))
+
+
+def _calibrate(steps: list[Step], lab: Lab, true_lab: Lab, gimbals: Gimbals | None) -> dict:
+    mount = Mount()
+    means = {"rate": ([], []), "static": ([], [])}
+    for step in steps:
+        joints = pose_joints(step)
+        pick = 0 if step.kind == "rate" else 1
+        true = uut_motion(joints, true_lab, mount, gimbals=gimbals)[pick].mean(0)
+        ref = uut_motion(joints, lab, mount)[pick].mean(0)
+        means[step.kind][0].append(true)
+        means[step.kind][1].append(ref)
+    out = {}
+    for sensor, kind in (("gyro", "rate"), ("accel", "static")):
+        if means[kind][0]:
+            est = estimate_triad(*means[kind], sensor)
+            out[sensor] = {"bias": est.bias, "scale_factor": est.scale_factor,
+                           "misalignment": est.misalignment}
+    return out
+
+
+def sensitivity(steps: list[Step], latitude: float = math.radians(48.26675),
+                gravity: float = 9.80745, delta: float = DELTA) -> dict[str, dict]:
+    """error -> sensor -> block -> d(estimate)/d(error) (SI per rad), the ideal-lab estimate
+    subtracted (it is zero to rounding)."""
+    lab = Lab(latitude, gravity)
+    ideal = _calibrate(steps, lab, lab, None)
+    out = {}
+    for name, (gimbals, base) in _errors(delta).items():
+        true_lab = Lab(latitude, gravity, base_misalignment=base)
+        est = _calibrate(steps, lab, true_lab, gimbals)
+        out[name] = {sensor: {b: (est[sensor][b] - ideal[sensor][b]) / delta for b in BLOCKS}
+                     for sensor in est}
+    return out
