@@ -17,8 +17,16 @@ import math
 import numpy as np
 
 from labtwin.estimation import estimate_triad
-from labtwin.kinematics import ARCSEC, AxisErrors, Gimbals, JointMotion, Lab, Mount, Wobble
-from labtwin.kinematics import uut_motion
+from labtwin.kinematics import (
+    ARCSEC,
+    AxisErrors,
+    Gimbals,
+    JointMotion,
+    Lab,
+    Mount,
+    Wobble,
+    uut_motion,
+)
 from labtwin.schedule import AXES, Step
 
 DELTA = 1.0 * ARCSEC  # the size of each error: small enough for the linear regime
