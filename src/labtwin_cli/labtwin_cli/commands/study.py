@@ -1,5 +1,6 @@
 """`labtwin study influence`: the paper's error-influence study (section 7, Figure 11), and
-`labtwin study sensitivity`: the schedule check (labtwin_cli.sensitivity).
+`labtwin study sensitivity`: the schedule check (labtwin_cli.sensitivity), and
+`labtwin study montecarlo`: error statistics over seeded runs (labtwin_cli.montecarlo).
 
 Runs each case's scenario through the node graph (noise-free ideal IMU), computes the
 calibration from the true motion recorded in its bag (labtwin_cli.influence) and writes, per
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,6 +46,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="folder of the case scenarios (default: the project's)")
     influence.add_argument("--quick", action="store_true",
                            help="short schedules (one turn per rate pose, 1 s static windows)")
+    monte = sub.add_parser("montecarlo", help="N runs with their own seeds (noisy sensor, "
+                           "random lab errors within bounds) spread by dask; error statistics")
+    monte.add_argument("scenario", type=Path, help="scenario file")
+    monte.add_argument("--runs", type=int, default=20, help="number of runs (default 20)")
+    monte.add_argument("--first-seed", type=int, default=0, help="seed of run 0 (default 0)")
+    monte.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                       help="local dask workers (default: the machine's cores)")
+    monte.add_argument("--scheduler", help="address of a dask scheduler to use instead")
+    monte.add_argument("--no-lab-errors", action="store_true",
+                       help="the scenario's lab only (no random lab errors)")
+    monte.add_argument("--quick", action="store_true", help="short schedules, as for influence")
+    monte.add_argument("--out", help="output directory (default runs/montecarlo-<time>)")
     check = sub.add_parser("sensitivity", help="schedule check: linearised influence of each "
                            "table and levelling error on each estimate (pure cores)")
     check.add_argument("--schedule", default="six_rate_six_position",
@@ -156,9 +170,57 @@ def sensitivity_main(args: argparse.Namespace) -> int:
     return 0
 
 
+def montecarlo_main(args: argparse.Namespace) -> int:
+    """Run, gather, and write montecarlo.yaml / .md / .png."""
+    from labtwin_cli import montecarlo
+    from labtwin_cli.influence import BLOCKS, UNITS
+
+    if args.runs < 1 or args.workers < 1:
+        print(f"labtwin study montecarlo: --runs {args.runs} and --workers {args.workers}: "
+              "expected at least 1", file=sys.stderr)
+        return 2
+    if not args.scenario.is_file():
+        print(f"labtwin study montecarlo: scenario {args.scenario} does not exist",
+              file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path("runs") / (
+        f"montecarlo-{time.strftime('%Y%m%d-%H%M%S')}")
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        results = montecarlo.run_all(args.scenario, out, args.runs, args.first_seed,
+                                     not args.no_lab_errors, args.workers, args.scheduler,
+                                     dict(QUICK) if args.quick else None)
+    except Exception as exc:  # a run's RunError arrives through dask as itself
+        print(f"labtwin study montecarlo: FAILED: {exc}", file=sys.stderr)
+        return 1
+    stats = montecarlo.statistics(results)
+    (out / "montecarlo.yaml").write_text(yaml.safe_dump(
+        {"scenario": str(args.scenario), "runs": args.runs, "first_seed": args.first_seed,
+         "statistics": stats, "lab_errors": [r["lab_errors"] for r in results]},
+        sort_keys=False))
+    lines = ["| parameter | unit | max abs(mean) | max std | max 95% of abs(error) |",
+             "|---|---|---|---|---|"]
+    for sensor in ("gyro", "accel"):
+        for block in BLOCKS:
+            factor, unit = UNITS[(sensor, block)]
+            row = stats[sensor][block]
+            lines.append(f"| {sensor} {block} | {unit} | " + " | ".join(
+                f"{max(abs(v) for v in row[k]) * factor:.3g}" for k in ("mean", "std", "abs_95"))
+                + " |")
+    montecarlo.plot(results, out / "montecarlo.png")
+    report = (f"# Monte Carlo: {args.scenario.name}, {args.runs} runs from seed "
+              f"{args.first_seed}\n\n" + "\n".join(lines) + "\n\n![errors](montecarlo.png)\n")
+    (out / "montecarlo.md").write_text(report)
+    (out / "report.md").write_text(report)
+    print(report)
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     if args.study == "sensitivity":
         return sensitivity_main(args)
+    if args.study == "montecarlo":
+        return montecarlo_main(args)
     from labtwin.params import ParameterError
     from labtwin_cli.influence import InfluenceError
     from labtwin_cli.runner import RunError
