@@ -13,6 +13,8 @@ RUN apt-get update && apt-get install -y --no-install-recommends \
 RUN pip3 install --break-system-packages --no-deps \
         rosbags==0.11.9 ruamel.yaml==0.19.1 mcap==1.6.0 mcap-ros2-support==0.6.0 \
         allantools==2024.6 rich==15.0.0 markdown-it-py==4.3.0 mdurl==0.1.2 Pygments==2.21.0
+# labtwin study montecarlo: dask.distributed with its own dependencies (pure Python wheels)
+RUN pip3 install --break-system-packages dask==2026.11.0 distributed==2026.11.0
 
 WORKDIR /labtwin
 COPY src ros2_ws/src
