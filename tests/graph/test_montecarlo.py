@@ -29,6 +29,9 @@ def test_the_statistics_do_not_depend_on_the_number_of_workers(tmp_path, capsys)
         docs.append(yaml.safe_load((out / "montecarlo.yaml").read_text()))
         assert (out / "montecarlo.png").read_bytes()[:4] == b"\x89PNG"
         assert "max 95% of abs(error)" in (out / "report.md").read_text()
+        run_report = (out / "run_0000" / "report.md").read_text()  # a graded sensor's run
+        for figure in ("allan_gyro.png", "allan_accel.png"):  # has its Allan deviation
+            assert f"({figure})" in run_report and (out / "run_0000" / figure).is_file()
     assert docs[0] == docs[1]  # same seeds, same numbers, 1 or 2 workers
     stats = docs[0]["statistics"]
     assert np.all(np.array(stats["gyro"]["bias"]["std"]) > 0.0)  # noise and lab errors vary

@@ -1,8 +1,10 @@
 """report.md of a run (issue 7 "Report"): the scenario, the lab (true and as surveyed), the
 sensor, the schedule, every estimate beside its truth, error and 1-sigma in the units an
 inertial engineer reads (deg/h, ug, ppm, arcsec), and the figures that apply: residuals per
-pose (`residuals.png`), the UUT's true motion over the run (`uut_motion.png`) and the lab
-environment's disturbance (`environment.png`, written by environment_report).
+pose (`residuals.png`), the UUT's true motion over the run (`uut_motion.png`), the Allan
+deviation of a graded sensor over the longest static pose (`allan_gyro.png`,
+`allan_accel.png`) and the lab environment's disturbance (`environment.png`, written by
+environment_report).
 """
 
 from __future__ import annotations
@@ -117,6 +119,43 @@ def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
     return path
 
 
+def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path]:
+    """Allan deviation (Figure 10 analogue) of a graded sensor over the run's longest static
+    pose, beside its noise model: allan_gyro.png and allan_accel.png (none for grade ideal)."""
+    from imu_node.schema import OPEN_PREFIXES, SCHEMA, model_params
+    from labtwin.cdr import header_stamp_ns, parse_imu
+    from labtwin.params import validate
+    from labtwin.sampling import sample_index
+    from labtwin.topics import IMU_DATA
+    from labtwin_cli.commands import allan
+
+    blocks = load_scenario(scenario)
+    params = model_params(validate("imu_node", SCHEMA, blocks.get("imu_node", blocks["/**"]),
+                                   OPEN_PREFIXES))
+    static = [p for p in doc.get("poses", []) if p["kind"] == "static"]
+    if params is None or not static:
+        return []
+    pose = max(static, key=lambda p: p["samples"])
+    rate = doc["run"]["sample_rate_hz"]
+    first = round(pose["start_time_s"] * rate)
+    reader = bagio.open_bag(bag_dir)
+    try:
+        raws = [raw for _, _, raw in bagio.iter_raw(reader, [IMU_DATA])
+                if first <= sample_index(header_stamp_ns(raw), rate) < first + pose["samples"]]
+    finally:
+        reader.close()
+    _, gyro, accel = parse_imu(raws)
+    try:
+        taus = allan.tau_grid(rate, len(gyro))
+    except allan.AllanError:
+        return []  # a window too short for any tau
+    source = f"pose '{pose['label']}', {len(gyro) / rate:g} s at {rate:g} Hz"
+    return [allan.plot(sensor, allan.sensor_block(sensor, data, rate, taus,
+                                                  getattr(params, sensor).noise),
+                       out / f"allan_{sensor}.png", source)
+            for sensor, data in (("gyro", gyro), ("accel", accel))]
+
+
 def _setup(scenario: Path) -> list[str]:
     """The lab, the sensor and the schedule as the scenario sets them."""
     blocks = load_scenario(scenario)
@@ -144,6 +183,7 @@ def write(out: Path, doc: dict, scenario: Path) -> Path:
     """report.md (and its figures) next to results.yaml."""
     figures = [plot_residuals(doc, out / "residuals.png"), plot_uut_motion(out / "bag",
                                                                            out / "uut_motion.png")]
+    figures += plot_allan(doc, scenario, out / "bag", out)
     if "figure" in doc.get("environment", {}):
         figures.append(out / doc["environment"]["figure"])
     run = doc.get("run", {})
