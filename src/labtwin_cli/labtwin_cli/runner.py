@@ -314,8 +314,9 @@ def _run_graph(the_run: Run) -> dict:
     out = the_run.out
     failed = [p for p in the_run.procs if p.popen.returncode != 0]
     if failed:
-        raise RunError(", ".join(f"{p.node} exited {p.popen.returncode}" for p in failed)
-                       + f" while stopping; see {out / 'logs'}")
+        raise RunError("; ".join(f"{p.node} exited {p.popen.returncode} while stopping: "
+                                 f"{Run._last_error(p.log_path)}" for p in failed)
+                       + f"; see {out / 'logs'}")
     return results.assemble(out / "calibration.yaml", out / "bag", the_run.scenario,
                             the_run.seed)
 
