@@ -1,7 +1,7 @@
 """Offline calibration throughput: `labtwin calibrate`'s bag replay and estimation, beside a
 bare rosbags read of the same two topics of the same bag, in the same run.
 
-    .venv/bin/python bench/offline_calibration.py [--bag DIR] [--scenario FILE]
+    .venv/bin/python bench/offline_calibration.py [--bag DIR] [--scenario FILE] [--repeat N]
 
 Without --bag it first records one: `labtwin run scenarios/ideal.yaml` (the full six-rate +
 six-position calibration, 2 x 241,000 per-sample messages). Target: replay >= 70% of the bare
@@ -50,6 +50,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bag", type=Path, help="a run's bag directory (default: record one)")
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal.yaml")
+    parser.add_argument("--repeat", type=int, default=3, help="best of N of each (default 3)")
     args = parser.parse_args()
     bag = args.bag
     if bag is None:
@@ -58,10 +59,15 @@ def main() -> int:
         out = Path(tempfile.mkdtemp(prefix="labtwin-offline-bench-")) / "run"
         run(args.scenario, out)
         bag = out / "bag"
-    bare_n, bare_s = bare_read(bag)
-    replay_n, replay_s = replay(bag, args.scenario)
+    bare, replays = [], []
+    for _ in range(args.repeat):  # interleaved, best of each: the machine's noise is large
+        bare.append(bare_read(bag))
+        replays.append(replay(bag, args.scenario))
+    bare_n, bare_s = min(bare, key=lambda r: r[1])
+    replay_n, replay_s = min(replays, key=lambda r: r[1])
     bare_rate, replay_rate = bare_n / bare_s, replay_n / replay_s
     print(f"bag {bag}: {bare_n:,} messages on {', '.join(TOPICS)}")
+    print(f"  best of {args.repeat}, interleaved")
     print(f"  bare rosbags read     : {bare_rate:12,.0f} msg/s ({bare_s:.2f} s)")
     print(f"  offline calibration   : {replay_rate:12,.0f} msg/s ({replay_s:.2f} s, "
           f"{replay_n:,} messages replayed and estimated)")

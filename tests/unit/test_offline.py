@@ -294,3 +294,16 @@ def test_bad_schedule_file_is_one_line_and_no_output(tmp_path, capsys):
     assert "step 1 ('p'): move = {'outer': 0, 'middle': 0}: expected a position (deg) for " \
            "'inner'" in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_the_replays_inlined_stamp_to_index_is_sampling_sample_index():
+    from calibration_node.offline import STAMP
+    from labtwin.cdr import header_stamp_ns
+    from labtwin.sampling import sample_index
+
+    for rate in (400.0, 200.0, 333.0, 1000.0):
+        for stamp in (0, 2_500_000, 1_000_000_001, 7_999_999_999, 10**12 + 3, 1797196691 * 10**9):
+            raw = b"\x00\x01\x00\x00" + STAMP.pack(*divmod(stamp, 1_000_000_000)) + b"\x00" * 8
+            sec, nsec = STAMP.unpack_from(raw, 4)
+            inline = round((sec * 1_000_000_000 + nsec) * rate / 1e9)
+            assert inline == sample_index(header_stamp_ns(raw), rate)

@@ -18,6 +18,7 @@ or a repeat inside its window), per pose the bag ends in, and for a truncated fi
 
 from __future__ import annotations
 
+import struct
 from collections import deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -27,10 +28,9 @@ from calibration_node import procedure
 from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import STREAMS, Event, Sequencer, run_block, sequencer_from_params
 from labtwin.bag import BagError, BagSource, imu_errors_block
-from labtwin.cdr import CdrError, header_stamp_ns
+from labtwin.cdr import CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
-from labtwin.sampling import sample_index
 from labtwin.schedule import BUILTIN_SCHEDULES
 from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
 
@@ -43,6 +43,9 @@ class OfflineError(ValueError):
     of the replay so far (truncation, refused poses), to show before the error."""
 
     notes: tuple[str, ...] = ()
+
+
+STAMP = struct.Struct("<iI")  # a header stamp, after the 4-byte CDR encapsulation
 
 
 @dataclass
@@ -146,23 +149,63 @@ def check_streams(source: BagSource, replay: Replay) -> None:
 
 
 def run_replay(source: BagSource, replay: Replay) -> None:
-    """Feed the bag's samples to the sequencer in sample-index order."""
+    """Feed the bag's samples to the sequencer in sample-index order. Inside an averaging
+    window consecutive samples go in runs (Sequencer.window_run: the same result as one by
+    one, without the per-sample bookkeeping); anything else one by one."""
     seq = replay.seq
     seq.command_effective(seq.lockstep_index())  # step 0: from the first sample
+    runs: dict[str, tuple[int, list[bytes]]] = {}
     for topic, index, raw in merged_samples(source, replay):
         if seq.phase in ("done", "failed"):
             continue  # keep counting the streams
-        try:
-            events = seq.sample(topic, index, raw)
-        except CdrError as exc:
-            raise OfflineError(f"bag {source.path}, {topic} sample {index}: {exc}") from exc
-        for event in events:
-            on_event(replay, event)
+        run = runs.get(topic)
+        if seq.phase == "window" and index <= seq.window_end and (
+                run is None or index == run[0] + len(run[1])):
+            if run is None:
+                runs[topic] = (index, [raw])
+            else:
+                run[1].append(raw)
+            continue
+        flush_runs(source, replay, runs)
+        feed(source, replay, topic, index, raw)
+    flush_runs(source, replay, runs)
     if seq.phase not in ("done", "failed"):
         replay.warnings.append(
             f"bag ends at sample {seq.processed()} in phase '{seq.phase}' of pose "
             f"'{seq.step.label}' (step {seq.step_index + 1} of {len(seq.steps)}): expected the "
             "whole schedule; the remaining poses are missing")
+
+
+def feed(source: BagSource, replay: Replay, topic: str, index: int, raw: bytes) -> None:
+    """One sample through Sequencer.sample, and its events."""
+    if replay.seq.phase in ("done", "failed"):
+        return
+    try:
+        events = replay.seq.sample(topic, index, raw)
+    except CdrError as exc:
+        raise OfflineError(f"bag {source.path}, {topic} sample {index}: {exc}") from exc
+    for event in events:
+        on_event(replay, event)
+
+
+def flush_runs(source: BagSource, replay: Replay, runs: dict[str, tuple[int, list[bytes]]]
+               ) -> None:
+    """Feed the collected window runs (IMU first; the order of the streams inside a window
+    does not matter), one by one where the sequencer does not take a run whole."""
+    for topic in sorted(runs, key=lambda t: t != IMU_DATA):
+        first, raws = runs[topic]
+        try:
+            events = replay.seq.window_run(topic, first, raws)
+        except CdrError as exc:
+            raise OfflineError(f"bag {source.path}, {topic} samples from {first}: {exc}"
+                               ) from exc
+        if events is None:
+            for k, raw in enumerate(raws):
+                feed(source, replay, topic, first + k, raw)
+        else:
+            for event in events:
+                on_event(replay, event)
+    runs.clear()
 
 
 def on_event(replay: Replay, event: Event) -> None:
@@ -182,13 +225,20 @@ def merged_samples(source: BagSource, replay: Replay) -> Iterator[tuple[str, int
     rate = replay.seq.rate_hz
     imu, js = deque(), deque()
     queues = {IMU_DATA: imu, JOINT_STATES: js}
+    stamp = STAMP.unpack_from
     for topic, _, raw in source.messages((*STREAMS, IMU_INJECTED_ERRORS)):
         queue = queues.get(topic)
         if queue is None:
             replay.truth_raw = replay.truth_raw or raw
             continue
-        index = sample_index(header_stamp_ns(raw), rate)
-        replay.counts[topic].add(index)
+        sec, nsec = stamp(raw, 4)  # labtwin.cdr.header_stamp_ns and sampling.sample_index,
+        index = round((sec * 1_000_000_000 + nsec) * rate / 1e9)  # inlined: per sample
+        count = replay.counts[topic]
+        if count.last is not None and index == count.last + 1:  # StreamCount.add, no gap
+            count.samples += 1
+            count.last = index
+        else:
+            count.add(index)
         queue.append((index, topic, raw))
         while imu and js:
             index, topic, raw = (imu if imu[0][0] < js[0][0] else js).popleft()

@@ -5,6 +5,7 @@ gyro g-sensitivity unknowns on request). No rclpy."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -153,8 +154,14 @@ class WindowMean:
 
     def add(self, stream: str, raw: bytes) -> None:
         """Feed the next window sample of stream 'imu' or 'js'."""
-        self.pending[stream].append(raw)
-        if min(len(v) for v in self.pending.values()) >= self.block:
+        self.add_many(stream, (raw,))
+
+    def add_many(self, stream: str, raws: Sequence[bytes]) -> None:
+        """Feed the next window samples of one stream: the same blocks as one add() each (a
+        block is parsed once both streams hold BLOCK pending, whatever the interleaving)."""
+        self.pending[stream].extend(raws)
+        pending = self.pending
+        while len(pending["imu"]) >= self.block and len(pending["js"]) >= self.block:
             self._parse(self.block)
             self._fold(self.parsed - OVERLAP)
 

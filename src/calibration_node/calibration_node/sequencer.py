@@ -171,6 +171,25 @@ class Sequencer:
             events += self._finish()
         return events
 
+    def window_run(self, topic: str, first: int, raws: Sequence[bytes]) -> list[Event] | None:
+        """Feed samples first, first + 1, ... of one stream at once, exactly as sample() one
+        by one would, when they are the stream's next ones and all inside the open window
+        with no gap so far (the offline replay's bulk path). None: not such a run, nothing
+        done; feed them to sample() instead."""
+        last = first + len(raws) - 1
+        if (self.phase != "window" or self._await_first or not raws
+                or self.next_index[topic] != first or first < self.window_start
+                or last > self.window_end or first < (self.command_index or 0)
+                or first != self.window_start + self._window_count[topic]
+                or any(self._window_bad.values())):
+            return None
+        self.next_index[topic] = last + 1
+        self._window_count[topic] += len(raws)
+        self._mean.add_many("imu" if topic == IMU_DATA else "js", raws)
+        if self.processed() > self.window_end:
+            return self._finish()
+        return []
+
     def _keep(self, topic: str, index: int, raw: bytes) -> bool:
         """Hold or fold a sample from the current command on; True if it was kept."""
         keep = self.phase in ("settle", "window") and index >= self.command_index
