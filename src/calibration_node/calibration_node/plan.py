@@ -37,8 +37,9 @@ def steps_from_params(p: Mapping) -> list[Step]:
                    p["static_window_s"])
 
 
-def nominal_mean(step: Step, lab: Lab, mount: Mount) -> tuple[np.ndarray, np.ndarray]:
-    """Mean UUT rate and specific force of a pose on the nominal table (rad/s, m/s^2)."""
+def pose_joints(step: Step) -> JointMotion:
+    """Joint motion of a pose: one whole turn of evenly spaced phases for a rate pose (its
+    mean is that of any whole number of turns), the one attitude of a static pose."""
     n = TURN_SAMPLES if step.spin_axis else 1
     position = np.zeros((n, 3))
     velocity = np.zeros((n, 3))
@@ -48,7 +49,12 @@ def nominal_mean(step: Step, lab: Lab, mount: Mount) -> tuple[np.ndarray, np.nda
         i = AXES.index(step.spin_axis)
         position[:, i] = np.arange(n) * (2 * math.pi / n) * math.copysign(1.0, step.spin_rate)
         velocity[:, i] = step.spin_rate
-    omega, force = uut_motion(JointMotion(position, velocity, np.zeros((n, 3))), lab, mount)
+    return JointMotion(position, velocity, np.zeros((n, 3)))
+
+
+def nominal_mean(step: Step, lab: Lab, mount: Mount) -> tuple[np.ndarray, np.ndarray]:
+    """Mean UUT rate and specific force of a pose on the nominal table (rad/s, m/s^2)."""
+    omega, force = uut_motion(pose_joints(step), lab, mount)
     return omega.mean(0), force.mean(0)
 
 

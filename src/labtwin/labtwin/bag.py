@@ -18,6 +18,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
 from mcap.exceptions import InvalidMagic, McapError
 from mcap.reader import NonSeekingReader
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
@@ -148,6 +149,18 @@ def iter_raw(reader: Reader, topics: Sequence[str]) -> Iterator[tuple[str, int, 
     connections = [c for c in reader.connections if c.topic in topics]
     for connection, timestamp, raw in reader.messages(connections=connections):
         yield connection.topic, timestamp, raw
+
+
+def iter_batches(reader: Reader, topic: str
+                 ) -> Iterator[tuple[int, float, dict[str, np.ndarray]]]:
+    """(first_index, rate_hz, {channel: (count, 3) array}) of every non-empty
+    lab_interfaces/SampleBatch of `topic`, in log-time order."""
+    store = typestore()
+    for _, _, raw in iter_raw(reader, [topic]):
+        msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
+        if msg.count:
+            values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
+            yield msg.first_index, msg.rate_hz, dict(zip(msg.channels, values))
 
 
 def imu_errors_block(raw: bytes) -> dict:

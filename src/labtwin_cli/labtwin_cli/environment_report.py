@@ -27,18 +27,13 @@ MG = 1.0 / (1e-3 * STANDARD_GRAVITY)  # mg per (m/s^2)
 def read_disturbance(reader) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run; None when the bag's
     true-motion stream carries no disturbance channels."""
-    store = bagio.typestore()
     times, rates, forces = [], [], []
-    for _, _, raw in bagio.iter_raw(reader, [TRUE_UUT_MOTION]):
-        msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
-        if msg.count == 0:
-            continue
-        if RATE not in msg.channels or FORCE not in msg.channels:
+    for first, rate_hz, channels in bagio.iter_batches(reader, TRUE_UUT_MOTION):
+        if RATE not in channels or FORCE not in channels:
             return None
-        values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
-        times.append((msg.first_index + np.arange(msg.count)) / msg.rate_hz)
-        rates.append(values[list(msg.channels).index(RATE)] * DPH)
-        forces.append(values[list(msg.channels).index(FORCE)] * MG)
+        times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
+        rates.append(channels[RATE] * DPH)
+        forces.append(channels[FORCE] * MG)
     if not times:
         return None
     return np.concatenate(times), np.concatenate(rates), np.concatenate(forces)

@@ -51,21 +51,15 @@ def _windows(results: dict) -> list[tuple[str, int, int]]:
 
 def _true_means(reader, windows: list[tuple[str, int, int]]) -> list[np.ndarray]:
     """Mean true angular rate (rate poses) or specific force (static poses) per window."""
-    store = bagio.typestore()
     sums = [np.zeros(3) for _ in windows]
     counts = [0] * len(windows)
-    for _, _, raw in bagio.iter_raw(reader, [TRUE_UUT_MOTION]):
-        msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
-        if msg.count == 0:
-            continue
-        first, last = msg.first_index, msg.first_index + msg.count - 1
-        values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
+    for first, _, channels in bagio.iter_batches(reader, TRUE_UUT_MOTION):
+        last = first + len(channels["angular_rate"]) - 1
         for w, (kind, lo, hi) in enumerate(windows):
             if hi < first or lo > last:
                 continue
             channel = "angular_rate" if kind == "rate" else "specific_force"
-            part = values[list(msg.channels).index(channel)][max(lo, first) - first:
-                                                            min(hi, last) - first + 1]
+            part = channels[channel][max(lo, first) - first:min(hi, last) - first + 1]
             sums[w] += part.sum(0)
             counts[w] += len(part)
     return [s / c if c else s * np.nan for s, c in zip(sums, counts)]

@@ -9,7 +9,6 @@ environment_report).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,6 @@ from labtwin.params import load_scenario
 from labtwin.topics import TRUE_UUT_MOTION
 from labtwin_cli.influence import BLOCKS, UNITS
 
-DPH = 180.0 / math.pi * 3600.0
 MOTION_POINTS = 4000  # samples drawn of the UUT motion (the run is decimated to this many)
 
 
@@ -84,18 +82,11 @@ def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    store = bagio.typestore()
     reader = bagio.open_bag(bag_dir)
-    batches = []
     try:
-        for _, _, raw in bagio.iter_raw(reader, [TRUE_UUT_MOTION]):
-            msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
-            if msg.count:
-                values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
-                names = list(msg.channels)
-                batches.append(((msg.first_index + np.arange(msg.count)) / msg.rate_hz,
-                                values[names.index("angular_rate")],
-                                values[names.index("specific_force")]))
+        batches = [((first + np.arange(len(ch["angular_rate"]))) / rate_hz, ch["angular_rate"],
+                    ch["specific_force"])
+                   for first, rate_hz, ch in bagio.iter_batches(reader, TRUE_UUT_MOTION)]
     finally:
         reader.close()
     if not batches:

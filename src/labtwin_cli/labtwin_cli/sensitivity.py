@@ -7,30 +7,28 @@ non-orthogonality and wobble, Lab.base_misalignment for levelling and north), an
 sensor (measured = true), and the reference motion from the same joint angles with the ideal
 table and lab, as the calibration node computes it. The least-squares estimate from those
 pose means is the influence of d; divided by d it is the sensitivity. A rate pose averages
-one whole turn (whole turns give the same mean), a static pose its one attitude.
+one whole turn (whole turns give the same mean), a static pose its one attitude
+(calibration_node.plan.pose_joints, as the design check of a schedule uses them).
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
+from calibration_node.plan import pose_joints
 from labtwin.estimation import estimate_triad
 from labtwin.kinematics import (
     ARCSEC,
     AxisErrors,
     Gimbals,
-    JointMotion,
     Lab,
     Mount,
     Wobble,
     uut_motion,
 )
-from labtwin.schedule import AXES, Step
+from labtwin.schedule import Step
 
 DELTA = 1.0 * ARCSEC  # the size of each error: small enough for the linear regime
-TURN_SAMPLES = 720
 BLOCKS = ("bias", "scale_factor", "misalignment")
 
 
@@ -49,21 +47,6 @@ def _errors(delta: float) -> dict[str, tuple[Gimbals | None, tuple[float, float,
         "levelling about north": (None, (0.0, delta, 0.0)),
         "north alignment": (None, (0.0, 0.0, delta)),
     }
-
-
-def pose_joints(step: Step) -> JointMotion:
-    """Joint motion over a rate pose's one whole turn, or the static pose's one attitude."""
-    base = np.array([step.positions.get(axis, 0.0) for axis in AXES])
-    if step.spin_axis is None:
-        zeros = np.zeros((1, 3))
-        return JointMotion(base[None, :], zeros, zeros)
-    k = AXES.index(step.spin_axis)
-    angle = np.arange(TURN_SAMPLES) * (2.0 * math.pi / TURN_SAMPLES)
-    position = np.tile(base, (TURN_SAMPLES, 1))
-    position[:, k] = angle * math.copysign(1.0, step.spin_rate)
-    velocity = np.zeros((TURN_SAMPLES, 3))
-    velocity[:, k] = step.spin_rate
-    return JointMotion(position, velocity, np.zeros((TURN_SAMPLES, 3)))
 
 
 def _calibrate(steps: list[Step], lab: Lab, true_lab: Lab, gimbals: Gimbals | None) -> dict:
