@@ -23,7 +23,6 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from lab_env_node.environment import LabEnvironment
 from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
@@ -49,6 +48,8 @@ class SimulatedLab:
     """LabEnvironment's outputs as the two published streams."""
 
     def __init__(self, config: dict, rate_hz: float) -> None:
+        from lab_env_node.environment import LabEnvironment  # scipy: only for a moving lab
+
         self.env = LabEnvironment(config, 1.0 / rate_hz)
         self.needs_joints = self.env.needs_gimbals
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import difflib
 from typing import Any
 
-from lab_env_node.environment import DEFAULTS, validate_config
 from labtwin.params import Param, ParameterError
 
 ENV_PREFIX = "environment."
@@ -38,6 +37,9 @@ def environment_config(values: dict[str, Any]) -> dict[str, Any] | None:
 
 def checked_config(values: dict[str, Any]) -> dict[str, Any]:
     """The `environment.*` values as a validated LabEnvironment config (enabled or not)."""
+    # Imported here: the model pulls in scipy, which a motionless lab never needs.
+    from lab_env_node.environment import DEFAULTS, validate_config
+
     config = {name[len(ENV_PREFIX):]: value for name, value in values.items()
               if name.startswith(ENV_PREFIX) and name != "environment.enabled"}
     for key in sorted(set(config) - set(DEFAULTS)):
