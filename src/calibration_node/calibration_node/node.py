@@ -26,7 +26,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from calibration_node import procedure
 from calibration_node.schema import SCHEMA
-from calibration_node.sequencer import Event, run_block, sequencer_from_params
+from calibration_node.sequencer import Event, RunFeed, run_block, sequencer_from_params
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit
 from lab_interfaces.srv import MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
@@ -74,6 +74,9 @@ class CalibrationNode(Node):
         shortest = min(s.window_samples(self.rate_hz) for s in self.steps)
         self.window = min(max(1, round(self.p["credit_window_s"] * self.rate_hz)), shortest)
         rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
+        # Window samples go in runs of at most a quarter credit window: credit is granted
+        # per quarter window of processed samples, so a pending run never holds the clock.
+        self.feed = RunFeed(self.seq, self.on_events, max_run=self.window // 4)
         self.stream_qos = rc.stream_qos(self.p["sample_topic_depth"])
         self.qos_events: dict[str, str] = {}  # topic -> incompatible policy DDS reported
         for msg_type, topic, callback in ((Imu, rc.IMU_DATA, self.on_imu),
@@ -170,16 +173,19 @@ class CalibrationNode(Node):
         self.on_sample(rc.JOINT_STATES, raw)
 
     def on_sample(self, topic: str, raw: bytes) -> None:
-        """Step sequencing is the pure Sequencer's (shared with the offline replay); the
-        node turns its events into table commands, progress, credit and the result."""
+        """Step sequencing is the pure Sequencer's (shared with the offline replay, through
+        the same RunFeed); the node turns its events into table commands, progress, credit
+        and the result."""
         if self.failed:
             return
-        for event in self.seq.sample(topic, sample_index(header_stamp_ns(raw), self.rate_hz),
-                                     raw):
+        self.feed.add(topic, sample_index(header_stamp_ns(raw), self.rate_hz), raw)
+        self.advance()
+
+    def on_events(self, events: list[Event]) -> None:
+        for event in events:
             if self.failed:
                 return
             self.on_event(event)
-        self.advance()
 
     def on_event(self, event: Event) -> None:
         if event.kind == "gap":  # the window check refuses to average one

@@ -26,7 +26,14 @@ from pathlib import Path
 
 from calibration_node import procedure
 from calibration_node.schema import SCHEMA, validate_extra
-from calibration_node.sequencer import STREAMS, Event, Sequencer, run_block, sequencer_from_params
+from calibration_node.sequencer import (
+    STREAMS,
+    Event,
+    RunFeed,
+    Sequencer,
+    run_block,
+    sequencer_from_params,
+)
 from labtwin.bag import BagError, BagSource, imu_errors_block
 from labtwin.cdr import CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
@@ -149,26 +156,18 @@ def check_streams(source: BagSource, replay: Replay) -> None:
 
 
 def run_replay(source: BagSource, replay: Replay) -> None:
-    """Feed the bag's samples to the sequencer in sample-index order. Inside an averaging
-    window consecutive samples go in runs (Sequencer.window_run: the same result as one by
-    one, without the per-sample bookkeeping); anything else one by one."""
+    """Feed the bag's samples to the sequencer in sample-index order (sequencer.RunFeed:
+    window samples in runs, anything else one by one)."""
     seq = replay.seq
     seq.command_effective(seq.lockstep_index())  # step 0: from the first sample
-    runs: dict[str, tuple[int, list[bytes]]] = {}
-    for topic, index, raw in merged_samples(source, replay):
-        if seq.phase in ("done", "failed"):
-            continue  # keep counting the streams
-        run = runs.get(topic)
-        if seq.phase == "window" and index <= seq.window_end and (
-                run is None or index == run[0] + len(run[1])):
-            if run is None:
-                runs[topic] = (index, [raw])
-            else:
-                run[1].append(raw)
-            continue
-        flush_runs(source, replay, runs)
-        feed(source, replay, topic, index, raw)
-    flush_runs(source, replay, runs)
+    feed = RunFeed(seq, lambda events: on_events(replay, events))
+    try:
+        for topic, index, raw in merged_samples(source, replay):
+            if seq.phase not in ("done", "failed"):  # else keep counting the streams
+                feed.add(topic, index, raw)
+        feed.flush()
+    except CdrError as exc:
+        raise OfflineError(f"bag {source.path}, {exc}") from exc
     if seq.phase not in ("done", "failed"):
         replay.warnings.append(
             f"bag ends at sample {seq.processed()} in phase '{seq.phase}' of pose "
@@ -176,36 +175,9 @@ def run_replay(source: BagSource, replay: Replay) -> None:
             "whole schedule; the remaining poses are missing")
 
 
-def feed(source: BagSource, replay: Replay, topic: str, index: int, raw: bytes) -> None:
-    """One sample through Sequencer.sample, and its events."""
-    if replay.seq.phase in ("done", "failed"):
-        return
-    try:
-        events = replay.seq.sample(topic, index, raw)
-    except CdrError as exc:
-        raise OfflineError(f"bag {source.path}, {topic} sample {index}: {exc}") from exc
+def on_events(replay: Replay, events: list[Event]) -> None:
     for event in events:
         on_event(replay, event)
-
-
-def flush_runs(source: BagSource, replay: Replay, runs: dict[str, tuple[int, list[bytes]]]
-               ) -> None:
-    """Feed the collected window runs (IMU first; the order of the streams inside a window
-    does not matter), one by one where the sequencer does not take a run whole."""
-    for topic in sorted(runs, key=lambda t: t != IMU_DATA):
-        first, raws = runs[topic]
-        try:
-            events = replay.seq.window_run(topic, first, raws)
-        except CdrError as exc:
-            raise OfflineError(f"bag {source.path}, {topic} samples from {first}: {exc}"
-                               ) from exc
-        if events is None:
-            for k, raw in enumerate(raws):
-                feed(source, replay, topic, first + k, raw)
-        else:
-            for event in events:
-                on_event(replay, event)
-    runs.clear()
 
 
 def on_event(replay: Replay, event: Event) -> None:

@@ -40,11 +40,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
-from labtwin.cdr import parse_joint_states
+from labtwin.cdr import CdrError, parse_joint_states
 from labtwin.kinematics import Lab, Mount
 from labtwin.schedule import Step
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
@@ -267,6 +267,67 @@ class Sequencer:
             self.phase = "done"
             events.append(Event("done"))
         return events
+
+
+class RunFeed:
+    """Feeds (topic, index, raw) samples to a Sequencer the way both drivers need it:
+    consecutive samples of a stream inside the open averaging window are collected into runs
+    that go in through Sequencer.window_run (the same result as one by one, without the
+    per-sample bookkeeping); anything else flushes the runs and goes through
+    Sequencer.sample. `on_events` gets the events in the order one-by-one feeding gives them
+    (a driver acts on a 'command' before the next sample goes in).
+
+    A run is flushed at the window's last sample (the next command is due at once) and at
+    `max_run` samples, so a driver's sample count (`processed`, which grants flow credit)
+    lags by fewer than `max_run` samples. CdrError names the stream and the first sample
+    of the run or the sample."""
+
+    def __init__(self, seq: Sequencer, on_events: Callable[[list[Event]], None],
+                 max_run: int = 1 << 30) -> None:
+        self.seq, self.on_events, self.max_run = seq, on_events, max(1, max_run)
+        self.runs: dict[str, tuple[int, list[bytes]]] = {}
+
+    def add(self, topic: str, index: int, raw: bytes) -> None:
+        seq = self.seq
+        if seq.phase == "window" and index <= seq.window_end:
+            run = self.runs.get(topic)
+            if run is None:
+                self.runs[topic] = run = (index, [raw])
+            elif index == run[0] + len(run[1]):
+                run[1].append(raw)
+            else:
+                run = None
+            if run is not None:
+                if index == seq.window_end or len(run[1]) >= self.max_run:
+                    self.flush()
+                return
+        self.flush()
+        self._one(topic, index, raw)
+
+    def flush(self) -> None:
+        """Feed the collected runs (IMU first: the order of the streams inside a window
+        does not matter), one by one where the sequencer does not take a run whole."""
+        runs, self.runs = self.runs, {}
+        for topic in sorted(runs, key=lambda t: t != IMU_DATA):
+            first, raws = runs[topic]
+            try:
+                events = self.seq.window_run(topic, first, raws)
+            except CdrError as exc:
+                raise CdrError(f"{topic} samples from {first}: {exc}") from exc
+            if events is None:
+                for k, raw in enumerate(raws):
+                    self._one(topic, first + k, raw)
+            else:
+                self.on_events(events)
+
+    def _one(self, topic: str, index: int, raw: bytes) -> None:
+        if self.seq.phase in ("done", "failed"):
+            return
+        try:
+            events = self.seq.sample(topic, index, raw)
+        except CdrError as exc:
+            raise CdrError(f"{topic} sample {index}: {exc}") from exc
+        self.on_events(events)
 
 
 def run_block(p: Mapping, seq: Sequencer) -> dict:
