@@ -156,15 +156,55 @@ def check_streams(source: BagSource, replay: Replay) -> None:
 
 
 def run_replay(source: BagSource, replay: Replay) -> None:
-    """Feed the bag's samples to the sequencer in sample-index order (sequencer.RunFeed:
-    window samples in runs, anything else one by one)."""
+    """Feed the bag's samples to the sequencer (sequencer.RunFeed: window samples in runs,
+    anything else one by one) in sample-index order, counting every sample and keeping the
+    first /imu/injected_errors message.
+
+    Log time need not be the stamp order (a truncated bag is read in file order, another
+    recorder logs receive time), so the two streams are merged by index through a small
+    reorder buffer. Inside an open averaging window (short of its last sample) the order of
+    the two streams does not matter, only each stream's own: a window sample goes in at
+    once, after its own stream's earlier samples (the bulk of a bag), and one that continues
+    its stream's run is appended to it on the spot."""
     seq = replay.seq
     seq.command_effective(seq.lockstep_index())  # step 0: from the first sample
     feed = RunFeed(seq, lambda events: on_events(replay, events))
+    runs, counts, rate = feed.runs, replay.counts, seq.rate_hz
+    imu, js = deque(), deque()
+    queues = {IMU_DATA: imu, JOINT_STATES: js}
+    stamp = STAMP.unpack_from
     try:
-        for topic, index, raw in merged_samples(source, replay):
-            if seq.phase not in ("done", "failed"):  # else keep counting the streams
-                feed.add(topic, index, raw)
+        for topic, _, raw in source.messages((*STREAMS, IMU_INJECTED_ERRORS)):
+            queue = queues.get(topic)
+            if queue is None:
+                replay.truth_raw = replay.truth_raw or raw
+                continue
+            sec, nsec = stamp(raw, 4)  # labtwin.cdr.header_stamp_ns and sampling.sample_index,
+            index = round((sec * 1_000_000_000 + nsec) * rate / 1e9)  # inlined: per sample
+            count = counts[topic]
+            if count.last is not None and index == count.last + 1:  # StreamCount.add, no gap
+                count.samples += 1
+                count.last = index
+            else:
+                count.add(index)
+            if seq.phase in ("done", "failed"):
+                continue  # keep counting the streams
+            if seq.phase == "window" and seq.window_start <= index < seq.window_end:
+                while queue and queue[0][0] < index:  # the stream's own earlier samples
+                    first, _, earlier = queue.popleft()
+                    feed.add(topic, first, earlier)
+                if not queue:  # the window's bulk: no need to wait for the other stream
+                    run = runs.get(topic)
+                    if run is not None and index == run[0] + len(run[1]):
+                        run[1].append(raw)
+                    else:
+                        feed.add(topic, index, raw)
+                    continue
+            queue.append((index, topic, raw))
+            while imu and js:
+                feed.add(*_pop_lowest(imu, js))
+        for index, topic, raw in imu or js:  # the stream that outlasted the other
+            feed.add(topic, index, raw)
         feed.flush()
     except CdrError as exc:
         raise OfflineError(f"bag {source.path}, {exc}") from exc
@@ -173,6 +213,13 @@ def run_replay(source: BagSource, replay: Replay) -> None:
             f"bag ends at sample {seq.processed()} in phase '{seq.phase}' of pose "
             f"'{seq.step.label}' (step {seq.step_index + 1} of {len(seq.steps)}): expected the "
             "whole schedule; the remaining poses are missing")
+
+
+def _pop_lowest(imu: deque, js: deque) -> tuple[str, int, bytes]:
+    """(topic, index, raw) of the lower index of the two queue heads (joint states first on
+    a tie)."""
+    index, topic, raw = (imu if imu[0][0] < js[0][0] else js).popleft()
+    return topic, index, raw
 
 
 def on_events(replay: Replay, events: list[Event]) -> None:
@@ -188,35 +235,6 @@ def on_event(replay: Replay, event: Event) -> None:
         replay.gaps += 1
     elif event.kind in ("refused", "timeout"):
         replay.warnings.append(event.message)
-
-
-def merged_samples(source: BagSource, replay: Replay) -> Iterator[tuple[str, int, bytes]]:
-    """(topic, sample index, raw) of both streams in index order (log time need not be the
-    stamp order: a truncated bag is read in file order, another recorder logs receive
-    time); counts every sample and keeps the first /imu/injected_errors message."""
-    rate = replay.seq.rate_hz
-    imu, js = deque(), deque()
-    queues = {IMU_DATA: imu, JOINT_STATES: js}
-    stamp = STAMP.unpack_from
-    for topic, _, raw in source.messages((*STREAMS, IMU_INJECTED_ERRORS)):
-        queue = queues.get(topic)
-        if queue is None:
-            replay.truth_raw = replay.truth_raw or raw
-            continue
-        sec, nsec = stamp(raw, 4)  # labtwin.cdr.header_stamp_ns and sampling.sample_index,
-        index = round((sec * 1_000_000_000 + nsec) * rate / 1e9)  # inlined: per sample
-        count = replay.counts[topic]
-        if count.last is not None and index == count.last + 1:  # StreamCount.add, no gap
-            count.samples += 1
-            count.last = index
-        else:
-            count.add(index)
-        queue.append((index, topic, raw))
-        while imu and js:
-            index, topic, raw = (imu if imu[0][0] < js[0][0] else js).popleft()
-            yield topic, index, raw
-    for index, topic, raw in imu or js:  # the stream that outlasted the other
-        yield topic, index, raw
 
 
 def estimates_of(poses: list[procedure.PoseMean], warnings: list[str],

@@ -289,7 +289,7 @@ class RunFeed:
 
     def add(self, topic: str, index: int, raw: bytes) -> None:
         seq = self.seq
-        if seq.phase == "window" and index <= seq.window_end:
+        if seq.phase == "window" and seq.window_start <= index <= seq.window_end:
             run = self.runs.get(topic)
             if run is None:
                 self.runs[topic] = run = (index, [raw])
