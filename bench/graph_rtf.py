@@ -6,7 +6,8 @@ beside the raw rclpy cross-process pipeline ceiling measured in the same run.
 RTF = sim time of the calibration / wall time from its first to its last pose (start-up and
 shutdown excluded).
 
-Ceiling: the raw rclpy cross-process pipeline of the graph's per-sample transport, no physics:
+Ceiling (measured right before and right after the graph; their mean): the raw rclpy
+cross-process pipeline of the graph's per-sample transport, no physics:
 one process publishing pre-serialized sensor_msgs/Imu and sensor_msgs/JointState per sample,
 two subscriber processes (the calibration node's and the recorder's places) taking both as raw
 bytes on an EventsExecutor, with the graph's credit-window flow control. Its samples/s divided
@@ -147,16 +148,21 @@ def main() -> int:
     parser.add_argument("--samples", type=int, default=100_000)
     args = parser.parse_args()
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
+    # The machine's speed drifts (up to ~1.5x over a day): the graph-shaped ceiling is
+    # measured right before and right after the graph, and the graph compared to their mean.
+    before = ceiling(args.samples, topics=2, consumers=2) / 400.0
     rtf, detail = graph_rtf(args.scenario)
+    after = ceiling(args.samples, topics=2, consumers=2) / 400.0
+    shaped = (before + after) / 2
     single = ceiling(args.samples) / 400.0
-    shaped = ceiling(args.samples, topics=2, consumers=2) / 400.0
     print(f"graph: {args.scenario.name}: {detail['sim_time_s']:.1f} s sim in "
           f"{detail['wall_s']:.1f} s wall -> RTF {rtf:.1f}x (target >= 30x)")
     for node, usage in detail.items():
         if node.endswith("_node"):
             print(f"  {node:17s} {usage}")
     print(f"raw pipeline ceiling, the graph's per-sample transport (/imu/data and "
-          f"/joint_states, each to 2 subscriber processes): RTF {shaped:.1f}x at 400 Hz")
+          f"/joint_states, each to 2 subscriber processes): RTF {shaped:.1f}x at 400 Hz "
+          f"(mean of {before:.1f}x before and {after:.1f}x after the graph)")
     print(f"  graph / ceiling: {100 * rtf / shaped:.0f}% (target >= 50%)")
     print(f"raw single stream (one Imu stream, one subscriber): RTF {single:.1f}x; the graph "
           f"reaches {100 * rtf / single:.0f}% of it with 4 per-sample deliveries per sample")

@@ -8,7 +8,7 @@
     seed: 0
 lab_env_node:
   ros__parameters:
-    batch_size: 100
+    batch_size: 400               # 1 s of sim per truth batch and /clock tick
 turntable_node:
   ros__parameters:
     lab:
