@@ -18,7 +18,6 @@ or a repeat inside its window), per pose the bag ends in, and for a truncated fi
 
 from __future__ import annotations
 
-import struct
 from collections import deque
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -35,7 +34,7 @@ from calibration_node.sequencer import (
     sequencer_from_params,
 )
 from labtwin.bag import BagError, BagSource, imu_errors_block
-from labtwin.cdr import CdrError
+from labtwin.cdr import STAMP, CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
 from labtwin.schedule import BUILTIN_SCHEDULES
@@ -50,9 +49,6 @@ class OfflineError(ValueError):
     of the replay so far (truncation, refused poses), to show before the error."""
 
     notes: tuple[str, ...] = ()
-
-
-STAMP = struct.Struct("<iI")  # a header stamp, after the 4-byte CDR encapsulation
 
 
 @dataclass

@@ -16,8 +16,7 @@ from lab_interfaces.msg import FlowCredit
 from lab_recorder.schema import SCHEMA
 from labtwin import ros_common as rc
 from labtwin.bag import BagWriter
-from labtwin.cdr import header_stamp_ns, parse_batch_header
-from labtwin.sampling import sample_index
+from labtwin.cdr import STAMP, header_stamp_ns, parse_batch_header
 from labtwin.topics import BATCH_TOPICS, SAMPLE_TOPICS
 
 UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
@@ -55,24 +54,40 @@ class RecorderNode(Node):
         rc.steady_timer(self, self.p["flush_period_s"], self.flush)
 
     def _callback(self, topic: str, kind: str):
+        if kind == "sample":
+            return self._sample_callback(topic)
+
         def on_message(raw: bytes) -> None:
             stamp = self.last_stamp
-            if kind in ("sample", "batch", "clock"):
+            if kind in ("batch", "clock"):
                 stamp = header_stamp_ns(raw)
                 self.last_stamp = max(self.last_stamp, stamp)
             self.writer.write(topic, stamp, raw)
-            if kind == "sample":
-                self.next_sample[topic] = sample_index(stamp, self.rate_hz) + 1
-                self.since_update += 1
-                if self.since_update >= self.update_every:  # credit bookkeeping: not per sample
-                    self.update()
-            elif kind == "batch":
+            if kind == "batch":
                 first, count = parse_batch_header(raw)
                 self.next_sample[topic] = first + count
                 if count == 0:
                     self.end_index[topic] = first
                 self.update()
         return on_message
+
+    def _sample_callback(self, topic: str):
+        """Per-sample messages (/imu/data, /joint_states): the hot path, kept to a few lines
+        (labtwin.cdr.header_stamp_ns and labtwin.sampling.sample_index inlined)."""
+        write, next_sample, rate = self.writer.write, self.next_sample, self.rate_hz
+        unpack_stamp = STAMP.unpack_from
+
+        def on_sample(raw: bytes) -> None:
+            sec, nsec = unpack_stamp(raw, 4)
+            stamp = sec * 1_000_000_000 + nsec
+            if stamp > self.last_stamp:
+                self.last_stamp = stamp
+            write(topic, stamp, raw)
+            next_sample[topic] = round(stamp * rate / 1e9) + 1
+            self.since_update += 1
+            if self.since_update >= self.update_every:  # credit bookkeeping: not per sample
+                self.update()
+        return on_sample
 
     def processed(self) -> int:
         return min(self.next_sample.values())

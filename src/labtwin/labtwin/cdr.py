@@ -17,6 +17,7 @@ import numpy as np
 CDR_LE = b"\x00\x01"
 COLUMN_WISE = 8  # from this many messages on, numpy column reads beat struct per message
 _HEADER = 4  # encapsulation header; alignment is relative to the byte after it
+STAMP = struct.Struct("<iI")  # a std_msgs/Header stamp (sec, nanosec), at offset 4
 
 
 class CdrError(ValueError):
@@ -70,7 +71,7 @@ def _check(buf: bytes, what: str) -> None:
 
 def header_stamp_ns(buf: bytes) -> int:
     """Stamp of a serialized message that starts with a std_msgs/Header or a Time."""
-    sec, nsec = struct.unpack_from("<iI", buf, _HEADER)
+    sec, nsec = STAMP.unpack_from(buf, _HEADER)
     return sec * 1_000_000_000 + nsec
 
 
