@@ -12,7 +12,7 @@ from sensor_msgs.msg import Imu, JointState
 from test_nodes import IMU_ERRORS, assert_recovers_truth
 
 from calibration_node.node import CalibrationNode
-from harness import overrides
+from harness import DATA, overrides
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from labtwin import ros_common as rc
@@ -126,3 +126,36 @@ def test_runner_refuses_a_bad_schedule_file_before_anything_starts(tmp_path):
     with pytest.raises(ParameterError, match=r"step 1 \('p'\): spin.x = 1: expected an axis "
                        r"name, one of outer, middle, inner"):
         validate_scenario(scenario)
+
+
+@pytest.mark.graph
+def test_a_relative_schedule_file_next_to_the_scenario_travels_with_the_run(tmp_path,
+                                                                           monkeypatch):
+    """Started from another directory: the file is found next to the scenario, the run
+    keeps a copy beside its scenario copy, and the bag calibrates offline from anywhere
+    with the same estimates."""
+    from calibration_node import offline
+    from labtwin_cli.runner import run
+
+    lab = tmp_path / "lab"
+    (lab / "schedules").mkdir(parents=True)
+    short_schedule(lab / "schedules" / "short.yaml")
+    scenario = lab / "scenario.yaml"
+    scenario.write_text((DATA / "tiny.yaml").read_text()
+                        + "    schedule_file: schedules/short.yaml\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    doc = run(scenario, tmp_path / "run")
+    assert doc["run"]["schedule"] == str((lab / "schedules" / "short.yaml").resolve())
+    copy = tmp_path / "run" / "schedules" / "short.yaml"
+    assert copy.read_text() == (lab / "schedules" / "short.yaml").read_text()
+    assert [p["label"] for p in doc["poses"]][:2] == ["+x rate", "-x rate"]
+
+    (lab / "schedules" / "short.yaml").unlink()  # the run's copy is all that is left
+    monkeypatch.chdir(tmp_path)
+    params = offline.calibration_params(tmp_path / "run" / "scenario.yaml")
+    assert params["schedule_file"] == str(copy.resolve())
+    replayed, _, _ = offline.calibrate_bag(tmp_path / "run" / "bag", params)
+    for sensor in ("gyro", "accel"):
+        assert replayed[sensor] == doc[sensor]

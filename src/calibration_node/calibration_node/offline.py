@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from calibration_node import procedure
+from calibration_node.plan import resolve_schedule_file
 from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import (
     STREAMS,
@@ -100,7 +101,7 @@ def calibration_params(scenario: str | Path | None = None, schedule: str | None 
             raise ParameterError(f"schedule {schedule!r} is neither a file nor a built-in "
                                  "schedule: expected a built-in schedule, one of "
                                  f"{', '.join(BUILTIN_SCHEDULES)}, or a schedule YAML file")
-    values = validate(NODE, SCHEMA, given)
+    values = resolve_schedule_file(validate(NODE, SCHEMA, given), scenario)
     validate_extra(values)
     return values
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +27,21 @@ def lab_and_mount(p: Mapping) -> tuple[Lab, Mount]:
     lab = Lab(math.radians(p["survey.latitude_deg"]), p["survey.gravity"])
     roll, pitch, yaw = np.radians(p["uut.mount_rpy_deg"])
     return lab, Mount(rot_zyx(yaw, pitch, roll), np.array(p["uut.lever_arm_m"]))
+
+
+def resolve_schedule_file(p: Mapping, scenario: str | Path | None) -> dict:
+    """The parameters with a relative `schedule_file` made absolute: found in the current
+    directory (as a node started with the scenario as --params-file finds it), else next
+    to the scenario file (a run directory keeps its copy there). Unchanged when it is in
+    neither (validate_extra then names the missing file)."""
+    out = dict(p)
+    name = out.get("schedule_file") or ""
+    if name and not Path(name).is_absolute():
+        for base in (Path.cwd(), None if scenario is None else Path(scenario).parent):
+            if base is not None and (base / name).is_file():
+                out["schedule_file"] = str((base / name).resolve())
+                break
+    return out
 
 
 def steps_from_params(p: Mapping) -> list[Step]:

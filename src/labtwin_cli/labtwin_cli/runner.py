@@ -21,6 +21,7 @@ from typing import IO
 
 import yaml
 
+from calibration_node.plan import resolve_schedule_file
 from labtwin.params import ParameterError, load_scenario, validate
 from labtwin_cli import report, results, shm
 
@@ -67,6 +68,8 @@ def validate_scenario(path: Path) -> dict[str, dict]:
     for node, module in known.items():
         values = validate(node, module.SCHEMA, scenario.get(node, scenario["/**"]),
                           getattr(module, "OPEN_PREFIXES", ()))
+        if node == "calibration_node":
+            values = resolve_schedule_file(values, path)
         if hasattr(module, "validate_extra"):
             module.validate_extra(values)
         checked[node] = values
@@ -269,13 +272,14 @@ def run(scenario: Path, out: Path, seed: int | None = None,
         on_progress: Callable[[dict], None] | None = None,
         overrides: dict[str, dict[str, str]] | None = None) -> dict:
     """Run one scenario end to end; returns the results document. Raises RunError."""
-    validate_scenario(scenario)
+    checked = validate_scenario(scenario)
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("results.yaml", "bag"):
         if (out / stale).exists():
             raise RunError(f"{out / stale} exists: choose a new --out directory")
     node_overrides = {"recorder_node": {"bag_path": str(out / "bag")},
-                      "calibration_node": {"results_path": str(out / "calibration.yaml")}}
+                      "calibration_node": {"results_path": str(out / "calibration.yaml"),
+                                           **keep_schedule_file(scenario, checked, out)}}
     for node, values in (overrides or {}).items():
         node_overrides.setdefault(node, {}).update(values)
     # The scenario travels with its bag: `labtwin calibrate` reads the surveyed lab from it.
@@ -294,6 +298,24 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     report.write(out, doc, scenario)
     write_status(out, "completed")
     return doc
+
+
+def keep_schedule_file(scenario: Path, checked: dict[str, dict], out: Path) -> dict[str, str]:
+    """The calibration node's schedule file for this run: its absolute path (the nodes find
+    the file wherever it was found), and a relative one copied into the run directory at
+    the same relative path next to the scenario copy, so `labtwin calibrate` of the bag finds
+    it later from anywhere."""
+    doc = load_scenario(scenario)
+    given = doc.get("calibration_node", doc["/**"]).get("schedule_file") or ""
+    found = checked["calibration_node"]["schedule_file"]
+    if not given:
+        return {}
+    copy = out / given
+    inside = not Path(given).is_absolute() and ".." not in Path(given).parts
+    if inside and copy.resolve() != Path(found).resolve():
+        copy.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(found, copy)
+    return {"schedule_file": found}
 
 
 def _run_graph(the_run: Run) -> dict:
