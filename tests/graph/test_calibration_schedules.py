@@ -159,3 +159,39 @@ def test_a_relative_schedule_file_next_to_the_scenario_travels_with_the_run(tmp_
     replayed, _, _ = offline.calibrate_bag(tmp_path / "run" / "bag", params)
     for sensor in ("gyro", "accel"):
         assert replayed[sensor] == doc[sensor]
+
+
+def test_g_sensitivity_is_estimated_online_and_published_with_its_sigma(ros, tmp_path):
+    """twelve_rate_g + 24 positions with estimate_g_sensitivity on an IMU without any: the
+    estimate is zero to rounding, in results.yaml and on /calibration/result (3x3 each,
+    row-major), beside the 12 + 12 parameters recovered as without it."""
+    from lab_interfaces.msg import CalibrationResult
+
+    calib = CalibrationNode(context=ros.context, **overrides({
+        "use_sim_time": True, "schedule": "twelve_rate_g_twenty_four_position",
+        "estimate_g_sensitivity": True, "rate_deg_s": 360.0, "rate_turns": 1,
+        "static_window_s": 0.25, "settle_hold_s": 0.1, "credit_window_s": 0.25,
+        "results_path": str(tmp_path / "results.yaml")}))
+    results = []
+    probe = ros.node("probe")
+    probe.create_subscription(CalibrationResult, rc.CALIBRATION_RESULT, results.append,
+                              rc.latched_qos())
+    for node in (calib, TurntableNode(context=ros.context, **overrides({"use_sim_time": True})),
+                 ImuNode(context=ros.context, **overrides({"use_sim_time": True,
+                                                           **IMU_ERRORS})),
+                 LabEnvNode(context=ros.context, **overrides({
+                     "consumers": ["calibration_node"]}))):
+        ros.add(node)
+    assert ros.spin_until(calib.done.done, timeout=180.0)
+    assert calib.done.result() == 0, calib.failure
+    assert ros.spin_until(lambda: bool(results), timeout=5.0)
+    doc = yaml.safe_load((tmp_path / "results.yaml").read_text())
+    assert_recovers_truth(doc)
+    g = doc["gyro"]["g_sensitivity"]
+    assert len(g) == 3 and all(abs(v) < 1e-12 for row in g for v in row)
+    msg = results[0]
+    assert msg.success
+    assert list(msg.gyro_g_sensitivity) == [v for row in g for v in row]
+    sigma = list(msg.gyro_g_sensitivity_sigma)
+    assert len(sigma) == 9 and all(s >= 0.0 for s in sigma)
+    assert sigma == [v for row in doc["sigma"]["gyro"]["g_sensitivity"] for v in row]

@@ -327,6 +327,10 @@ class CalibrationNode(Node):
                 target = getattr(msg, block)
                 target.bias, target.scale_factor = b.tolist(), s.tolist()
                 target.misalignment = m.ravel().tolist()
+        gyro = estimates.get("gyro")
+        if gyro is not None and gyro.g_sensitivity is not None:
+            msg.gyro_g_sensitivity = gyro.g_sensitivity.ravel().tolist()
+            msg.gyro_g_sensitivity_sigma = gyro.g_sensitivity_sigma.ravel().tolist()
         return msg
 
     def fail(self, reason: str) -> None:

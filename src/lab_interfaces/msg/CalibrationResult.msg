@@ -6,3 +6,7 @@ SensorErrors gyro
 SensorErrors accel
 SensorErrors gyro_sigma
 SensorErrors accel_sigma
+# Gyro g-sensitivity (rad/s per m/s^2, row-major 3x3: gyro axis i per specific force axis j)
+# and its 1-sigma, when estimated (calibration_node estimate_g_sensitivity); else empty.
+float64[] gyro_g_sensitivity
+float64[] gyro_g_sensitivity_sigma
