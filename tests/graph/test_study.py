@@ -47,3 +47,20 @@ def test_the_table_cases_have_the_shape_of_figure_11(tmp_path, capsys):
     assert {r["case"] for r in rows} == set(TABLE_CASES) and len(rows) == 4 * 2 * 12
     assert (out / "influence.png").read_bytes()[:4] == b"\x89PNG"
     assert "non_orthogonality" in (out / "influence.md").read_text()
+
+
+@pytest.mark.graph
+def test_the_survey_case_shows_the_gravity_survey_error_in_the_accel_scale_factors(tmp_path):
+    """survey_errors.yaml surveys gravity 1e-4 m/s^2 low (9.80735 for 9.80745): the static
+    poses then read g_true / g_surveyed - 1 = 10.196 ppm too much scale factor on every
+    axis (hand value); the 1" levelling error enters the scale factors only at second order
+    (1 - cos 1" ~ 1e-11), and the latitude and north errors not at all."""
+    doc = run_case("survey_errors", SCENARIOS / "survey_errors.yaml", tmp_path / "case",
+                   quick=True)
+    expected = 9.80745 / 9.80735 - 1.0  # 1.01963e-5
+    np.testing.assert_allclose(doc["influence"]["accel"]["scale_factor"], [expected] * 3,
+                               rtol=1e-3)
+    # the true-motion calibration sees the true gravity: it recovers the injected factors
+    np.testing.assert_allclose(np.array(doc["accel"]["scale_factor"])
+                               - np.array(doc["influence"]["accel"]["scale_factor"]),
+                               doc["truth"]["accel"]["scale_factor"], atol=1e-9)
