@@ -47,6 +47,14 @@ class Harness:
             self.executor.spin_once(timeout_sec=0.02)
 
 
+def call(harness: Harness, client, request):
+    """A service call through `client`, spun until answered (asserts both within 10 s)."""
+    assert harness.spin_until(client.service_is_ready, 10.0)
+    future = client.call_async(request)
+    assert harness.spin_until(future.done, 10.0)
+    return future.result()
+
+
 def overrides(values: dict) -> dict:
     """Node options carrying parameter overrides (as a params file would)."""
     return {"parameter_overrides": [Parameter(k, value=v) for k, v in values.items()]}

@@ -46,19 +46,25 @@ def short_schedule(path, with_z: bool = True) -> str:
     return str(path)
 
 
-def test_calibration_runs_a_schedule_file_to_completion(ros, tmp_path):
-    schedule = short_schedule(tmp_path / "short.yaml")
-    calib = CalibrationNode(context=ros.context, **overrides({
-        "use_sim_time": True, "schedule_file": schedule, "settle_hold_s": 0.1,
-        "credit_window_s": 0.25, "results_path": str(tmp_path / "results.yaml")}))
+def run_with_the_graph(ros, calib: CalibrationNode, timeout: float) -> None:
+    """`calib` with the real turntable, IMU (IMU_ERRORS) and clock-master nodes, in sim time,
+    until it is done (within `timeout` s wall), successfully."""
     for node in (calib, TurntableNode(context=ros.context, **overrides({"use_sim_time": True})),
                  ImuNode(context=ros.context, **overrides({"use_sim_time": True,
                                                            **IMU_ERRORS})),
                  LabEnvNode(context=ros.context, **overrides({
                      "consumers": ["calibration_node"]}))):
         ros.add(node)
-    assert ros.spin_until(calib.done.done, timeout=120.0)
+    assert ros.spin_until(calib.done.done, timeout=timeout)
     assert calib.done.result() == 0, calib.failure
+
+
+def test_calibration_runs_a_schedule_file_to_completion(ros, tmp_path):
+    schedule = short_schedule(tmp_path / "short.yaml")
+    calib = CalibrationNode(context=ros.context, **overrides({
+        "use_sim_time": True, "schedule_file": schedule, "settle_hold_s": 0.1,
+        "credit_window_s": 0.25, "results_path": str(tmp_path / "results.yaml")}))
+    run_with_the_graph(ros, calib, timeout=120.0)
     doc = yaml.safe_load((tmp_path / "results.yaml").read_text())
     assert_recovers_truth(doc)
     assert [p["label"] for p in doc["poses"]] == (
@@ -176,14 +182,7 @@ def test_g_sensitivity_is_estimated_online_and_published_with_its_sigma(ros, tmp
     probe = ros.node("probe")
     probe.create_subscription(CalibrationResult, rc.CALIBRATION_RESULT, results.append,
                               rc.latched_qos())
-    for node in (calib, TurntableNode(context=ros.context, **overrides({"use_sim_time": True})),
-                 ImuNode(context=ros.context, **overrides({"use_sim_time": True,
-                                                           **IMU_ERRORS})),
-                 LabEnvNode(context=ros.context, **overrides({
-                     "consumers": ["calibration_node"]}))):
-        ros.add(node)
-    assert ros.spin_until(calib.done.done, timeout=180.0)
-    assert calib.done.result() == 0, calib.failure
+    run_with_the_graph(ros, calib, timeout=180.0)
     assert ros.spin_until(lambda: bool(results), timeout=5.0)
     doc = yaml.safe_load((tmp_path / "results.yaml").read_text())
     assert_recovers_truth(doc)

@@ -11,7 +11,7 @@ import yaml
 from sensor_msgs.msg import Imu, JointState
 
 from calibration_node.node import CalibrationNode
-from harness import overrides
+from harness import call, overrides
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, ImuErrors, SampleBatch
@@ -37,13 +37,6 @@ def collect(harness, topic, msg_type, depth=4000):
     got = []
     harness.nodes[-1].create_subscription(msg_type, topic, got.append, rc.stream_qos(depth))
     return got
-
-
-def call(harness, client, request):
-    assert harness.spin_until(client.service_is_ready, 10.0)
-    future = client.call_async(request)
-    assert harness.spin_until(future.done, 10.0)
-    return future.result()
 
 
 def zero_batch(first: int, count: int) -> SampleBatch:

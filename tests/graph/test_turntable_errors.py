@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
-from harness import overrides
+from harness import call, overrides
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
@@ -25,13 +25,6 @@ def collect(node, topic, msg_type, depth=4000):
     got = []
     node.create_subscription(msg_type, topic, got.append, rc.stream_qos(depth))
     return got
-
-
-def call(harness, client, request):
-    assert harness.spin_until(client.service_is_ready, 10.0)
-    future = client.call_async(request)
-    assert harness.spin_until(future.done, 10.0)
-    return future.result()
 
 
 def foundation_batch(first: int, count: int, rate=(0.0, 0.0, 0.0)) -> SampleBatch:

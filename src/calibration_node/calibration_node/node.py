@@ -30,8 +30,9 @@ from calibration_node.sequencer import Event, RunFeed, run_block, sequencer_from
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit
 from lab_interfaces.srv import MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
-from labtwin.cdr import STAMP
+from labtwin.cdr import header_stamp_ns
 from labtwin.estimation import UnderdeterminedError
+from labtwin.sampling import sample_index
 from labtwin.schedule import Step
 
 SERVICE_TIMEOUT_S = 2.0  # wall time to wait for the table's answer before asking again
@@ -174,12 +175,10 @@ class CalibrationNode(Node):
     def on_sample(self, topic: str, raw: bytes) -> None:
         """Step sequencing is the pure Sequencer's (shared with the offline replay, through
         the same RunFeed); the node turns its events into table commands, progress, credit
-        and the result. Per sample, so labtwin.cdr.header_stamp_ns and
-        labtwin.sampling.sample_index are inlined."""
+        and the result."""
         if self.failed:
             return
-        sec, nsec = STAMP.unpack_from(raw, 4)
-        self.feed.add(topic, round((sec * 1_000_000_000 + nsec) * self.rate_hz / 1e9), raw)
+        self.feed.add(topic, sample_index(header_stamp_ns(raw), self.rate_hz), raw)
         if topic not in self.feed.runs:  # a sample held in a run changes no count yet
             self.advance()
 

@@ -161,12 +161,11 @@ def run_replay(source: BagSource, replay: Replay) -> None:
     recorder logs receive time), so the two streams are merged by index through a small
     reorder buffer. Inside an open averaging window (short of its last sample) the order of
     the two streams does not matter, only each stream's own: a window sample goes in at
-    once, after its own stream's earlier samples (the bulk of a bag), and one that continues
-    its stream's run is appended to it on the spot."""
+    once, after its own stream's earlier samples (the bulk of a bag)."""
     seq = replay.seq
     seq.command_effective(seq.lockstep_index())  # step 0: from the first sample
     feed = RunFeed(seq, lambda events: on_events(replay, events))
-    runs, counts, rate = feed.runs, replay.counts, seq.rate_hz
+    counts, rate = replay.counts, seq.rate_hz
     imu, js = deque(), deque()
     queues = {IMU_DATA: imu, JOINT_STATES: js}
     stamp = STAMP.unpack_from
@@ -191,11 +190,7 @@ def run_replay(source: BagSource, replay: Replay) -> None:
                     first, _, earlier = queue.popleft()
                     feed.add(topic, first, earlier)
                 if not queue:  # the window's bulk: no need to wait for the other stream
-                    run = runs.get(topic)
-                    if run is not None and index == run[0] + len(run[1]):
-                        run[1].append(raw)
-                    else:
-                        feed.add(topic, index, raw)
+                    feed.add(topic, index, raw)
                     continue
             queue.append((index, topic, raw))
             while imu and js:

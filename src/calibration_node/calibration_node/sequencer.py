@@ -291,13 +291,10 @@ class RunFeed:
         seq = self.seq
         if seq.phase == "window" and seq.window_start <= index <= seq.window_end:
             run = self.runs.get(topic)
-            if run is None:
-                self.runs[topic] = run = (index, [raw])
-            elif index == run[0] + len(run[1]):
+            if run is None or index == run[0] + len(run[1]):
+                if run is None:
+                    self.runs[topic] = run = (index, [])
                 run[1].append(raw)
-            else:
-                run = None
-            if run is not None:
                 if index == seq.window_end or len(run[1]) >= self.max_run:
                     self.flush()
                 return

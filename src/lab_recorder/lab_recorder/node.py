@@ -16,7 +16,8 @@ from lab_interfaces.msg import FlowCredit
 from lab_recorder.schema import SCHEMA
 from labtwin import ros_common as rc
 from labtwin.bag import BagWriter
-from labtwin.cdr import STAMP, header_stamp_ns, parse_batch_header
+from labtwin.cdr import header_stamp_ns, parse_batch_header
+from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, SAMPLE_TOPICS
 
 UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
@@ -72,18 +73,15 @@ class RecorderNode(Node):
         return on_message
 
     def _sample_callback(self, topic: str):
-        """Per-sample messages (/imu/data, /joint_states): the hot path, kept to a few lines
-        (labtwin.cdr.header_stamp_ns and labtwin.sampling.sample_index inlined)."""
+        """Per-sample messages (/imu/data, /joint_states): the hot path, kept to a few lines."""
         write, next_sample, rate = self.writer.write, self.next_sample, self.rate_hz
-        unpack_stamp = STAMP.unpack_from
 
         def on_sample(raw: bytes) -> None:
-            sec, nsec = unpack_stamp(raw, 4)
-            stamp = sec * 1_000_000_000 + nsec
+            stamp = header_stamp_ns(raw)
             if stamp > self.last_stamp:
                 self.last_stamp = stamp
             write(topic, stamp, raw)
-            next_sample[topic] = round(stamp * rate / 1e9) + 1
+            next_sample[topic] = sample_index(stamp, rate) + 1
             self.since_update += 1
             if self.since_update >= self.update_every:  # credit bookkeeping: not per sample
                 self.update()
