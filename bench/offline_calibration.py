@@ -4,8 +4,13 @@ bare rosbags read of the same two topics of the same bag, in the same run.
     .venv/bin/python bench/offline_calibration.py [--bag DIR] [--scenario FILE] [--repeat N]
 
 Without --bag it first records one: `labtwin run scenarios/ideal.yaml` (the full six-rate +
-six-position calibration, 2 x 241,000 per-sample messages). Target: replay >= 70% of the bare
+six-position calibration, 2 x 245,000 per-sample messages). Target: replay >= 70% of the bare
 read's messages/s.
+
+The replay reads the bag by MCAP chunks (labtwin.bag.BagSource.batches: each chunk's messages
+located with numpy through its message index), not one message at a time through rosbags, so
+it can beat the bare rosbags read; the bench also prints that chunk read alone, so the
+replay's own cost (averaging and estimation) shows beside the reading.
 """
 
 from __future__ import annotations
@@ -30,6 +35,19 @@ def bare_read(bag: Path) -> tuple[int, float]:
         count = sum(1 for _ in bagio.iter_raw(reader, TOPICS))
     finally:
         reader.close()
+    return count, time.perf_counter() - start
+
+
+def chunk_read(bag: Path) -> tuple[int, float]:
+    """The same messages as the replay reads them (by chunks, each as bytes), and the seconds."""
+    from labtwin import bag as bagio
+
+    start = time.perf_counter()
+    source = bagio.BagSource(bag)
+    try:
+        count = sum(len(batch.raws()) for batch in source.batches(TOPICS))
+    finally:
+        source.close()
     return count, time.perf_counter() - start
 
 
@@ -59,16 +77,19 @@ def main() -> int:
         out = Path(tempfile.mkdtemp(prefix="labtwin-offline-bench-")) / "run"
         run(args.scenario, out)
         bag = out / "bag"
-    bare, replays = [], []
+    bare, chunks, replays = [], [], []
     for _ in range(args.repeat):  # interleaved, best of each: the machine's noise is large
         bare.append(bare_read(bag))
+        chunks.append(chunk_read(bag))
         replays.append(replay(bag, args.scenario))
     bare_n, bare_s = min(bare, key=lambda r: r[1])
+    chunk_n, chunk_s = min(chunks, key=lambda r: r[1])
     replay_n, replay_s = min(replays, key=lambda r: r[1])
     bare_rate, replay_rate = bare_n / bare_s, replay_n / replay_s
     print(f"bag {bag}: {bare_n:,} messages on {', '.join(TOPICS)}")
     print(f"  best of {args.repeat}, interleaved")
     print(f"  bare rosbags read     : {bare_rate:12,.0f} msg/s ({bare_s:.2f} s)")
+    print(f"  chunk read (replay's) : {chunk_n / chunk_s:12,.0f} msg/s ({chunk_s:.2f} s)")
     print(f"  offline calibration   : {replay_rate:12,.0f} msg/s ({replay_s:.2f} s, "
           f"{replay_n:,} messages replayed and estimated)")
     print(f"  replay / bare read    : {100 * replay_rate / bare_rate:.0f}% (target >= 70%)")

@@ -59,3 +59,60 @@ def test_what_was_flushed_survives_the_writer_being_killed(tmp_path):
     assert not source.complete
     got = [(t, bytes(raw)) for _, t, raw in source.messages([IMU_DATA])]
     assert got == flushed  # every flushed message, nothing half-written
+
+
+def _topic_messages(source: bagio.BagSource, topics: list[str], batches: bool
+                    ) -> dict[str, list[bytes]]:
+    out: dict[str, list[bytes]] = {t: [] for t in topics}
+    if batches:
+        for batch in source.batches(topics):
+            out[batch.topic] += batch.raws()
+    else:
+        for topic, _, raw in source.messages(topics):
+            out[topic].append(bytes(raw))
+    return out
+
+
+def test_reading_by_chunks_gives_each_topic_the_messages_rosbags_reads(tmp_path):
+    imu, other = imu_messages(0, 2500), imu_messages(7, 1200)  # several chunks, interleaved
+    writer = bagio.BagWriter(tmp_path / "bag", TOPICS)
+    for k, (stamp, raw) in enumerate(imu):
+        writer.write(IMU_DATA, stamp, raw)
+        if k < len(other):
+            writer.write("/uut/true_motion", other[k][0], other[k][1][:40 + k % 17])
+    writer.close()
+    source = bagio.BagSource(tmp_path / "bag")
+    assert source._chunk_readable_files() == [tmp_path / "bag" / "bag.mcap"]
+    topics = [IMU_DATA, "/uut/true_motion"]
+    by_chunks = _topic_messages(source, topics, batches=True)
+    assert by_chunks == _topic_messages(source, topics, batches=False)
+    assert by_chunks[IMU_DATA] == [raw for _, raw in imu]
+    assert len(by_chunks["/uut/true_motion"]) == len(other)
+
+
+def test_chunks_without_message_indexes_and_compressed_chunks_are_read(tmp_path):
+    """An MCAP file of another writer (the mcap package's): lz4 chunks, chunk index but no
+    MessageIndex records, so each chunk's records are scanned."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    messages = imu_messages(0, 900)
+    path = tmp_path / "other.mcap"
+    with path.open("wb") as stream:
+        writer = Writer(stream, chunk_size=64 * 1024, compression=CompressionType.LZ4,
+                        index_types=IndexType.CHUNK)
+        writer.start()
+        schema = writer.register_schema("sensor_msgs/msg/Imu", "ros2msg", b"")
+        imu = writer.register_channel(IMU_DATA, "cdr", schema)
+        clock = writer.register_channel("/clock", "cdr", schema)
+        for k, (stamp, raw) in enumerate(messages):
+            writer.add_message(imu, stamp, raw, stamp, sequence=k)
+            writer.add_message(clock, stamp, b"\0\1\0\0" + raw[4:12], stamp)
+        writer.finish()
+    with path.open("rb") as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    assert {c.compression for c in chunks} == {"lz4"}
+    assert not any(c.message_index_offsets for c in chunks)
+    batches = list(bagio.iter_chunk_batches(path, [IMU_DATA]))
+    assert len(batches) > 3 and {b.topic for b in batches} == {IMU_DATA}
+    assert [raw for b in batches for raw in b.raws()] == [raw for _, raw in messages]

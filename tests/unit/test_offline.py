@@ -88,10 +88,12 @@ def expected_windows(window: int = WINDOW, steps: int = 6) -> list[tuple[int, in
 
 
 def write_bag(path: Path, *, window: int = WINDOW, drop: set[tuple[str, int]] = frozenset(),
-              topics=TOPICS, tail: int = 20, names=JOINT_NAMES) -> list[tuple[str, int, bytes]]:
+              topics=TOPICS, tail: int = 20, names=JOINT_NAMES, joints_late: bool = False
+              ) -> list[tuple[str, int, bytes]]:
     """A static six-position run of an ideal table (each pose reached at its command sample)
-    and an IMU with only an accelerometer bias; `drop` removes (topic, sample) pairs.
-    Returns what was written, in write order."""
+    and an IMU with only an accelerometer bias; `drop` removes (topic, sample) pairs;
+    `joints_late` writes every joint state after the last IMU sample (as a recorder that
+    logs receive time might). Returns what was written, in write order."""
     p = params(static_window_s=window / RATE)
     lab = Lab(math.radians(p["survey.latitude_deg"]), p["survey.gravity"])
     mount = Mount(np.eye(3), np.zeros(3))
@@ -111,6 +113,8 @@ def write_bag(path: Path, *, window: int = WINDOW, drop: set[tuple[str, int]] = 
                            (IMU_DATA, imu_cdr(stamp, omega[i], force[i] + BIAS))):
             if topic in kept and (topic, k) not in drop:
                 written.append((topic, stamp, raw))
+    if joints_late:
+        written.sort(key=lambda message: message[0] == JOINT_STATES)
     for topic, stamp, raw in written:
         writer.write(topic, stamp, raw)
     writer.close()
@@ -132,6 +136,36 @@ def test_windows_follow_the_lockstep_rule_and_recover_the_bias(tmp_path):
     assert doc["truth"]["accel"]["bias"] == BIAS.tolist()
     assert doc["run"]["status"] == "ok"
     assert doc["run"]["lost_samples"] == {IMU_DATA: 0, JOINT_STATES: 0}
+
+
+def test_reading_by_chunks_gives_what_reading_one_by_one_gives(tmp_path, monkeypatch):
+    lo, _ = expected_windows()[3]
+    write_bag(tmp_path / "bag", drop={(IMU_DATA, lo + 7), (JOINT_STATES, 3)})
+    by_chunks = []
+    monkeypatch.setattr(offline.BagSource, "batches", _spy(offline.BagSource.batches,
+                                                           by_chunks))
+    doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
+    assert by_chunks == [True] and len(warnings) == 1 and len(doc["poses"]) == 5
+    monkeypatch.setattr(offline.BagSource, "_chunk_readable_files", lambda self: None)
+    assert offline.calibrate_bag(tmp_path / "bag", params())[:2] == (doc, warnings)
+    assert by_chunks == [True, False]
+
+
+def _spy(batches, log: list[bool]):
+    """BagSource.batches that logs whether it read by chunks."""
+    def spy(self, topics):
+        log.append(self._chunk_readable_files() is not None)
+        return batches(self, topics)
+    return spy
+
+
+def test_a_stream_logged_after_the_other_is_merged_by_its_stamps(tmp_path):
+    write_bag(tmp_path / "in order")
+    write_bag(tmp_path / "late", joints_late=True)
+    expected, _, _ = offline.calibrate_bag(tmp_path / "in order", params())
+    doc, warnings, _ = offline.calibrate_bag(tmp_path / "late", params())
+    assert warnings == [] and starts(doc) == [lo for lo, _ in expected_windows()]
+    assert doc["accel"] == expected["accel"] and doc["poses"] == expected["poses"]
 
 
 def test_gap_in_a_window_refuses_that_pose_with_a_warning(tmp_path):
@@ -296,14 +330,17 @@ def test_bad_schedule_file_is_one_line_and_no_output(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def test_the_replays_inlined_stamp_to_index_is_sampling_sample_index():
-    from calibration_node.offline import STAMP
-    from labtwin.cdr import header_stamp_ns
-    from labtwin.sampling import sample_index
+def test_the_replays_vectorised_stamp_to_index_is_sampling_sample_index():
+    from labtwin.cdr import STAMP, header_stamp_ns, header_stamps_ns
+    from labtwin.sampling import sample_index, sample_indices
 
+    stamps = (0, 2_500_000, 1_250_000, 3_750_000, 1_000_000_001, 7_999_999_999, 10**12 + 3,
+              1797196691 * 10**9, 1797196691 * 10**9 + 1_250_000)  # halves: to even
+    raws = [b"\x00\x01\x00\x00" + STAMP.pack(*divmod(stamp, 1_000_000_000)) + b"\x00" * k
+            for k, stamp in enumerate(stamps)]
+    ends = np.cumsum([len(r) for r in raws])
+    starts = ends - [len(r) for r in raws]
+    batch = header_stamps_ns(b"".join(raws), starts, ends)
+    assert batch.tolist() == [header_stamp_ns(raw) for raw in raws] == list(stamps)
     for rate in (400.0, 200.0, 333.0, 1000.0):
-        for stamp in (0, 2_500_000, 1_000_000_001, 7_999_999_999, 10**12 + 3, 1797196691 * 10**9):
-            raw = b"\x00\x01\x00\x00" + STAMP.pack(*divmod(stamp, 1_000_000_000)) + b"\x00" * 8
-            sec, nsec = STAMP.unpack_from(raw, 4)
-            inline = round((sec * 1_000_000_000 + nsec) * rate / 1e9)
-            assert inline == sample_index(header_stamp_ns(raw), rate)
+        assert sample_indices(batch, rate).tolist() == [sample_index(s, rate) for s in stamps]

@@ -18,10 +18,12 @@ or a repeat inside its window), per pose the bag ends in, and for a truncated fi
 
 from __future__ import annotations
 
-from collections import deque
+from bisect import bisect_left
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from calibration_node import procedure
 from calibration_node.plan import resolve_schedule_file
@@ -35,9 +37,10 @@ from calibration_node.sequencer import (
     sequencer_from_params,
 )
 from labtwin.bag import BagError, BagSource, imu_errors_block
-from labtwin.cdr import STAMP, CdrError
+from labtwin.cdr import CdrError, header_stamps_ns
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
+from labtwin.sampling import sample_indices
 from labtwin.schedule import BUILTIN_SCHEDULES
 from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
 
@@ -68,6 +71,20 @@ class StreamCount:
             self.lost += index - self.last - 1 if index > self.last else 1
             self.repeats += index <= self.last
         self.last = index if self.last is None else max(self.last, index)
+
+    def add_many(self, indices: np.ndarray) -> None:
+        """add() of each index, vectorised."""
+        if not len(indices):
+            return
+        if self.last is None:
+            self.add(int(indices[0]))
+            indices = indices[1:]
+        running = np.maximum.accumulate(np.concatenate([[self.last], indices]))
+        step = indices - running[:-1]
+        self.samples += len(indices)
+        self.lost += int(np.where(step > 0, step - 1, 1).sum())
+        self.repeats += int((step <= 0).sum())
+        self.last = int(running[-1])
 
 
 @dataclass
@@ -155,49 +172,22 @@ def check_streams(source: BagSource, replay: Replay) -> None:
 def run_replay(source: BagSource, replay: Replay) -> None:
     """Feed the bag's samples to the sequencer (sequencer.RunFeed: window samples in runs,
     anything else one by one) in sample-index order, counting every sample and keeping the
-    first /imu/injected_errors message.
-
-    Log time need not be the stamp order (a truncated bag is read in file order, another
-    recorder logs receive time), so the two streams are merged by index through a small
-    reorder buffer. Inside an open averaging window (short of its last sample) the order of
-    the two streams does not matter, only each stream's own: a window sample goes in at
-    once, after its own stream's earlier samples (the bulk of a bag)."""
+    first /imu/injected_errors message. The bag comes in batches (a chunk's messages of one
+    topic, labtwin.bag.BagSource.batches): stamps, sample indices and counts are computed
+    per batch, and the two streams are merged (StreamMerge)."""
     seq = replay.seq
     seq.command_effective(seq.lockstep_index())  # step 0: from the first sample
-    feed = RunFeed(seq, lambda events: on_events(replay, events))
-    counts, rate = replay.counts, seq.rate_hz
-    imu, js = deque(), deque()
-    queues = {IMU_DATA: imu, JOINT_STATES: js}
-    stamp = STAMP.unpack_from
+    merge = StreamMerge(seq, RunFeed(seq, lambda events: on_events(replay, events)))
     try:
-        for topic, _, raw in source.messages((*STREAMS, IMU_INJECTED_ERRORS)):
-            queue = queues.get(topic)
-            if queue is None:
-                replay.truth_raw = replay.truth_raw or raw
+        for batch in source.batches((*STREAMS, IMU_INJECTED_ERRORS)):
+            if batch.topic == IMU_INJECTED_ERRORS:
+                replay.truth_raw = replay.truth_raw or batch.raws()[0]
                 continue
-            sec, nsec = stamp(raw, 4)  # labtwin.cdr.header_stamp_ns and sampling.sample_index,
-            index = round((sec * 1_000_000_000 + nsec) * rate / 1e9)  # inlined: per sample
-            count = counts[topic]
-            if count.last is not None and index == count.last + 1:  # StreamCount.add, no gap
-                count.samples += 1
-                count.last = index
-            else:
-                count.add(index)
-            if seq.phase in ("done", "failed"):
-                continue  # keep counting the streams
-            if seq.phase == "window" and seq.window_start <= index < seq.window_end:
-                while queue and queue[0][0] < index:  # the stream's own earlier samples
-                    first, _, earlier = queue.popleft()
-                    feed.add(topic, first, earlier)
-                if not queue:  # the window's bulk: no need to wait for the other stream
-                    feed.add(topic, index, raw)
-                    continue
-            queue.append((index, topic, raw))
-            while imu and js:
-                feed.add(*_pop_lowest(imu, js))
-        for index, topic, raw in imu or js:  # the stream that outlasted the other
-            feed.add(topic, index, raw)
-        feed.flush()
+            indices = sample_indices(header_stamps_ns(batch.buffer, batch.starts, batch.ends),
+                                     seq.rate_hz)
+            replay.counts[batch.topic].add_many(indices)  # counted even once done
+            merge.push(batch.topic, indices, batch.raws())
+        merge.finish()
     except CdrError as exc:
         raise OfflineError(f"bag {source.path}, {exc}") from exc
     if seq.phase not in ("done", "failed"):
@@ -207,11 +197,91 @@ def run_replay(source: BagSource, replay: Replay) -> None:
             "whole schedule; the remaining poses are missing")
 
 
-def _pop_lowest(imu: deque, js: deque) -> tuple[str, int, bytes]:
-    """(topic, index, raw) of the lower index of the two queue heads (joint states first on
-    a tie)."""
-    index, topic, raw = (imu if imu[0][0] < js[0][0] else js).popleft()
-    return topic, index, raw
+class _Pending:
+    """A stream's samples read but not yet fed: indices[pos:], raws[pos:]. `ascending`:
+    the pending indices strictly increase (then bisect finds a window's end)."""
+
+    def __init__(self) -> None:
+        self.indices: list[int] = []
+        self.raws: list[bytes] = []
+        self.pos = 0
+        self.ascending = True
+
+    def __bool__(self) -> bool:
+        return self.pos < len(self.indices)
+
+    def extend(self, indices: np.ndarray, raws: list[bytes]) -> None:
+        if self.pos:  # drop what was fed
+            del self.indices[:self.pos], self.raws[:self.pos]
+            self.pos = 0
+        if not self.indices:
+            self.ascending = True
+        self.ascending = self.ascending and bool((np.diff(indices) > 0).all()) and (
+            not self.indices or int(indices[0]) > self.indices[-1])
+        self.indices.extend(indices.tolist())
+        self.raws.extend(raws)
+
+
+class StreamMerge:
+    """The two streams merged into sample-index order for a RunFeed (joint states first on
+    a tie), as they come in batches.
+
+    Log time need not be the stamp order (a truncated bag is read in file order, another
+    recorder logs receive time), so a stream's samples wait until the other stream has
+    caught up. Inside an open averaging window (short of its last sample) the order of the
+    two streams does not matter, only each stream's own: there a stream's samples go in at
+    once, as a run when they are consecutive (the bulk of a bag)."""
+
+    def __init__(self, seq: Sequencer, feed: RunFeed) -> None:
+        self.seq, self.feed = seq, feed
+        self.pending = {topic: _Pending() for topic in STREAMS}
+
+    def push(self, topic: str, indices: np.ndarray, raws: list[bytes]) -> None:
+        if self.seq.phase in ("done", "failed"):
+            return
+        self.pending[topic].extend(indices, raws)
+        self._drain()
+
+    def finish(self) -> None:
+        """The bag has ended: feed what the stream that outlasted the other still holds."""
+        self._drain()
+        for topic, queue in self.pending.items():
+            while queue:
+                self.feed.add(topic, queue.indices[queue.pos], queue.raws[queue.pos])
+                queue.pos += 1
+        self.feed.flush()
+
+    def _drain(self) -> None:
+        seq, feed = self.seq, self.feed
+        imu, js = self.pending[IMU_DATA], self.pending[JOINT_STATES]
+        while seq.phase not in ("done", "failed"):
+            if seq.phase == "window":
+                self._window_bulk(IMU_DATA, imu)
+                self._window_bulk(JOINT_STATES, js)
+            if not (imu and js):
+                return
+            topic, queue = ((IMU_DATA, imu) if imu.indices[imu.pos] < js.indices[js.pos]
+                            else (JOINT_STATES, js))
+            feed.add(topic, queue.indices[queue.pos], queue.raws[queue.pos])
+            queue.pos += 1
+
+    def _window_bulk(self, topic: str, queue: _Pending) -> None:
+        """Feed the stream's pending samples before the open window's last one."""
+        seq, feed = self.seq, self.feed
+        indices, raws, end = queue.indices, queue.raws, seq.window_end
+        if queue.ascending:
+            stop = bisect_left(indices, end, queue.pos)
+            start = max(bisect_left(indices, seq.window_start, queue.pos, stop), queue.pos)
+            for k in range(queue.pos, start):  # before the window: one by one
+                feed.add(topic, indices[k], raws[k])
+            if start < stop and indices[stop - 1] - indices[start] == stop - 1 - start:
+                feed.add_run(topic, indices[start], raws[start:stop])  # consecutive
+                queue.pos = stop
+                return
+            queue.pos = start
+        while queue and indices[queue.pos] < end and seq.phase == "window":
+            feed.add(topic, indices[queue.pos], raws[queue.pos])
+            queue.pos += 1
 
 
 def on_events(replay: Replay, events: list[Event]) -> None:

@@ -301,6 +301,25 @@ class RunFeed:
         self.flush()
         self._one(topic, index, raw)
 
+    def add_run(self, topic: str, first: int, raws: Sequence[bytes]) -> None:
+        """add() of samples first, first + 1, ... of one stream; in one go when they all lie
+        in the open window before its last sample (the offline replay's bulk)."""
+        seq = self.seq
+        if not (seq.phase == "window" and seq.window_start <= first
+                and first + len(raws) <= seq.window_end):
+            for k, raw in enumerate(raws):
+                self.add(topic, first + k, raw)
+            return
+        run = self.runs.get(topic)
+        if run is not None and first != run[0] + len(run[1]):
+            self.flush()
+            run = None
+        if run is None:
+            self.runs[topic] = run = (first, [])
+        run[1].extend(raws)
+        if len(run[1]) >= self.max_run:
+            self.flush()
+
     def flush(self) -> None:
         """Feed the collected runs (IMU first: the order of the streams inside a window
         does not matter), one by one where the sequencer does not take a run whole."""

@@ -2,6 +2,14 @@
 the twin's own interfaces (their .msg files from the ament index, or from src/ when the
 package is not installed).
 
+Bulk reading (`BagSource.batches`, `MessageBatch`): the messages of one topic in one MCAP
+chunk as slices of the chunk's bytes, located through the chunk's MessageIndex records
+(MCAP spec: one per channel after each chunk, (log_time, offset) pairs) with numpy instead
+of one Python object per message, so a replay of the per-sample topics can work on whole
+chunks. Chunks come in file order (mcap's summary: ChunkIndex), and the mcap package
+decompresses them. A bag this cannot read so (no summary, a compression mcap lacks) is
+read through rosbags' messages, grouped into the same batches.
+
 Truncated recordings (`BagSource`): rosbags writes chunked MCAP (one chunk per ~1 MiB of
 uncompressed messages, held in memory until full; schemas and channels in the first chunk)
 and the summary, footer and metadata.yaml only on close. A recorder killed with SIGKILL
@@ -14,13 +22,20 @@ from __future__ import annotations
 
 import struct
 import sys
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from functools import lru_cache
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import InvalidMagic, McapError
-from mcap.reader import NonSeekingReader
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import get_chunk_data_stream
+from mcap.stream_reader import lz4 as _lz4
+from mcap.stream_reader import zstandard as _zstandard
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -163,6 +178,136 @@ def iter_batches(reader: Reader, topic: str
             yield msg.first_index, msg.rate_hz, dict(zip(msg.channels, values))
 
 
+@dataclass(frozen=True)
+class MessageBatch:
+    """Serialized messages of one topic, in file order: message k is
+    buffer[starts[k]:ends[k]]."""
+
+    topic: str
+    buffer: bytes
+    starts: np.ndarray  # int64
+    ends: np.ndarray  # int64
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def raws(self) -> list[bytes]:
+        buffer = self.buffer
+        return [buffer[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist())]
+
+    @classmethod
+    def of(cls, topic: str, raws: Sequence[bytes]) -> MessageBatch:
+        """A batch of separate messages (joined into one buffer)."""
+        ends = np.cumsum([len(r) for r in raws], dtype=np.int64)
+        return cls(topic, b"".join(raws), ends - np.array([len(r) for r in raws],
+                                                          dtype=np.int64), ends)
+
+
+GROUP = 4096  # messages per batch when read one by one (rosbags, a truncated file)
+_MESSAGE_DATA = 1 + 8 + 22  # opcode, record length, channel/sequence/log/publish time
+
+
+def grouped(messages: Iterable[tuple[str, int, bytes]], topics: Iterable[str]
+            ) -> Iterator[MessageBatch]:
+    """MessageBatch per topic of every GROUP messages (each topic's own order kept)."""
+    topics = set(topics)
+    pending: dict[str, list[bytes]] = {}
+    count = 0
+    for topic, _, raw in messages:
+        if topic in topics:
+            pending.setdefault(topic, []).append(raw)
+            count += 1
+            if count >= GROUP:
+                yield from (MessageBatch.of(t, r) for t, r in pending.items())
+                pending, count = {}, 0
+    yield from (MessageBatch.of(t, r) for t, r in pending.items())
+
+
+def _chunk_reader_refusal(summary) -> str | None:
+    """Why mcap's summary does not allow reading by chunks, or None."""
+    if summary is None or not summary.chunk_indexes:
+        return "no chunk index in the summary"
+    decompressors = {"": True, "zstd": _zstandard is not None, "lz4": _lz4 is not None}
+    for index in summary.chunk_indexes:
+        if not decompressors.get(index.compression, False):
+            return f"chunk compression {index.compression!r} (not in the mcap package here)"
+    return None
+
+
+def _channel_offsets(index_bytes: bytes) -> dict[int, np.ndarray]:
+    """channel id -> record offsets in the chunk, from the MessageIndex records after it."""
+    out, pos = {}, 0
+    view = memoryview(index_bytes)
+    while pos + 15 <= len(view):
+        opcode, length, channel, size = struct.unpack_from("<BQHI", view, pos)
+        if opcode != 0x07:  # not a MessageIndex (the spec allows other records here)
+            pos += 9 + length
+            continue
+        pairs = np.frombuffer(view, dtype="<u8", count=size // 8, offset=pos + 15)
+        out[channel] = np.sort(pairs[1::2].astype(np.int64))
+        pos += 9 + length
+    return out
+
+
+def _scan_offsets(data: bytes) -> dict[int, np.ndarray]:
+    """channel id -> Message record offsets of a chunk without MessageIndex records."""
+    out: dict[int, list[int]] = {}
+    pos, end = 0, len(data)
+    while pos + 9 <= end:
+        opcode, length = struct.unpack_from("<BQ", data, pos)
+        if opcode == 0x05:
+            (channel,) = struct.unpack_from("<H", data, pos + 9)
+            out.setdefault(channel, []).append(pos)
+        pos += 9 + length
+    return {c: np.array(o, dtype=np.int64) for c, o in out.items()}
+
+
+def iter_chunk_batches(mcap: Path, topics: Iterable[str]) -> Iterator[MessageBatch]:
+    """MessageBatch per topic and chunk of an indexed .mcap file, in file order. BagError
+    (before any batch) if the file cannot be read by chunks (see the module docstring)."""
+    topics = set(topics)
+    with mcap.open("rb") as stream:
+        try:
+            summary = make_reader(stream).get_summary()
+        except (McapError, struct.error, ValueError) as exc:
+            raise BagError(f"{mcap}: no readable summary ({exc})") from exc
+        refusal = _chunk_reader_refusal(summary)
+        if refusal:
+            raise BagError(f"{mcap} cannot be read by chunks: {refusal}")
+        wanted = {cid: c.topic for cid, c in summary.channels.items() if c.topic in topics}
+        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            channels = set(index.message_index_offsets) & set(wanted)
+            if index.message_index_offsets and not channels:
+                continue
+            stream.seek(index.chunk_start_offset + 9)  # past opcode and record length
+            record = stream.read(index.chunk_length - 9 + index.message_index_length)
+            chunk = Chunk.read(ReadDataStream(BytesIO(record)))
+            try:
+                data_stream, _ = get_chunk_data_stream(chunk, validate_crc=True)
+            except McapError as exc:  # a checksum mismatch: a damaged file
+                raise BagError(f"{mcap}: chunk at byte {index.chunk_start_offset}: {exc}"
+                               ) from exc
+            data = data_stream.read(index.uncompressed_size)
+            offsets = (_channel_offsets(record[index.chunk_length - 9:])
+                       if index.message_index_offsets else _scan_offsets(data))
+            yield from _chunk_batches(data, offsets, wanted)
+
+
+def _chunk_batches(data: bytes, offsets: Mapping[int, np.ndarray], wanted: Mapping[int, str]
+                   ) -> Iterator[MessageBatch]:
+    """The wanted channels' messages of one uncompressed chunk."""
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    for channel, at in offsets.items():
+        if channel not in wanted or not len(at):
+            continue
+        if at.max() + _MESSAGE_DATA > len(data):
+            raise BagError(f"chunk message index points past the chunk ({at.max()} of "
+                           f"{len(data)} bytes)")
+        length = u8[at[:, None] + np.arange(1, 9)].copy().view("<u8").ravel().astype(np.int64)
+        starts = at + _MESSAGE_DATA
+        yield MessageBatch(wanted[channel], data, starts, starts + length - 22)
+
+
 def imu_errors_block(raw: bytes) -> dict:
     """truth block (gyro/accel: bias, scale_factor, misalignment 3x3) of a serialized
     lab_interfaces/ImuErrors (/imu/injected_errors)."""
@@ -224,6 +369,37 @@ class BagSource:
             return
         for mcap in self._mcaps:
             yield from self._stream(mcap, topics)
+
+    def batches(self, topics: Iterable[str]) -> Iterator[MessageBatch]:
+        """The messages as MessageBatch: by chunks where the files allow it (the bulk path),
+        else as `messages` gives them, grouped; each topic in its own order."""
+        topics = set(topics)
+        mcaps = self._chunk_readable_files()
+        if mcaps is None:
+            yield from grouped(self.messages(topics), topics)
+            return
+        for mcap in mcaps:
+            yield from iter_chunk_batches(mcap, topics)
+
+    def _chunk_readable_files(self) -> list[Path] | None:
+        """The .mcap files rosbags reads (decompressed copies of a file-compressed bag), if
+        every one can be read by chunks."""
+        if self._reader is None:
+            return None
+        storages = getattr(getattr(self._reader, "storage", None), "storages", None)
+        if not storages:
+            return None
+        paths = [Path(getattr(s, "path", "")) for s in storages]
+        for path in paths:
+            if path.suffix != ".mcap" or not path.is_file():
+                return None
+            with path.open("rb") as stream:
+                try:
+                    if _chunk_reader_refusal(make_reader(stream).get_summary()):
+                        return None
+                except (McapError, struct.error, ValueError):
+                    return None
+        return paths
 
     def _stream(self, mcap: Path, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
         count = 0

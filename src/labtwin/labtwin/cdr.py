@@ -75,6 +75,17 @@ def header_stamp_ns(buf: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def header_stamps_ns(buffer: bytes, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """header_stamp_ns of the messages buffer[starts[k]:ends[k]] at once (int64 ns)."""
+    if len(starts) and int((ends - starts).min()) < _HEADER + 8:
+        short = int(np.argmin(ends - starts))
+        raise CdrError(f"message {short} of a batch has {int(ends[short] - starts[short])} "
+                       f"bytes, expected at least {_HEADER + 8} (encapsulation and stamp)")
+    u8 = np.frombuffer(buffer, dtype=np.uint8)
+    sec_nsec = u8[starts[:, None] + np.arange(_HEADER, _HEADER + 8)].copy().view("<u4")
+    return sec_nsec[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + sec_nsec[:, 1]
+
+
 def _stamp_and_frame_end(buf: bytes) -> tuple[int, int]:
     sec, nsec, length = struct.unpack_from("<iII", buf, _HEADER)
     return sec * 1_000_000_000 + nsec, _HEADER + 12 + length

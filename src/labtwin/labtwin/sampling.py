@@ -19,3 +19,9 @@ def sample_stamp_ns(index: np.ndarray | int, rate_hz: float) -> np.ndarray:
 def sample_index(stamp_ns: int, rate_hz: float) -> int:
     """The sample a stamp belongs to (nearest k with k / rate_hz = stamp)."""
     return round(stamp_ns * rate_hz / 1e9)
+
+
+def sample_indices(stamps_ns: np.ndarray, rate_hz: float) -> np.ndarray:
+    """sample_index of every stamp (the same float64 arithmetic; np.rint and round() both
+    round half to even)."""
+    return np.rint(np.asarray(stamps_ns, dtype=np.int64) * rate_hz / 1e9).astype(np.int64)

@@ -16,8 +16,8 @@ import numpy as np
 import yaml
 
 from labtwin import bag as bagio
-from labtwin.cdr import header_stamp_ns, parse_batch_header
-from labtwin.sampling import sample_index
+from labtwin.cdr import header_stamps_ns, parse_batch_header
+from labtwin.sampling import sample_indices
 from labtwin.topics import BATCH_TOPICS, IMU_INJECTED_ERRORS, SAMPLE_TOPICS
 from labtwin_cli import environment_report
 
@@ -28,32 +28,32 @@ class ResultsError(RuntimeError):
     """The run left no valid calibration to report."""
 
 
-def injected_errors(reader) -> dict | None:
+def injected_errors(source: bagio.BagSource) -> dict | None:
     """truth block from the first /imu/injected_errors message, or None if not recorded."""
-    store = bagio.typestore()
-    for _, _, raw in bagio.iter_raw(reader, [IMU_INJECTED_ERRORS]):
-        msg = store.deserialize_cdr(raw, "lab_interfaces/msg/ImuErrors")
-        return {name: {"bias": getattr(msg, name).bias.tolist(),
-                       "scale_factor": getattr(msg, name).scale_factor.tolist(),
-                       "misalignment": getattr(msg, name).misalignment.reshape(3, 3).tolist()}
-                for name in ("gyro", "accel")}
+    for _, _, raw in source.messages([IMU_INJECTED_ERRORS]):
+        return bagio.imu_errors_block(raw)
     return None
 
 
-def stream_counts(reader, rate_hz: float) -> tuple[dict, dict]:
-    """Samples per stream and how many are missing or repeated between the first and last."""
-    indices: dict[str, list[int]] = {t: [] for t in SAMPLE_TOPICS + BATCH_TOPICS}
-    for topic, _, raw in bagio.iter_raw(reader, list(indices)):
-        if topic in SAMPLE_TOPICS:
-            indices[topic].append(sample_index(header_stamp_ns(raw), rate_hz))
+def stream_counts(source: bagio.BagSource, rate_hz: float) -> tuple[dict, dict]:
+    """Samples per stream and how many are missing or repeated between the first and last
+    (read by chunks: labtwin.bag.BagSource.batches)."""
+    indices: dict[str, list[np.ndarray]] = {t: [] for t in SAMPLE_TOPICS + BATCH_TOPICS}
+    for batch in source.batches(list(indices)):
+        if batch.topic in SAMPLE_TOPICS:
+            stamps = header_stamps_ns(batch.buffer, batch.starts, batch.ends)
+            indices[batch.topic].append(sample_indices(stamps, rate_hz))
         else:
-            first, count = parse_batch_header(raw)
-            indices[topic].extend(range(first, first + count))
+            for raw in batch.raws():
+                first, count = parse_batch_header(raw)
+                indices[batch.topic].append(np.arange(first, first + count, dtype=np.int64))
     samples, lost = {}, {}
-    for topic, idx in indices.items():
+    for topic, parts in indices.items():
+        idx = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        unique = len(np.unique(idx))
         samples[topic] = len(idx)
-        span = (max(idx) - min(idx) + 1) if idx else 0
-        lost[topic] = int(span - len(set(idx)) + (len(idx) - len(set(idx))))
+        span = int(idx.max() - idx.min() + 1) if len(idx) else 0
+        lost[topic] = span - unique + (len(idx) - unique)
     return samples, lost
 
 
@@ -66,12 +66,12 @@ def assemble(calibration_yaml: Path, bag_dir: Path, scenario: Path, seed: int | 
     if not calibration_yaml.is_file():
         raise ResultsError(f"the calibration node wrote no {calibration_yaml.name}")
     doc = yaml.safe_load(calibration_yaml.read_text())
-    reader = bagio.open_bag(bag_dir)
+    source = bagio.BagSource(bag_dir)
     try:
-        truth = injected_errors(reader)
-        samples, lost = stream_counts(reader, doc["run"]["sample_rate_hz"])
+        truth = injected_errors(source)
+        samples, lost = stream_counts(source, doc["run"]["sample_rate_hz"])
     finally:
-        reader.close()
+        source.close()
     if truth is not None:
         doc["truth"] = truth
         doc["error"] = error_block(doc, truth)

@@ -1,0 +1,29 @@
+"""labtwin_cli.results.stream_counts: the sample accounting of results.yaml, against a hand
+count of a bag with a gap and a repeat."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imu_node.node import imu_serializer
+from labtwin import bag as bagio
+from labtwin import ros_common as rc
+from labtwin.topics import IMU_DATA, RECORDED_TOPICS
+from labtwin_cli.results import stream_counts
+
+
+def test_stream_counts_count_a_gap_and_a_repeat(tmp_path):
+    indices = [*range(0, 10), *range(12, 3000), 50]  # 10 and 11 missing, 50 twice
+    stamps = rc.sample_stamp_ns(np.array(indices), 400.0)
+    raws = imu_serializer("uut").build(stamps, {"angular_velocity": np.zeros((len(stamps), 3)),
+                                                "linear_acceleration": np.zeros((len(stamps), 3))})
+    writer = bagio.BagWriter(tmp_path / "bag", [(t, m) for t, m, _ in RECORDED_TOPICS])
+    for stamp, raw in zip(stamps, raws):
+        writer.write(IMU_DATA, int(stamp), raw)
+    writer.close()
+    source = bagio.BagSource(tmp_path / "bag")
+    samples, lost = stream_counts(source, 400.0)
+    source.close()
+    assert samples[IMU_DATA] == 2999  # 3000 - 2 + 1
+    assert lost[IMU_DATA] == 3  # two missing, one repeated
+    assert all(n == 0 for topic, n in samples.items() if topic != IMU_DATA)
