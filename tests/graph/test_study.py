@@ -64,3 +64,39 @@ def test_the_survey_case_shows_the_gravity_survey_error_in_the_accel_scale_facto
     np.testing.assert_allclose(np.array(doc["accel"]["scale_factor"])
                                - np.array(doc["influence"]["accel"]["scale_factor"]),
                                doc["truth"]["accel"]["scale_factor"], atol=1e-9)
+
+
+ENVIRONMENT_CASES = ["truck", "walking", "subway", "centrifugal"]
+
+
+@pytest.mark.graph
+def test_the_environment_cases_are_bounded_by_their_disturbance_and_ordered_as_the_paper(
+        tmp_path):
+    """The environment cases of the study (paper section 3, Figures 5-7), quick schedules.
+
+    - A window mean cannot exceed the disturbance's peak at the UUT: |bias influence| <=
+      the run's peak angular rate / acceleration (results.environment).
+    - The subway's lines (40, 45, ..., 60 Hz) complete whole periods in every 1 s static
+      window, so their mean is zero: its accel bias influence vanishes to rounding, while the
+      truck's (a passing, non-stationary source) does not.
+    - Paper: walking excites the foundation two orders of magnitude more than the truck,
+      and the centrifugal case is of the same order as walking."""
+    out = tmp_path / "study"
+    assert main(["study", "influence", "--quick", "--scenarios", str(SCENARIOS), "--out",
+                 str(out), "--cases", *ENVIRONMENT_CASES]) == 0
+    docs = {case: yaml.safe_load((out / case / "results.yaml").read_text())
+            for case in ENVIRONMENT_CASES}
+    deg_h, mg = np.pi / 180 / 3600, 9.80665e-3
+    gyro, accel = {}, {}
+    for case, doc in docs.items():
+        gyro[case] = np.abs(doc["influence"]["gyro"]["bias"]).max() / deg_h
+        accel[case] = np.abs(doc["influence"]["accel"]["bias"]).max() / mg
+        assert 0 < gyro[case] <= doc["environment"]["peak_angular_rate_dph"], case
+        assert 0 < accel[case] <= doc["environment"]["peak_acceleration_mg"], case
+    subway_peak = docs["subway"]["environment"]["peak_acceleration_mg"]
+    truck_peak = docs["truck"]["environment"]["peak_acceleration_mg"]
+    assert accel["subway"] < 1e-8 * subway_peak
+    assert accel["truck"] > 1e-5 * truck_peak
+    for influence in (gyro, accel):
+        assert influence["walking"] > 100 * influence["truck"]
+        assert 0.1 < influence["centrifugal"] / influence["walking"] < 10
