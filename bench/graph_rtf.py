@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PUBLISHER = r"""
 import sys, numpy as np, rclpy
 from rclpy.experimental import EventsExecutor
+from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from lab_interfaces.msg import FlowCredit
 from labtwin import ros_common as rc
@@ -48,18 +49,19 @@ if topics == 2:
     streams.append((node.create_publisher(JointState, "/ceiling/joints", qos),
                     joint_state_serializer().build(stamps, {"position": zeros,
                                                             "velocity": zeros})))
-credit = {}
-node.create_subscription(FlowCredit, "/ceiling/credit",
-                         lambda m: credit.__setitem__(m.consumer, m.credit), rc.control_qos())
+credit, sent, finished = {}, [0], Future()
+def on_credit(m):  # publish as far as the slowest consumer's credit allows, as the graph does
+    credit[m.consumer] = m.credit
+    allowed = min(min(credit.values()), n) if len(credit) == consumers else 0
+    for pub, bufs in streams:  # per stream, as the graph's publishers (separate processes)
+        rc.publish_serialized(pub, bufs[sent[0]:allowed])
+    sent[0] = max(sent[0], allowed)
+    if sent[0] >= n and not finished.done():
+        finished.set_result(True)
+node.create_subscription(FlowCredit, "/ceiling/credit", on_credit, rc.control_qos())
 ex = EventsExecutor(); ex.add_node(node)
-k = 0
-while k < n:
-    ex.spin_once(timeout_sec=0.001)
-    allowed = min(credit.values()) if len(credit) == consumers else 0
-    while k < min(allowed, n):
-        for pub, bufs in streams:
-            pub.publish(bufs[k])
-        k += 1
+while not finished.done():  # the graph's spin (labtwin.ros_common.run_node)
+    ex.spin_until_future_complete(finished, timeout_sec=0.2)
 for pub, _ in streams:
     pub.wait_for_all_acked()
 """
@@ -67,6 +69,7 @@ for pub, _ in streams:
 SUBSCRIBER = r"""
 import sys, time, rclpy
 from rclpy.experimental import EventsExecutor
+from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from lab_interfaces.msg import FlowCredit
 from labtwin import ros_common as rc
@@ -74,14 +77,17 @@ n, window, topics, name = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), 
 rclpy.init(); node = rclpy.create_node(name)
 cred = node.create_publisher(FlowCredit, "/ceiling/credit", rc.control_qos())
 qos = rc.stream_qos(2 * window + 10)
-got, first = [0] * topics, [None]
+got, first, finished, granted = [0] * topics, [None], Future(), [0]
 def on_msg(i):
     def callback(raw):
         got[i] += 1
         if first[0] is None: first[0] = time.monotonic()
         done = min(got)
-        if i == 0 and done % (window // 4) == 0:
+        if done >= granted[0] + window // 4:  # whichever stream completes the quarter
+            granted[0] = done
             cred.publish(FlowCredit(consumer=name, credit=done + window))
+        if done >= n and not finished.done():
+            finished.set_result(True)
     return callback
 node.create_subscription(Imu, "/ceiling/imu", on_msg(0), qos, raw=True)
 if topics == 2:
@@ -89,9 +95,9 @@ if topics == 2:
 ex = EventsExecutor(); ex.add_node(node)
 while node.count_publishers("/ceiling/imu") == 0: ex.spin_once(timeout_sec=0.05)
 deadline = time.monotonic() + 300
-while min(got) < n and time.monotonic() < deadline:
+while not finished.done() and time.monotonic() < deadline:  # the graph's spin
     if got[0] == 0: cred.publish(FlowCredit(consumer=name, credit=window))
-    ex.spin_once(timeout_sec=0.05)
+    ex.spin_until_future_complete(finished, timeout_sec=0.05)
 print(min(got), (min(got) - 1) / (time.monotonic() - first[0]))
 """
 

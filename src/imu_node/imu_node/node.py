@@ -117,9 +117,8 @@ class ImuNode(Node):
             omega, force = self.model.apply(data["angular_rate"], data["specific_force"])
         index = msg.first_index + np.arange(msg.count)
         stamps = rc.sample_stamp_ns(index, msg.rate_hz)
-        for buf in self.serializer.build(stamps, {"angular_velocity": omega,
-                                                  "linear_acceleration": force}):
-            self.pub_imu.publish(buf)
+        rc.publish_serialized(self.pub_imu, self.serializer.build(
+            stamps, {"angular_velocity": omega, "linear_acceleration": force}))
         self.next_index = msg.first_index + msg.count
 
 

@@ -3,7 +3,12 @@ with MCAP storage, passing the serialized messages through as they arrive (raw s
 no decode/encode). Grants flow credit like any final consumer, so the clock never runs ahead
 of what has been written by more than `credit_window_s`. The bag is flushed every
 `flush_period_s` of wall time, so a SIGKILL loses at most that much (labtwin.bag.BagSource
-reads such a bag back)."""
+reads such a bag back).
+
+Per-sample messages are held in a list per topic and written WRITE_BATCH at a time
+(BagWriter.write_many: the MCAP records built with numpy), at each flush and at close: each
+topic keeps its own order in the file (not the order across topics) and every message its
+stamp as log time; the credit follows the newest sample received, written or not."""
 
 from __future__ import annotations
 
@@ -15,12 +20,13 @@ from rclpy.task import Future
 from lab_interfaces.msg import FlowCredit
 from lab_recorder.schema import SCHEMA
 from labtwin import ros_common as rc
-from labtwin.bag import BagWriter
-from labtwin.cdr import header_stamp_ns, parse_batch_header
+from labtwin.bag import BagWriter, MessageBatch
+from labtwin.cdr import header_stamp_ns, header_stamps_ns, parse_batch_header
 from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, SAMPLE_TOPICS
 
 UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
+WRITE_BATCH = 256  # per-sample messages held before they are written
 
 
 class RecorderNode(Node):
@@ -41,6 +47,7 @@ class RecorderNode(Node):
         self.granted = -1
         self.closing = False
         self.since_update = 0
+        self.pending: dict[str, list[bytes]] = {t: [] for t in SAMPLE_TOPICS}
         self.update_every = max(1, min(UPDATE_EVERY, self.window // 8))
         qos = {"sample": rc.stream_qos(self.p["sample_topic_depth"]),
                "batch": rc.stream_qos(self.p["batch_topic_depth"]),
@@ -59,10 +66,12 @@ class RecorderNode(Node):
             return self._sample_callback(topic)
 
         def on_message(raw: bytes) -> None:
-            stamp = self.last_stamp
             if kind in ("batch", "clock"):
                 stamp = header_stamp_ns(raw)
                 self.last_stamp = max(self.last_stamp, stamp)
+            else:  # unstamped: the newest sample's time
+                self.note_pending()
+                stamp = self.last_stamp
             self.writer.write(topic, stamp, raw)
             if kind == "batch":
                 first, count = parse_batch_header(raw)
@@ -73,25 +82,42 @@ class RecorderNode(Node):
         return on_message
 
     def _sample_callback(self, topic: str):
-        """Per-sample messages (/imu/data, /joint_states): the hot path, kept to a few lines."""
-        write, next_sample, rate = self.writer.write, self.next_sample, self.rate_hz
+        """Per-sample messages (/imu/data, /joint_states): the hot path, one append."""
+        held = self.pending[topic]
 
         def on_sample(raw: bytes) -> None:
-            stamp = header_stamp_ns(raw)
-            if stamp > self.last_stamp:
-                self.last_stamp = stamp
-            write(topic, stamp, raw)
-            next_sample[topic] = sample_index(stamp, rate) + 1
+            held.append(raw)
             self.since_update += 1
             if self.since_update >= self.update_every:  # credit bookkeeping: not per sample
                 self.update()
         return on_sample
+
+    def note_pending(self) -> None:
+        """next_sample and last_stamp from the newest held sample of each stream."""
+        for topic, held in self.pending.items():
+            if held:
+                stamp = header_stamp_ns(held[-1])
+                self.last_stamp = max(self.last_stamp, stamp)
+                self.next_sample[topic] = sample_index(stamp, self.rate_hz) + 1
+
+    def write_pending(self) -> None:
+        self.note_pending()
+        for topic, held in self.pending.items():
+            if held:
+                batch = MessageBatch.of(topic, held)
+                self.writer.write_many(topic, header_stamps_ns(batch.buffer, batch.starts,
+                                                               batch.ends), held)
+                held.clear()
 
     def processed(self) -> int:
         return min(self.next_sample.values())
 
     def update(self) -> None:
         self.since_update = 0
+        if sum(map(len, self.pending.values())) >= WRITE_BATCH:
+            self.write_pending()
+        else:
+            self.note_pending()
         processed = self.processed()
         if processed + self.window >= self.granted + self.window // 4:
             self.grant(processed + self.window)
@@ -120,12 +146,14 @@ class RecorderNode(Node):
 
     def flush(self) -> None:
         if not self.closing:
+            self.write_pending()
             self.writer.flush()
 
     def close(self, code: int) -> None:
         if self.done.done() or self.closing:
             return
         self.closing = True
+        self.write_pending()
         self.writer.close()
         self.get_logger().info(f"bag closed: {self.writer.counts}")
         self.done.set_result(code)

@@ -80,6 +80,14 @@ _MESSAGE = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, chan
 CHUNK_BYTES = 256 * 1024  # a chunk is closed at this size (rosbags: 1 MiB)
 
 
+@lru_cache(maxsize=8)
+def _message_records(size: int) -> np.dtype:
+    """MCAP Message records (_MESSAGE's fields, packed) with `size` bytes of data each."""
+    return np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                     ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8"),
+                     ("data", f"V{size}")])
+
+
 class BagWriter:
     """rosbag2 directory (metadata.yaml + .mcap) written from serialized messages.
 
@@ -128,6 +136,37 @@ class BagWriter:
             if bio.tell() > CHUNK_BYTES:
                 storage.close_chunk()
         self.counts[topic] += 1
+
+    def write_many(self, topic: str, stamps_ns: np.ndarray, raws: Sequence[bytes]) -> None:
+        """write() of each message (log time = its stamp), the MCAP records built at once
+        with numpy when the messages share one length (the per-sample topics)."""
+        storage, n = self._storage, len(raws)
+        if storage is None or n < 8 or any(len(r) != len(raws[0]) for r in raws):
+            for stamp, raw in zip(np.asarray(stamps_ns).tolist(), raws):
+                self.write(topic, stamp, raw)
+            return
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        size = len(raws[0])
+        records = np.empty(n, dtype=_message_records(size))
+        records["opcode"], records["length"] = 0x05, 22 + size
+        records["channel"], records["sequence"] = self._connections[topic].id, 0
+        records["log_time"] = records["publish_time"] = stamps
+        records["data"] = np.frombuffer(b"".join(raws), dtype=f"V{size}")
+        cid, chunk = self._connections[topic].id, storage.chunk
+        lo, hi = int(stamps.min()), int(stamps.max())
+        storage.message_start_time = min(storage.message_start_time, lo)
+        storage.message_end_time = max(storage.message_end_time, hi)
+        chunk.message_start_time = min(chunk.message_start_time, lo)
+        chunk.message_end_time = max(chunk.message_end_time, hi)
+        storage.channel_stats[cid] += n
+        self._writer.counts[cid] += n
+        start = chunk.bio.tell()
+        chunk.msgs[cid].extend(zip(stamps.tolist(), range(start, start + n * (31 + size),
+                                                          31 + size)))
+        chunk.bio.write(records.tobytes())
+        if chunk.bio.tell() > CHUNK_BYTES:
+            storage.close_chunk()
+        self.counts[topic] += n
 
     def flush(self) -> None:
         """Close the pending chunk and push the file to the OS: survives a SIGKILL."""

@@ -123,6 +123,16 @@ def unpack_batch(msg: Any) -> dict[str, np.ndarray]:
             for i, name in enumerate(msg.channels)}
 
 
+def publish_serialized(publisher: Any, messages: Sequence[bytes]) -> None:
+    """publisher.publish() of each serialized message, in one go: rclpy's publish() enters
+    the handle and checks the type per message, ~10% of a per-sample publisher's CPU."""
+    handle = publisher.handle
+    with handle:
+        publish = handle.publish_raw
+        for message in messages:
+            publish(message)
+
+
 def steady_timer(node: Node, period_s: float, callback: Callable[[], None]) -> Any:
     """A wall-clock (steady) timer, independent of /clock: timeouts and housekeeping."""
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -158,10 +168,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     executor = EventsExecutor()
     executor.add_node(node)
     try:
-        # spin_once in a loop: EventsExecutor.spin_until_future_complete (rclpy 7.1.6) busy-
-        # waits and misses a future completed by a callback; spin_once sleeps when idle.
+        # Not spin_once: it returns after every callback and then calls the Python
+        # Context.ok(), ~10% of a busy subscriber's CPU. The timeout bounds each call.
         while not done.done():
-            executor.spin_once(timeout_sec=0.2)
+            executor.spin_until_future_complete(done, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

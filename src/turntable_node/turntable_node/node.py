@@ -146,9 +146,8 @@ class TurntableNode(Node):
         true, measured = self.joints(times, first)
         motion = self.motion(true, base)
         stamps = rc.sample_stamp_ns(index, self.rate_hz)
-        for buf in self.js_serializer.build(stamps, {"position": wrap_angle(measured.position),
-                                                     "velocity": measured.velocity}):
-            self.pub_js.publish(buf)
+        rc.publish_serialized(self.pub_js, self.js_serializer.build(
+            stamps, {"position": wrap_angle(measured.position), "velocity": measured.velocity}))
         self._publish_batches(first, (true, *motion))
         self.next_index = first + count
 
