@@ -116,3 +116,29 @@ def test_chunks_without_message_indexes_and_compressed_chunks_are_read(tmp_path)
     batches = list(bagio.iter_chunk_batches(path, [IMU_DATA]))
     assert len(batches) > 3 and {b.topic for b in batches} == {IMU_DATA}
     assert [raw for b in batches for raw in b.raws()] == [raw for _, raw in messages]
+
+
+def test_write_many_writes_what_write_writes(tmp_path):
+    messages = imu_messages(0, 1500)  # several chunks
+    stamps = np.array([s for s, _ in messages])
+    one = bagio.BagWriter(tmp_path / "one", TOPICS)
+    many = bagio.BagWriter(tmp_path / "many", TOPICS)
+    for stamp, raw in messages:
+        one.write(IMU_DATA, stamp, raw)
+    for lo in range(0, len(messages), 256):
+        many.write_many(IMU_DATA, stamps[lo:lo + 256], [raw for _, raw in messages[lo:lo + 256]])
+    odd = [b"\0\1\0\0" + bytes(8 + k) for k in range(10)]  # unequal lengths: one by one
+    one_odd = [(int(stamps[-1]) + k, raw) for k, raw in enumerate(odd)]
+    for stamp, raw in one_odd:
+        one.write("/uut/true_motion", stamp, raw)
+    many.write_many("/uut/true_motion", np.array([s for s, _ in one_odd]), odd)
+    one.close()
+    many.close()
+    read = {}
+    for name in ("one", "many"):
+        source = bagio.BagSource(tmp_path / name)
+        read[name] = [(t, ts, bytes(r)) for t, ts, r in
+                      source.messages([IMU_DATA, "/uut/true_motion"])]
+        source.close()
+    assert read["one"] == read["many"]
+    assert [(ts, r) for t, ts, r in read["many"] if t == IMU_DATA] == messages
