@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from statistics import median
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -152,26 +153,39 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal.yaml")
     parser.add_argument("--samples", type=int, default=100_000)
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="graph runs, each between two ceiling runs; medians (default 1)")
     args = parser.parse_args()
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
-    # The machine's speed drifts (up to ~1.5x over a day): the graph-shaped ceiling is
-    # measured right before and right after the graph, and the graph compared to their mean.
-    before = ceiling(args.samples, topics=2, consumers=2) / 400.0
-    rtf, detail = graph_rtf(args.scenario)
-    after = ceiling(args.samples, topics=2, consumers=2) / 400.0
-    shaped = (before + after) / 2
+    # The machine's speed drifts (up to ~1.5x over a day, and from minute to minute): the
+    # graph-shaped ceiling is measured right before and right after each graph run, and the
+    # graph compared to their mean.
+    ceilings = [ceiling(args.samples, topics=2, consumers=2) / 400.0]
+    rtfs, ratios = [], []
+    for k in range(args.repeat):
+        rtf, detail = graph_rtf(args.scenario)
+        ceilings.append(ceiling(args.samples, topics=2, consumers=2) / 400.0)
+        shaped = (ceilings[-2] + ceilings[-1]) / 2
+        rtfs.append(rtf)
+        ratios.append(rtf / shaped)
+        print(f"run {k + 1}: graph {args.scenario.name}: {detail['sim_time_s']:.1f} s sim in "
+              f"{detail['wall_s']:.1f} s wall -> RTF {rtf:.1f}x; raw pipeline ceiling "
+              f"{shaped:.1f}x (mean of {ceilings[-2]:.1f}x before and {ceilings[-1]:.1f}x "
+              f"after) -> {100 * rtf / shaped:.0f}%")
+        for node, usage in detail.items():
+            if node.endswith("_node"):
+                print(f"  {node:17s} {usage}")
     single = ceiling(args.samples) / 400.0
-    print(f"graph: {args.scenario.name}: {detail['sim_time_s']:.1f} s sim in "
-          f"{detail['wall_s']:.1f} s wall -> RTF {rtf:.1f}x (target >= 30x)")
-    for node, usage in detail.items():
-        if node.endswith("_node"):
-            print(f"  {node:17s} {usage}")
+    print(f"graph: RTF {median(rtfs):.1f}x, median of {len(rtfs)} (target >= 30x); "
+          f"range {min(rtfs):.1f}-{max(rtfs):.1f}x")
     print(f"raw pipeline ceiling, the graph's per-sample transport (/imu/data and "
-          f"/joint_states, each to 2 subscriber processes): RTF {shaped:.1f}x at 400 Hz "
-          f"(mean of {before:.1f}x before and {after:.1f}x after the graph)")
-    print(f"  graph / ceiling: {100 * rtf / shaped:.0f}% (target >= 50%)")
+          f"/joint_states, each to 2 subscriber processes): {min(ceilings):.1f}-"
+          f"{max(ceilings):.1f}x at 400 Hz")
+    print(f"  graph / ceiling: {100 * median(ratios):.0f}%, median (target >= 50%); range "
+          f"{100 * min(ratios):.0f}-{100 * max(ratios):.0f}%")
     print(f"raw single stream (one Imu stream, one subscriber): RTF {single:.1f}x; the graph "
-          f"reaches {100 * rtf / single:.0f}% of it with 4 per-sample deliveries per sample")
+          f"reaches {100 * median(rtfs) / single:.0f}% of it with 4 per-sample deliveries "
+          "per sample")
     return 0
 
 

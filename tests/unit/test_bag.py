@@ -4,6 +4,7 @@ and a flushed bag survives its writer's death (issue 6)."""
 from __future__ import annotations
 
 import shutil
+import struct
 
 import numpy as np
 
@@ -118,20 +119,20 @@ def test_chunks_without_message_indexes_and_compressed_chunks_are_read(tmp_path)
     assert [raw for b in batches for raw in b.raws()] == [raw for _, raw in messages]
 
 
-def test_write_many_writes_what_write_writes(tmp_path):
+def test_write_stamped_writes_what_write_writes(tmp_path):
     messages = imu_messages(0, 1500)  # several chunks
-    stamps = np.array([s for s, _ in messages])
     one = bagio.BagWriter(tmp_path / "one", TOPICS)
     many = bagio.BagWriter(tmp_path / "many", TOPICS)
     for stamp, raw in messages:
         one.write(IMU_DATA, stamp, raw)
     for lo in range(0, len(messages), 256):
-        many.write_many(IMU_DATA, stamps[lo:lo + 256], [raw for _, raw in messages[lo:lo + 256]])
-    odd = [b"\0\1\0\0" + bytes(8 + k) for k in range(10)]  # unequal lengths: one by one
-    one_odd = [(int(stamps[-1]) + k, raw) for k, raw in enumerate(odd)]
+        last = many.write_stamped(IMU_DATA, [raw for _, raw in messages[lo:lo + 256]])
+        assert last == messages[min(lo + 256, len(messages)) - 1][0]
+    odd = [b"\0\1\0\0" + struct.pack("<iI", 99, k) + bytes(k) for k in range(10)]  # one by one
+    one_odd = [(99 * 10**9 + k, raw) for k, raw in enumerate(odd)]
     for stamp, raw in one_odd:
         one.write("/uut/true_motion", stamp, raw)
-    many.write_many("/uut/true_motion", np.array([s for s, _ in one_odd]), odd)
+    many.write_stamped("/uut/true_motion", odd)
     one.close()
     many.close()
     read = {}

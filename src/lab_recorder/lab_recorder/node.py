@@ -6,7 +6,7 @@ of what has been written by more than `credit_window_s`. The bag is flushed ever
 reads such a bag back).
 
 Per-sample messages are held in a list per topic and written WRITE_BATCH at a time
-(BagWriter.write_many: the MCAP records built with numpy), at each flush and at close: each
+(BagWriter.write_stamped: the MCAP records built with numpy), at each flush and at close: each
 topic keeps its own order in the file (not the order across topics) and every message its
 stamp as log time; the credit follows the newest sample received, written or not."""
 
@@ -20,8 +20,8 @@ from rclpy.task import Future
 from lab_interfaces.msg import FlowCredit
 from lab_recorder.schema import SCHEMA
 from labtwin import ros_common as rc
-from labtwin.bag import BagWriter, MessageBatch
-from labtwin.cdr import header_stamp_ns, header_stamps_ns, parse_batch_header
+from labtwin.bag import BagWriter
+from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, SAMPLE_TOPICS
 
@@ -104,9 +104,7 @@ class RecorderNode(Node):
         self.note_pending()
         for topic, held in self.pending.items():
             if held:
-                batch = MessageBatch.of(topic, held)
-                self.writer.write_many(topic, header_stamps_ns(batch.buffer, batch.starts,
-                                                               batch.ends), held)
+                self.writer.write_stamped(topic, held)
                 held.clear()
 
     def processed(self) -> int:

@@ -40,6 +40,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from labtwin.cdr import header_stamp_ns
+
 INTERFACE_PACKAGE = "lab_interfaces"
 
 
@@ -137,21 +139,26 @@ class BagWriter:
                 storage.close_chunk()
         self.counts[topic] += 1
 
-    def write_many(self, topic: str, stamps_ns: np.ndarray, raws: Sequence[bytes]) -> None:
-        """write() of each message (log time = its stamp), the MCAP records built at once
-        with numpy when the messages share one length (the per-sample topics)."""
+    def write_stamped(self, topic: str, raws: Sequence[bytes]) -> int:
+        """write() of messages that start with a std_msgs/Header, each with its stamp as log
+        time; the MCAP records built at once with numpy when they share one length (the
+        per-sample topics). Returns the last message's stamp (ns)."""
         storage, n = self._storage, len(raws)
         if storage is None or n < 8 or any(len(r) != len(raws[0]) for r in raws):
-            for stamp, raw in zip(np.asarray(stamps_ns).tolist(), raws):
+            for raw in raws:
+                stamp = header_stamp_ns(raw)
                 self.write(topic, stamp, raw)
-            return
-        stamps = np.asarray(stamps_ns, dtype=np.int64)
+            return stamp
         size = len(raws[0])
         records = np.empty(n, dtype=_message_records(size))
+        joined = b"".join(raws)
+        records["data"] = np.frombuffer(joined, dtype=f"V{size}")
+        rows = np.frombuffer(joined, dtype=np.uint8).reshape(n, size)
+        stamp = rows[:, 4:12].copy().view("<u4")  # the header stamp (sec, nanosec)
+        stamps = stamp[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + stamp[:, 1]
         records["opcode"], records["length"] = 0x05, 22 + size
         records["channel"], records["sequence"] = self._connections[topic].id, 0
         records["log_time"] = records["publish_time"] = stamps
-        records["data"] = np.frombuffer(b"".join(raws), dtype=f"V{size}")
         cid, chunk = self._connections[topic].id, storage.chunk
         lo, hi = int(stamps.min()), int(stamps.max())
         storage.message_start_time = min(storage.message_start_time, lo)
@@ -167,6 +174,7 @@ class BagWriter:
         if chunk.bio.tell() > CHUNK_BYTES:
             storage.close_chunk()
         self.counts[topic] += n
+        return int(stamps[-1])
 
     def flush(self) -> None:
         """Close the pending chunk and push the file to the OS: survives a SIGKILL."""
