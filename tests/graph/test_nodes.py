@@ -215,6 +215,36 @@ def test_recorder_writes_what_it_receives_and_closes_on_end_of_stream(ros, tmp_p
     assert counts[rc.TRUE_UUT_MOTION] == 2
 
 
+def test_recorder_grants_its_first_credit_once_every_stream_has_a_publisher(ros, tmp_path):
+    """Data flows only after every consumer's first credit: a recorder that granted before
+    its subscriptions matched would lose what came before (CI saw a paced run lose the
+    first 545 samples of two truth topics that way)."""
+    recorder = ros.add(RecorderNode(context=ros.context,
+                                    **overrides({"bag_path": str(tmp_path / "bag")})))
+    probe = ros.node("probe")
+    credits: list[FlowCredit] = []
+    probe.create_subscription(FlowCredit, rc.FLOW_CREDIT, credits.append, rc.credit_qos())
+    streams = [(t, m) for t, m, kind in rc.RECORDED_TOPICS if kind in ("sample", "batch")]
+    for topic, msgtype in streams[:-1]:
+        probe.create_publisher(rc.message_class(msgtype), topic, rc.stream_qos(10))
+    ros.spin_for(1.0)
+    assert credits == []  # one stream still without a publisher
+    topic, msgtype = streams[-1]
+    probe.create_publisher(rc.message_class(msgtype), topic, rc.stream_qos(10))
+    assert ros.spin_until(lambda: credits)
+    assert credits[0].consumer == "recorder_node" and credits[0].credit == recorder.window
+
+
+def test_recorder_without_truth_publishers_grants_after_its_discovery_timeout(ros, tmp_path):
+    recorder = ros.add(RecorderNode(context=ros.context, **overrides(
+        {"bag_path": str(tmp_path / "bag"), "discovery_timeout_s": 0.5})))
+    probe = ros.node("probe")
+    credits: list[FlowCredit] = []
+    probe.create_subscription(FlowCredit, rc.FLOW_CREDIT, credits.append, rc.credit_qos())
+    assert ros.spin_until(lambda: credits, timeout=5.0)
+    assert recorder.granted == recorder.window
+
+
 def graded_imu_run(ros, values: dict, samples: int = 200):
     imu_node = ros.add(ImuNode(context=ros.context, **overrides(values)))
     probe = ros.node("probe")

@@ -44,6 +44,7 @@ class RecorderNode(Node):
         self.end_index: dict[str, int] = {}
         self.last_stamp = 0
         self.drain_deadline: float | None = None
+        self.started = time.monotonic()
         self.granted = -1
         self.closing = False
         self.since_update = 0
@@ -135,12 +136,27 @@ class RecorderNode(Node):
         if self.granted >= 0 and not self.closing:
             self.update()  # the last samples after end of stream, fewer than UPDATE_EVERY
         if self.granted < 0:
-            self.grant(self.window)  # announce ourselves before any data flows
+            self.announce()
         elif self.drain_deadline is not None and time.monotonic() > self.drain_deadline:
             missing = {t: min(self.end_index.values()) - self.next_sample[t] for t in SAMPLE_TOPICS}
             self.get_logger().error(f"end of stream, but samples missing after "
                                     f"{self.p['drain_timeout_s']} s: {missing}")
             self.close(1)
+
+    def announce(self) -> None:
+        """The first credit, once a publisher of every stream topic is discovered: data flows
+        only after it, and a subscription matched late keeps only `*_topic_depth` messages
+        of what it missed (TRANSIENT_LOCAL). After `discovery_timeout_s` (a recording of real
+        drivers has no truth topics) the credit goes out anyway."""
+        waiting = [t for t, _, kind in rc.RECORDED_TOPICS
+                   if kind in ("sample", "batch") and self.count_publishers(t) == 0]
+        timeout = self.p["discovery_timeout_s"]
+        if waiting and time.monotonic() - self.started < timeout:
+            return
+        if waiting:
+            self.get_logger().warning(f"no publisher on {', '.join(waiting)} after {timeout} s: "
+                                      "recording without them")
+        self.grant(self.window)
 
     def flush(self) -> None:
         if not self.closing:

@@ -11,6 +11,8 @@ SCHEMA = {
     "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
     "sample_topic_depth": Param("int", 4000, "queue depth of the per-sample streams", 10,
                                 1000000),
+    "discovery_timeout_s": Param("float", 10.0, "wall time to wait for a publisher on every "
+                                 "stream topic before granting the first credit", 0.0, 600.0),
     "flush_period_s": Param("float", 0.05, "wall time between flushes of the bag: what a "
                             "killed recorder can lose at most", 0.001, 60.0),
 }
