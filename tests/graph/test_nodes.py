@@ -215,6 +215,20 @@ def test_recorder_writes_what_it_receives_and_closes_on_end_of_stream(ros, tmp_p
     assert counts[rc.TRUE_UUT_MOTION] == 2
 
 
+def test_a_paced_env_produces_whole_blocks(ros):
+    """Paced at 2x (800 samples/s, ~4 per 5 ms tick), the batches are still whole blocks of
+    batch_size: as many messages per credit window as flat out."""
+    ros.add(LabEnvNode(context=ros.context, **overrides({"batch_size": 40, "pace_rtf": 2.0})))
+    probe = ros.node("probe")
+    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+    for consumer in ("calibration_node", "recorder_node"):
+        credit.publish(FlowCredit(consumer=consumer, credit=200))
+    assert ros.spin_until(lambda: sum(b.count for b in batches) == 200)
+    assert [(b.first_index, b.count) for b in batches] == [(40 * k, 40) for k in range(5)]
+
+
 def test_recorder_grants_its_first_credit_once_every_stream_has_a_publisher(ros, tmp_path):
     """Data flows only after every consumer's first credit: a recorder that granted before
     its subscriptions matched would lose what came before (CI saw a paced run lose the

@@ -142,7 +142,10 @@ class LabEnvNode(Node):
             if self.wall_start is None:
                 self.wall_start = time.monotonic()
             elapsed = time.monotonic() - self.wall_start
-            limit = min(limit, int(elapsed * self.p["pace_rtf"] * self.rate_hz) + 1)
+            paced = int(elapsed * self.p["pace_rtf"] * self.rate_hz) + 1
+            # In whole blocks, as flat out: a subscriber matched late keeps only its QoS
+            # depth of messages (TRANSIENT_LOCAL), so a paced run must not send more of them.
+            limit = min(limit, paced - paced % self.p["batch_size"])
         return limit
 
     def produce(self) -> None:
