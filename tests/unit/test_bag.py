@@ -83,7 +83,7 @@ def test_reading_by_chunks_gives_each_topic_the_messages_rosbags_reads(tmp_path)
             writer.write("/uut/true_motion", other[k][0], other[k][1][:40 + k % 17])
     writer.close()
     source = bagio.BagSource(tmp_path / "bag")
-    assert source._chunk_readable_files() == [tmp_path / "bag" / "bag.mcap"]
+    assert [path for path, _ in source._chunk_readable_files()] == [tmp_path / "bag" / "bag.mcap"]
     topics = [IMU_DATA, "/uut/true_motion"]
     by_chunks = _topic_messages(source, topics, batches=True)
     assert by_chunks == _topic_messages(source, topics, batches=False)

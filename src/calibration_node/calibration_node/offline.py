@@ -211,6 +211,8 @@ class _Pending:
         return self.pos < len(self.indices)
 
     def extend(self, indices: np.ndarray, raws: list[bytes]) -> None:
+        if not len(indices):
+            return
         if self.pos:  # drop what was fed
             del self.indices[:self.pos], self.raws[:self.pos]
             self.pos = 0
@@ -271,7 +273,7 @@ class StreamMerge:
         indices, raws, end = queue.indices, queue.raws, seq.window_end
         if queue.ascending:
             stop = bisect_left(indices, end, queue.pos)
-            start = max(bisect_left(indices, seq.window_start, queue.pos, stop), queue.pos)
+            start = bisect_left(indices, seq.window_start, queue.pos, stop)
             for k in range(queue.pos, start):  # before the window: one by one
                 feed.add(topic, indices[k], raws[k])
             if start < stop and indices[stop - 1] - indices[start] == stop - 1 - start:

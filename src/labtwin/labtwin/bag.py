@@ -36,11 +36,12 @@ from mcap.records import Chunk
 from mcap.stream_reader import get_chunk_data_stream
 from mcap.stream_reader import lz4 as _lz4
 from mcap.stream_reader import zstandard as _zstandard
+from mcap.summary import Summary
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from labtwin.cdr import header_stamp_ns
+from labtwin.cdr import header_stamp_ns, row_stamps_ns
 
 INTERFACE_PACKAGE = "lab_interfaces"
 
@@ -116,65 +117,54 @@ class BagWriter:
 
     def write(self, topic: str, stamp_ns: int, raw: bytes) -> None:
         connection = self._connections[topic]
-        storage = self._storage
-        if storage is None:
+        if self._storage is None:
             self._writer.write(connection, stamp_ns, raw)
-        else:  # what rosbags' McapWriter.write and Writer.write do, in fewer calls
-            cid, chunk = connection.id, storage.chunk
-            if stamp_ns < storage.message_start_time:
-                storage.message_start_time = stamp_ns
-            if stamp_ns > storage.message_end_time:
-                storage.message_end_time = stamp_ns
-            storage.channel_stats[cid] += 1
-            if stamp_ns < chunk.message_start_time:
-                chunk.message_start_time = stamp_ns
-            if stamp_ns > chunk.message_end_time:
-                chunk.message_end_time = stamp_ns
-            bio = chunk.bio
-            chunk.msgs[cid].append((stamp_ns, bio.tell()))
-            bio.write(_MESSAGE.pack(0x05, 22 + len(raw), cid, 0, stamp_ns, stamp_ns))
-            bio.write(raw)
-            self._writer.counts[cid] += 1
-            if bio.tell() > CHUNK_BYTES:
-                storage.close_chunk()
+        else:
+            record = _MESSAGE.pack(0x05, 22 + len(raw), connection.id, 0, stamp_ns, stamp_ns)
+            self._append(connection.id, [stamp_ns], record + raw, len(record) + len(raw))
         self.counts[topic] += 1
 
-    def write_stamped(self, topic: str, raws: Sequence[bytes]) -> int:
+    def write_stamped(self, topic: str, raws: Sequence[bytes]) -> int | None:
         """write() of messages that start with a std_msgs/Header, each with its stamp as log
         time; the MCAP records built at once with numpy when they share one length (the
-        per-sample topics). Returns the last message's stamp (ns)."""
-        storage, n = self._storage, len(raws)
-        if storage is None or n < 8 or any(len(r) != len(raws[0]) for r in raws):
+        per-sample topics). Returns the last message's stamp (ns), None for no message."""
+        n = len(raws)
+        if self._storage is None or n < 8 or any(len(r) != len(raws[0]) for r in raws):
+            stamp = None
             for raw in raws:
                 stamp = header_stamp_ns(raw)
                 self.write(topic, stamp, raw)
             return stamp
-        size = len(raws[0])
-        records = np.empty(n, dtype=_message_records(size))
+        size, cid = len(raws[0]), self._connections[topic].id
         joined = b"".join(raws)
-        records["data"] = np.frombuffer(joined, dtype=f"V{size}")
-        rows = np.frombuffer(joined, dtype=np.uint8).reshape(n, size)
-        stamp = rows[:, 4:12].copy().view("<u4")  # the header stamp (sec, nanosec)
-        stamps = stamp[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + stamp[:, 1]
-        records["opcode"], records["length"] = 0x05, 22 + size
-        records["channel"], records["sequence"] = self._connections[topic].id, 0
+        stamps = row_stamps_ns(np.frombuffer(joined, dtype=np.uint8).reshape(n, size))
+        records = np.empty(n, dtype=_message_records(size))
+        records["opcode"], records["length"], records["channel"], records["sequence"] = (
+            0x05, 22 + size, cid, 0)
         records["log_time"] = records["publish_time"] = stamps
-        cid, chunk = self._connections[topic].id, storage.chunk
-        lo, hi = int(stamps.min()), int(stamps.max())
+        records["data"] = np.frombuffer(joined, dtype=f"V{size}")
+        self._append(cid, stamps.tolist(), records.tobytes(), records.itemsize)
+        self.counts[topic] += n
+        return int(stamps[-1])
+
+    def _append(self, cid: int, stamps: list[int], records: bytes, size: int) -> None:
+        """What rosbags' McapWriter.write and Writer.write do per message, for Message
+        records of `size` bytes each: time ranges, channel statistics and counts, the
+        pending chunk's message index; the chunk is closed once past CHUNK_BYTES."""
+        storage = self._storage
+        chunk = storage.chunk
+        lo, hi = min(stamps), max(stamps)
         storage.message_start_time = min(storage.message_start_time, lo)
         storage.message_end_time = max(storage.message_end_time, hi)
         chunk.message_start_time = min(chunk.message_start_time, lo)
         chunk.message_end_time = max(chunk.message_end_time, hi)
-        storage.channel_stats[cid] += n
-        self._writer.counts[cid] += n
+        storage.channel_stats[cid] += len(stamps)
+        self._writer.counts[cid] += len(stamps)
         start = chunk.bio.tell()
-        chunk.msgs[cid].extend(zip(stamps.tolist(), range(start, start + n * (31 + size),
-                                                          31 + size)))
-        chunk.bio.write(records.tobytes())
+        chunk.msgs[cid].extend(zip(stamps, range(start, start + len(stamps) * size, size)))
+        chunk.bio.write(records)
         if chunk.bio.tell() > CHUNK_BYTES:
             storage.close_chunk()
-        self.counts[topic] += n
-        return int(stamps[-1])
 
     def flush(self) -> None:
         """Close the pending chunk and push the file to the OS: survives a SIGKILL."""
@@ -245,9 +235,9 @@ class MessageBatch:
     @classmethod
     def of(cls, topic: str, raws: Sequence[bytes]) -> MessageBatch:
         """A batch of separate messages (joined into one buffer)."""
-        ends = np.cumsum([len(r) for r in raws], dtype=np.int64)
-        return cls(topic, b"".join(raws), ends - np.array([len(r) for r in raws],
-                                                          dtype=np.int64), ends)
+        lengths = np.array([len(r) for r in raws], dtype=np.int64)
+        ends = np.cumsum(lengths)
+        return cls(topic, b"".join(raws), ends - lengths, ends)
 
 
 GROUP = 4096  # messages per batch when read one by one (rosbags, a truncated file)
@@ -309,18 +299,27 @@ def _scan_offsets(data: bytes) -> dict[int, np.ndarray]:
     return {c: np.array(o, dtype=np.int64) for c, o in out.items()}
 
 
-def iter_chunk_batches(mcap: Path, topics: Iterable[str]) -> Iterator[MessageBatch]:
-    """MessageBatch per topic and chunk of an indexed .mcap file, in file order. BagError
-    (before any batch) if the file cannot be read by chunks (see the module docstring)."""
-    topics = set(topics)
+def chunk_summary(mcap: Path) -> Summary:
+    """mcap's summary of a .mcap file that can be read by chunks; BagError naming why not."""
     with mcap.open("rb") as stream:
         try:
             summary = make_reader(stream).get_summary()
         except (McapError, struct.error, ValueError) as exc:
             raise BagError(f"{mcap}: no readable summary ({exc})") from exc
-        refusal = _chunk_reader_refusal(summary)
-        if refusal:
-            raise BagError(f"{mcap} cannot be read by chunks: {refusal}")
+    refusal = _chunk_reader_refusal(summary)
+    if refusal:
+        raise BagError(f"{mcap} cannot be read by chunks: {refusal}")
+    return summary
+
+
+def iter_chunk_batches(mcap: Path, topics: Iterable[str], summary: Summary | None = None
+                       ) -> Iterator[MessageBatch]:
+    """MessageBatch per topic and chunk of an indexed .mcap file, in file order. BagError
+    (before any batch) if the file cannot be read by chunks (see the module docstring);
+    `summary`: its chunk_summary, when already read."""
+    topics = set(topics)
+    summary = summary or chunk_summary(mcap)
+    with mcap.open("rb") as stream:
         wanted = {cid: c.topic for cid, c in summary.channels.items() if c.topic in topics}
         for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
             channels = set(index.message_index_offsets) & set(wanted)
@@ -421,32 +420,28 @@ class BagSource:
         """The messages as MessageBatch: by chunks where the files allow it (the bulk path),
         else as `messages` gives them, grouped; each topic in its own order."""
         topics = set(topics)
-        mcaps = self._chunk_readable_files()
-        if mcaps is None:
+        files = self._chunk_readable_files()
+        if files is None:
             yield from grouped(self.messages(topics), topics)
             return
-        for mcap in mcaps:
-            yield from iter_chunk_batches(mcap, topics)
+        for mcap, summary in files:
+            yield from iter_chunk_batches(mcap, topics, summary)
 
-    def _chunk_readable_files(self) -> list[Path] | None:
-        """The .mcap files rosbags reads (decompressed copies of a file-compressed bag), if
-        every one can be read by chunks."""
+    def _chunk_readable_files(self) -> list[tuple[Path, Summary]] | None:
+        """The .mcap files rosbags reads (decompressed copies of a file-compressed bag) with
+        their summaries, if every one can be read by chunks."""
         if self._reader is None:
             return None
         storages = getattr(getattr(self._reader, "storage", None), "storages", None)
         if not storages:
             return None
         paths = [Path(getattr(s, "path", "")) for s in storages]
-        for path in paths:
-            if path.suffix != ".mcap" or not path.is_file():
-                return None
-            with path.open("rb") as stream:
-                try:
-                    if _chunk_reader_refusal(make_reader(stream).get_summary()):
-                        return None
-                except (McapError, struct.error, ValueError):
-                    return None
-        return paths
+        if any(path.suffix != ".mcap" or not path.is_file() for path in paths):
+            return None
+        try:
+            return [(path, chunk_summary(path)) for path in paths]
+        except BagError:
+            return None
 
     def _stream(self, mcap: Path, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
         count = 0

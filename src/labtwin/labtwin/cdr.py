@@ -82,8 +82,7 @@ def header_stamps_ns(buffer: bytes, starts: np.ndarray, ends: np.ndarray) -> np.
         raise CdrError(f"message {short} of a batch has {int(ends[short] - starts[short])} "
                        f"bytes, expected at least {_HEADER + 8} (encapsulation and stamp)")
     u8 = np.frombuffer(buffer, dtype=np.uint8)
-    sec_nsec = u8[starts[:, None] + np.arange(_HEADER, _HEADER + 8)].copy().view("<u4")
-    return sec_nsec[:, 0].view("<i4").astype(np.int64) * 1_000_000_000 + sec_nsec[:, 1]
+    return row_stamps_ns(u8[starts[:, None] + np.arange(_HEADER + 8)])
 
 
 def _stamp_and_frame_end(buf: bytes) -> tuple[int, int]:
@@ -102,7 +101,8 @@ def _rows(messages: Sequence[bytes], fixed: int) -> np.ndarray | None:
     return rows if bool((layout == layout[0]).all()) else None
 
 
-def _stamps(rows: np.ndarray) -> np.ndarray:
+def row_stamps_ns(rows: np.ndarray) -> np.ndarray:
+    """header_stamp_ns of messages given as the rows of an (N, L) byte array."""
     sec_nsec = np.ascontiguousarray(rows[:, _HEADER:_HEADER + 8]).view("<i4").astype(np.int64)
     return sec_nsec[:, 0] * 1_000_000_000 + (sec_nsec[:, 1] & 0xFFFFFFFF)
 
@@ -119,7 +119,7 @@ def parse_imu(messages: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray, np.nda
         start = _align(pos, 8) + 13 * 8  # after orientation (4) and its covariance (9)
         rows = _rows(messages, pos)
         if rows is not None:  # one layout: read the columns (the same doubles, ~20x faster)
-            return (_stamps(rows), _doubles(rows, start, 3),
+            return (row_stamps_ns(rows), _doubles(rows, start, 3),
                     _doubles(rows, start + 12 * 8, 3))
     n = len(messages)
     stamps = np.empty(n, dtype=np.int64)
@@ -207,7 +207,7 @@ def _joint_columns(messages: Sequence[bytes], joints: Sequence[str]
     if not bool((rows[:, v_count_at:v_count_at + 4] == rows[0, v_count_at:v_count_at + 4]).all()):
         return None
     v_at = _align(v_count_at + 4, 8) if n_names else v_count_at + 4
-    return (_stamps(rows), _doubles(rows, p_at, n_names)[:, order],
+    return (row_stamps_ns(rows), _doubles(rows, p_at, n_names)[:, order],
             _doubles(rows, v_at, n_names)[:, order])
 
 
