@@ -19,7 +19,9 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis
 from lab_recorder.node import RecorderNode
 from labtwin import bag as bagio
 from labtwin import ros_common as rc
+from labtwin.cdr import header_stamp_ns
 from labtwin.params import ParameterError
+from labtwin.sampling import sample_index
 from turntable_node.node import TurntableNode
 
 RATE = 400.0
@@ -227,6 +229,66 @@ def test_a_paced_env_produces_whole_blocks(ros):
         credit.publish(FlowCredit(consumer=consumer, credit=200))
     assert ros.spin_until(lambda: sum(b.count for b in batches) == 200)
     assert [(b.first_index, b.count) for b in batches] == [(40 * k, 40) for k in range(5)]
+
+
+def unsubscribe(node, topic: str):
+    """Drop `node`'s subscription to `topic`; returns what re-creates it as the node did."""
+    sub = next(s for s in node.subscriptions if s.topic_name == topic)
+    callback, qos, msg_type = sub.callback, sub.qos_profile, sub.msg_type
+    node.destroy_subscription(sub)
+    return lambda: node.create_subscription(msg_type, topic, callback, qos)
+
+
+def test_late_matched_intermediate_subscriptions_lose_nothing(ros, tmp_path):
+    """The turntable's foundation-state and the IMU's true-motion subscriptions match only
+    after lab_env has produced the consumer's first credit window (10 batches of 10): the
+    TRANSIENT_LOCAL history hands them every batch, so both per-sample streams start at
+    sample 0 without a gap and the calibration still recovers the injected errors."""
+    sim = {"use_sim_time": True}
+    calib = CalibrationNode(context=ros.context, **overrides(
+        {**sim, **TINY, "results_path": str(tmp_path / "results.yaml")}))
+    turntable = TurntableNode(context=ros.context, **overrides(sim))
+    imu = ImuNode(context=ros.context, **overrides({**sim, **IMU_ERRORS}))
+    env = LabEnvNode(context=ros.context, **overrides(
+        {"consumers": ["calibration_node"], "batch_size": 10}))
+    late = [unsubscribe(turntable, rc.FOUNDATION_STATE), unsubscribe(imu, rc.TRUE_UUT_MOTION)]
+    for node in (calib, turntable, imu, env):
+        ros.add(node)
+    probe = ros.node("probe")
+    foundation = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    streams = {topic: [] for topic in (rc.JOINT_STATES, rc.IMU_DATA)}
+    for topic, msg_type in ((rc.JOINT_STATES, JointState), (rc.IMU_DATA, Imu)):
+        probe.create_subscription(msg_type, topic, streams[topic].append,
+                                  rc.stream_qos(100_000), raw=True)
+    assert ros.spin_until(lambda: sum(b.count for b in foundation) == calib.window)
+    ros.spin_for(0.5)
+    assert env.next_index == calib.window == 100  # held at the first credit window
+    assert all(not s for s in streams.values())
+    for subscribe in late:
+        subscribe()
+    assert ros.spin_until(calib.done.done, timeout=90.0)
+    assert calib.done.result() == 0
+    assert_recovers_truth(yaml.safe_load((tmp_path / "results.yaml").read_text()))
+    ros.spin_for(0.3)
+    for topic, raws in streams.items():
+        indices = [sample_index(header_stamp_ns(raw), RATE) for raw in raws]
+        assert indices == list(range(len(indices))), topic
+        assert len(indices) >= env.next_index - calib.window
+
+
+def test_env_refuses_a_credit_window_its_batch_history_cannot_cover(ros):
+    env = ros.add(LabEnvNode(context=ros.context, **overrides(
+        {"batch_size": 10, "batch_topic_depth": 10})))
+    probe = ros.node("probe")
+    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+    credit.publish(FlowCredit(consumer="recorder_node", credit=90))  # 9 (+1) batches: fits
+    ros.spin_for(0.3)
+    assert not env.done.done()
+    credit.publish(FlowCredit(consumer="calibration_node", credit=100, processed=0))
+    assert ros.spin_until(env.done.done)
+    assert env.done.result() == 2 and batches == []  # refused before producing anything
 
 
 def test_recorder_grants_its_first_credit_once_every_stream_has_a_publisher(ros, tmp_path):

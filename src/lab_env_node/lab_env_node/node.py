@@ -102,9 +102,30 @@ class LabEnvNode(Node):
         rc.steady_timer(self, 0.005 if self.p["pace_rtf"] > 0 else 0.1, self.produce)
 
     def on_credit(self, msg: FlowCredit) -> None:
-        if msg.consumer in self.p["consumers"]:
-            self.credits[msg.consumer] = max(self.credits.get(msg.consumer, 0), msg.credit)
-            self.produce()
+        if msg.consumer not in self.p["consumers"] or self.done.done():
+            return
+        if not self.window_fits_history(msg):
+            self.done.set_result(2)
+            return
+        self.credits[msg.consumer] = max(self.credits.get(msg.consumer, 0), msg.credit)
+        self.produce()
+
+    def window_fits_history(self, msg: FlowCredit) -> bool:
+        """A downstream subscription that matches late (turntable <- foundation state,
+        imu <- true UUT motion) gets only the last batch_topic_depth batches (TRANSIENT_LOCAL).
+        Until it has matched, no consumer processes anything, so production stops at the
+        consumers' first credit window: a window, in batches, must fit the history."""
+        ahead = int(msg.credit) - int(msg.processed)
+        size, depth = self.p["batch_size"], self.p["batch_topic_depth"]
+        batches = -(-ahead // size) + 1  # a window that straddles block boundaries
+        if batches <= depth:
+            return True
+        self.get_logger().error(
+            f"{msg.consumer}'s credit window of {ahead} samples spans up to {batches} "
+            f"batches of batch_size = {size}, more than batch_topic_depth = {depth} keeps for "
+            "a subscriber that matches late: raise batch_topic_depth or batch_size, or shorten "
+            "the consumer's credit_window_s")
+        return False
 
     def on_joints(self, msg: SampleBatch) -> None:
         if msg.count == 0:
