@@ -32,6 +32,18 @@ def test_defaults_are_off() -> None:
             assert np.array_equal(getattr(a, name), getattr(b, name))
 
 
+def test_zero_rate_stability_terms_leave_the_axis_exact() -> None:
+    """A rate stability with only zero ripple amplitudes is ideal (the node's fast path);
+    a mean-rate error of 1 ppm is not, and scales the angle by exactly 1 + 1e-6."""
+    assert im.RateStability((1, 2), (0.0, 0.0), (0.3, 0.0)).is_ideal
+    t, ideal = _constant_rate(2.0)
+    axes = im.AxisImperfections(rate=im.RateStability(mean_error=1e-6))
+    assert not axes.rate.is_ideal
+    true = im.true_motion(t, ideal, im.Imperfections(outer=axes))
+    np.testing.assert_array_equal(true.position[:, 0], ideal.position[:, 0] * (1 + 1e-6))
+    assert np.array_equal(true.position[:, 1:], ideal.position[:, 1:])
+
+
 def test_resolver_harmonics_noise_and_quantisation() -> None:
     t, ideal = _constant_rate(9.0)
     res = im.ResolverError(orders=(1, 4), amplitude=(1.0 * ARCSEC, 0.3 * ARCSEC),

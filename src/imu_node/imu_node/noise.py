@@ -42,8 +42,6 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import nnls
-from scipy.signal import lfilter
 
 DEG = math.pi / 180.0
 HOUR = 3600.0
@@ -263,6 +261,9 @@ def fit_bias_instability(
     )
     grid = np.geomspace(low, high, _FIT_POINTS)
     design = np.stack([gauss_markov_avar(1.0, t, grid) for t in corr_times], axis=1)
+    from scipy.optimize import nnls  # here: scipy.optimize and .signal take ~0.7 s to
+    # import, and an ideal sensor (and the runner's scenario check) needs neither
+
     variances, _ = nnls(design / BIAS_INSTABILITY_FLOOR**2, np.ones(grid.size))
     keep = variances > 0.0
     return bias_instability * np.sqrt(variances[keep]), corr_times[keep]
@@ -400,6 +401,8 @@ class _GaussMarkovSum:
         ]
 
     def generate(self, n: int) -> np.ndarray:
+        from scipy.signal import lfilter  # imported on first use (see fit_bias_instability)
+
         total = np.zeros((3, n))
         for i, (phi, drive, streams) in enumerate(zip(self._phis, self._drives, self._streams)):
             x, self._states[i] = lfilter(

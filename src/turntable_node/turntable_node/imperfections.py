@@ -178,6 +178,11 @@ class RateStability:
         object.__setattr__(self, "mean_error", _scalar("RateStability.mean_error",
                                                        self.mean_error, -1e-3, 1e-3, "(relative)"))
 
+    @property
+    def is_ideal(self) -> bool:
+        """No ripple and no mean-rate error: the true rate is the command."""
+        return self.mean_error == 0.0 and not any(self.ripple)
+
     def angle_error(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ripple angle error e(theta_c) = sum (r/n) sin(n theta_c + p) and its derivatives."""
         amp = tuple(r / n for r, n in zip(self.ripple, self.orders))
@@ -263,7 +268,7 @@ def true_motion(time: np.ndarray, ideal: JointMotion, imperfections: Imperfectio
         raise ValueError(f"time has shape {time.shape}, expected ({len(pos)},)")
     out_p, out_v, out_a = pos.copy(), vel.copy(), acc.copy()
     for k, axis in enumerate(imperfections.axes):
-        if axis.rate == RateStability() and axis.tracking.rms == 0.0:
+        if axis.rate.is_ideal and axis.tracking.rms == 0.0:  # (not == RateStability(): 50 us)
             continue  # exact copy of the ideal axis
         th, th_d, th_dd = pos[:, k], vel[:, k], acc[:, k]
         e, de, dde = axis.rate.angle_error(th)
