@@ -203,16 +203,18 @@ def iter_raw(reader: Reader, topics: Sequence[str]) -> Iterator[tuple[str, int, 
         yield connection.topic, timestamp, raw
 
 
-def iter_batches(reader: Reader, topic: str
+def iter_batches(source: BagSource, topic: str
                  ) -> Iterator[tuple[int, float, dict[str, np.ndarray]]]:
     """(first_index, rate_hz, {channel: (count, 3) array}) of every non-empty
-    lab_interfaces/SampleBatch of `topic`, in log-time order."""
+    lab_interfaces/SampleBatch of `topic`, in the order it was recorded (read by chunks:
+    BagSource.batches; rosbags' messages() parses every record of every topic)."""
     store = typestore()
-    for _, _, raw in iter_raw(reader, [topic]):
-        msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
-        if msg.count:
-            values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
-            yield msg.first_index, msg.rate_hz, dict(zip(msg.channels, values))
+    for batch in source.batches([topic]):
+        for raw in batch.raws():
+            msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
+            if msg.count:
+                values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
+                yield msg.first_index, msg.rate_hz, dict(zip(msg.channels, values))
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,11 @@ DPH = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
 MG = 1.0 / (1e-3 * STANDARD_GRAVITY)  # mg per (m/s^2)
 
 
-def read_disturbance(reader) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def read_disturbance(source: bagio.BagSource) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run; None when the bag's
     true-motion stream carries no disturbance channels."""
     times, rates, forces = [], [], []
-    for first, rate_hz, channels in bagio.iter_batches(reader, TRUE_UUT_MOTION):
+    for first, rate_hz, channels in bagio.iter_batches(source, TRUE_UUT_MOTION):
         if RATE not in channels or FORCE not in channels:
             return None
         times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
@@ -72,11 +72,11 @@ def plot(time_s: np.ndarray, rate_dph: np.ndarray, accel_mg: np.ndarray, path: P
 
 def report(bag_dir: Path, out: Path, title: str) -> dict | None:
     """The `environment` block (and environment.png when the lab moved), or None."""
-    reader = bagio.open_bag(bag_dir)
+    source = bagio.BagSource(bag_dir)
     try:
-        data = read_disturbance(reader)
+        data = read_disturbance(source)
     finally:
-        reader.close()
+        source.close()
     if data is None:
         return None
     time_s, rate_dph, accel_mg = data

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from labtwin import bag as bagio
-from labtwin.cdr import header_stamp_ns, parse_imu
+from labtwin.cdr import header_stamps_ns, parse_imu
 from labtwin.earth import STANDARD_GRAVITY
 from labtwin.estimation import estimate_triad
-from labtwin.sampling import sample_index
+from labtwin.sampling import sample_indices
 from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
@@ -49,11 +49,11 @@ def _windows(results: dict) -> list[tuple[str, int, int]]:
              + p["samples"] - 1) for p in results["poses"]]
 
 
-def _true_means(reader, windows: list[tuple[str, int, int]]) -> list[np.ndarray]:
+def _true_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]) -> list[np.ndarray]:
     """Mean true angular rate (rate poses) or specific force (static poses) per window."""
     sums = [np.zeros(3) for _ in windows]
     counts = [0] * len(windows)
-    for first, _, channels in bagio.iter_batches(reader, TRUE_UUT_MOTION):
+    for first, _, channels in bagio.iter_batches(source, TRUE_UUT_MOTION):
         last = first + len(channels["angular_rate"]) - 1
         for w, (kind, lo, hi) in enumerate(windows):
             if hi < first or lo > last:
@@ -65,15 +65,15 @@ def _true_means(reader, windows: list[tuple[str, int, int]]) -> list[np.ndarray]
     return [s / c if c else s * np.nan for s, c in zip(sums, counts)]
 
 
-def _measured_means(reader, windows: list[tuple[str, int, int]], rate_hz: float
-                    ) -> list[np.ndarray]:
+def _measured_means(source: bagio.BagSource, windows: list[tuple[str, int, int]],
+                    rate_hz: float) -> list[np.ndarray]:
     """Mean IMU output per window (gyro for rate poses, accelerometer for static poses)."""
     raws: list[list[bytes]] = [[] for _ in windows]
-    for _, _, raw in bagio.iter_raw(reader, [IMU_DATA]):
-        index = sample_index(header_stamp_ns(raw), rate_hz)
+    for batch in source.batches([IMU_DATA]):
+        index = sample_indices(header_stamps_ns(batch.buffer, batch.starts, batch.ends), rate_hz)
         for w, (_, lo, hi) in enumerate(windows):
-            if lo <= index <= hi:
-                raws[w].append(raw)
+            picked = np.flatnonzero((index >= lo) & (index <= hi))
+            raws[w] += [batch.buffer[batch.starts[k]:batch.ends[k]] for k in picked.tolist()]
     means = []
     for (kind, lo, hi), window in zip(windows, raws):
         if len(window) != hi - lo + 1:
@@ -87,12 +87,12 @@ def _measured_means(reader, windows: list[tuple[str, int, int]], rate_hz: float
 def true_motion_calibration(bag_dir: Path, results: dict) -> dict:
     """gyro / accel estimates (bias, scale_factor, misalignment) from the true motion."""
     windows = _windows(results)
-    reader = bagio.open_bag(bag_dir)
+    source = bagio.BagSource(bag_dir)
     try:
-        truth = _true_means(reader, windows)
-        measured = _measured_means(reader, windows, results["run"]["sample_rate_hz"])
+        truth = _true_means(source, windows)
+        measured = _measured_means(source, windows, results["run"]["sample_rate_hz"])
     finally:
-        reader.close()
+        source.close()
     out = {}
     for sensor, kind, name in (("gyro", "rate", "gyro"), ("accel", "static", "accelerometer")):
         picks = [i for i, (k, _, _) in enumerate(windows) if k == kind]

@@ -82,13 +82,13 @@ def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    reader = bagio.open_bag(bag_dir)
+    source = bagio.BagSource(bag_dir)
     try:
         batches = [((first + np.arange(len(ch["angular_rate"]))) / rate_hz, ch["angular_rate"],
                     ch["specific_force"])
-                   for first, rate_hz, ch in bagio.iter_batches(reader, TRUE_UUT_MOTION)]
+                   for first, rate_hz, ch in bagio.iter_batches(source, TRUE_UUT_MOTION)]
     finally:
-        reader.close()
+        source.close()
     if not batches:
         return None
     t, rate, force = (np.concatenate(part) for part in zip(*batches))
@@ -114,9 +114,9 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     """Allan deviation (Figure 10 analogue) of a graded sensor over the run's longest static
     pose, beside its noise model: allan_gyro.png and allan_accel.png (none for grade ideal)."""
     from imu_node.schema import OPEN_PREFIXES, SCHEMA, model_params
-    from labtwin.cdr import header_stamp_ns, parse_imu
+    from labtwin.cdr import header_stamps_ns, parse_imu
     from labtwin.params import validate
-    from labtwin.sampling import sample_index
+    from labtwin.sampling import sample_indices
     from labtwin.topics import IMU_DATA
     from labtwin_cli.commands import allan
 
@@ -129,12 +129,15 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     pose = max(static, key=lambda p: p["samples"])
     rate = doc["run"]["sample_rate_hz"]
     first = round(pose["start_time_s"] * rate)
-    reader = bagio.open_bag(bag_dir)
+    source = bagio.BagSource(bag_dir)
     try:
-        raws = [raw for _, _, raw in bagio.iter_raw(reader, [IMU_DATA])
-                if first <= sample_index(header_stamp_ns(raw), rate) < first + pose["samples"]]
+        raws = []
+        for batch in source.batches([IMU_DATA]):
+            index = sample_indices(header_stamps_ns(batch.buffer, batch.starts, batch.ends), rate)
+            picked = np.flatnonzero((index >= first) & (index < first + pose["samples"]))
+            raws += [batch.buffer[batch.starts[k]:batch.ends[k]] for k in picked.tolist()]
     finally:
-        reader.close()
+        source.close()
     _, gyro, accel = parse_imu(raws)
     try:
         taus = allan.tau_grid(rate, len(gyro))

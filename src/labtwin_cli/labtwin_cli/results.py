@@ -49,8 +49,9 @@ def stream_counts(source: bagio.BagSource, rate_hz: float) -> tuple[dict, dict]:
                 indices[batch.topic].append(np.arange(first, first + count, dtype=np.int64))
     samples, lost = {}, {}
     for topic, parts in indices.items():
-        idx = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-        unique = len(np.unique(idx))
+        idx = np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+        unique = int(np.count_nonzero(np.diff(idx))) + 1 if len(idx) else 0  # (np.unique
+        # hashes: ~60 ms a stream)
         samples[topic] = len(idx)
         span = int(idx.max() - idx.min() + 1) if len(idx) else 0
         lost[topic] = span - unique + (len(idx) - unique)
