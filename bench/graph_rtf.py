@@ -10,7 +10,9 @@ Ceiling (measured right before and right after the graph; their mean): the raw r
 cross-process pipeline of the graph's per-sample transport, no physics:
 one process publishing pre-serialized sensor_msgs/Imu and sensor_msgs/JointState per sample,
 two subscriber processes (the calibration node's and the recorder's places) taking both as raw
-bytes on an EventsExecutor, with the graph's credit-window flow control. Its samples/s divided
+bytes on an EventsExecutor, with the graph's credit-window flow control (its window: the
+scenario's credit_window_s) and the graph's process scheduling (SCHED_BATCH when the runner
+runs the scenario flat out: labtwin_cli.runner.batch_scheduling). Its samples/s divided
 by 400 Hz is the RTF no graph that keeps the per-sample topics (a real IMU driver's /imu/data
 and a real table driver's /joint_states, both recorded) could beat on this machine; the
 twin-only truth chain travels in batches and costs little beside it. A single-stream figure
@@ -29,6 +31,7 @@ from pathlib import Path
 from statistics import median
 
 ROOT = Path(__file__).resolve().parents[1]
+SHORT_WINDOW = 400  # samples: the ceiling's own best window, printed for scale
 
 PUBLISHER = r"""
 import sys, numpy as np, rclpy
@@ -103,21 +106,25 @@ print(min(got), (min(got) - 1) / (time.monotonic() - first[0]))
 """
 
 
-def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400) -> float:
+def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400,
+            batch: bool = False) -> float:
     """Samples/s of a raw pipeline: one process publishing `topics` pre-serialized per-sample
     streams (sensor_msgs/Imu, then sensor_msgs/JointState) to `consumers` subscriber
-    processes that each take every stream, gated by the slowest consumer's credit."""
-    from labtwin_cli.runner import DomainLease, graph_env
+    processes that each take every stream, gated by the slowest consumer's credit window
+    (samples); `batch`: every process under SCHED_BATCH, as the runner's flat-out graph."""
+    from labtwin_cli.runner import DomainLease, batch_scheduling, graph_env
+
+    setup = batch_scheduling if batch else None
 
     lease = DomainLease()
     env = graph_env(lease.domain, Path(tempfile.mkdtemp(prefix="labtwin-ceiling-")))
     try:
         subs = [subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(samples), str(window),
                                   str(topics), f"consumer_{i}"],
-                                 env=env, stdout=subprocess.PIPE, text=True)
+                                 env=env, stdout=subprocess.PIPE, text=True, preexec_fn=setup)
                 for i in range(consumers)]
         pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(samples), str(window),
-                                str(topics), str(consumers)], env=env)
+                                str(topics), str(consumers)], env=env, preexec_fn=setup)
         outs = [sub.communicate(timeout=600)[0] for sub in subs]
         pub.wait(timeout=60)
     finally:
@@ -149,6 +156,18 @@ def graph_rtf(scenario: Path) -> tuple[float, dict]:
     return (s1 - s0) / (t1 - t0), {"sim_time_s": s1 - s0, "wall_s": t1 - t0, **usage}
 
 
+def graph_transport(scenario: Path) -> dict:
+    """The ceiling's settings from the scenario: the graph's credit window (the smaller of
+    the two consumers', in samples) and whether the runner schedules it as a batch job."""
+    from labtwin_cli.runner import flat_out, validate_scenario
+
+    checked = validate_scenario(scenario)
+    seconds = min(checked[node]["credit_window_s"] for node in ("calibration_node",
+                                                                "recorder_node"))
+    window = max(1, round(seconds * checked["calibration_node"]["sample_rate_hz"]))
+    return {"window": window, "batch": flat_out(checked, {})}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal.yaml")
@@ -160,11 +179,12 @@ def main() -> int:
     # The machine's speed drifts (up to ~1.5x over a day, and from minute to minute): the
     # graph-shaped ceiling is measured right before and right after each graph run, and the
     # graph compared to their mean.
-    ceilings = [ceiling(args.samples, topics=2, consumers=2) / 400.0]
+    shape = {"topics": 2, "consumers": 2, **graph_transport(args.scenario)}
+    ceilings = [ceiling(args.samples, **shape) / 400.0]
     rtfs, ratios = [], []
     for k in range(args.repeat):
         rtf, detail = graph_rtf(args.scenario)
-        ceilings.append(ceiling(args.samples, topics=2, consumers=2) / 400.0)
+        ceilings.append(ceiling(args.samples, **shape) / 400.0)
         shaped = (ceilings[-2] + ceilings[-1]) / 2
         rtfs.append(rtf)
         ratios.append(rtf / shaped)
@@ -175,14 +195,19 @@ def main() -> int:
         for node, usage in detail.items():
             if node.endswith("_node"):
                 print(f"  {node:17s} {usage}")
-    single = ceiling(args.samples) / 400.0
+    single = ceiling(args.samples, window=shape["window"], batch=shape["batch"]) / 400.0
+    short = ceiling(args.samples, **{**shape, "window": SHORT_WINDOW}) / 400.0
     print(f"graph: RTF {median(rtfs):.1f}x, median of {len(rtfs)} (target >= 30x); "
           f"range {min(rtfs):.1f}-{max(rtfs):.1f}x")
     print(f"raw pipeline ceiling, the graph's per-sample transport (/imu/data and "
-          f"/joint_states, each to 2 subscriber processes): {min(ceilings):.1f}-"
-          f"{max(ceilings):.1f}x at 400 Hz")
+          f"/joint_states, each to 2 subscriber processes; credit window {shape['window']} "
+          f"samples, {'SCHED_BATCH' if shape['batch'] else 'default scheduling'}): "
+          f"{min(ceilings):.1f}-{max(ceilings):.1f}x at 400 Hz")
     print(f"  graph / ceiling: {100 * median(ratios):.0f}%, median (target >= 50%); range "
           f"{100 * min(ratios):.0f}-{100 * max(ratios):.0f}%")
+    print(f"  the same pipeline with a credit window of {SHORT_WINDOW} samples: {short:.1f}x "
+          f"(the DDS histories hold fewer unread samples; the graph itself is no faster with "
+          "a shorter window: its truth batches get smaller)")
     print(f"raw single stream (one Imu stream, one subscriber): RTF {single:.1f}x; the graph "
           f"reaches {100 * median(rtfs) / single:.0f}% of it with 4 per-sample deliveries "
           "per sample")

@@ -13,7 +13,7 @@ import yaml
 
 from harness import DATA, SCENARIOS
 from labtwin import bag as bagio
-from labtwin_cli.runner import executable, run
+from labtwin_cli.runner import executable, flat_out, run, validate_scenario
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
 STREAMS = ("/imu/data", "/joint_states", "/lab/foundation_state", "/lab/ground_motion",
@@ -64,6 +64,18 @@ def test_paced_and_flat_out_give_the_same_estimates(tmp_path):
         assert flat[sensor] == paced[sensor]  # bit for bit: lockstep, not machine speed
     assert flat["run"]["samples"] == paced["run"]["samples"]
     assert [p["start_time_s"] for p in flat["poses"]] == [p["start_time_s"] for p in paced["poses"]]
+    for run_dir, policy in (("flat", "batch"), ("paced", "other")):  # SCHED_BATCH flat out only
+        for log in (tmp_path / run_dir / "logs").glob("*_node.log"):
+            assert f"sched={policy}" in log.read_text(), log
+
+
+def test_only_a_flat_out_sim_time_run_is_scheduled_as_a_batch_job():
+    checked = validate_scenario(DATA / "tiny.yaml")
+    assert flat_out(checked, {})
+    assert not flat_out(checked, {"lab_env_node": {"pace_rtf": "1.0"}})
+    assert flat_out(checked, {"lab_env_node": {"pace_rtf": "0"}})
+    wall = {**checked, "lab_env_node": {**checked["lab_env_node"], "use_sim_time": False}}
+    assert not flat_out(wall, {})
 
 
 BAD = {

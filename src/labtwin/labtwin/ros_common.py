@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import array
 import importlib
+import os
 import resource
 import signal
 import sys
@@ -138,6 +139,14 @@ def steady_timer(node: Node, period_s: float, callback: Callable[[], None]) -> A
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def scheduling_policy() -> str:
+    """This process' scheduling policy: 'other' (the default), 'batch' (the runner's
+    flat-out graph: labtwin_cli.runner.batch_scheduling), ..."""
+    names = {getattr(os, f"SCHED_{n.upper()}", None): n for n in ("other", "batch", "idle",
+                                                                   "fifo", "rr")}
+    return names.get(os.sched_getscheduler(0), "unknown")
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Process main: create the node (a ParameterError exits 2 with one clear line), spin it
     on an EventsExecutor until it completes its `done` future (its exit code).
@@ -179,5 +188,6 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.try_shutdown()
         usage = resource.getrusage(resource.RUSAGE_SELF)
         print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
-              f"peak_rss_mb={usage.ru_maxrss / 1024:.1f}", flush=True)
+              f"peak_rss_mb={usage.ru_maxrss / 1024:.1f} sched={scheduling_policy()}",
+              flush=True)
     return int(done.result() or 0) if done.done() else 1

@@ -133,6 +133,34 @@ def _die_with_parent() -> None:
     libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
+def batch_scheduling() -> None:
+    """SCHED_BATCH for this process and the threads it starts later (DDS's own included).
+
+    A flat-out run is a batch job. Under SCHED_BATCH a woken thread waits for the running
+    one's time slice instead of preempting it, so DDS's receive threads and the executors
+    take messages in bursts rather than with a wake-up each (bench/graph_rtf.py). The call
+    needs no privilege; where it is refused (some containers) the run goes on without it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+
+
+def _child_setup(batch: bool) -> Callable[[], None]:
+    def setup() -> None:
+        _die_with_parent()
+        if batch:
+            batch_scheduling()
+    return setup
+
+
+def flat_out(checked: dict[str, dict], overrides: dict[str, dict[str, str]]) -> bool:
+    """The graph runs as fast as it can: sim time, clock master not paced."""
+    pace = overrides.get("lab_env_node", {}).get("pace_rtf")
+    pace = checked["lab_env_node"]["pace_rtf"] if pace is None else float(yaml.safe_load(pace))
+    return bool(checked["lab_env_node"]["use_sim_time"]) and pace == 0.0
+
+
 PR_SET_PDEATHSIG = 1
 
 
@@ -163,6 +191,7 @@ class Run:
     seed: int | None = None
     overrides: dict[str, dict[str, str]] = field(default_factory=dict)
     on_progress: Callable[[dict], None] | None = None
+    batch: bool = False  # flat out: every node under SCHED_BATCH (batch_scheduling)
     timeout_s: float = 3600.0
     procs: list[Proc] = field(default_factory=list)
 
@@ -192,7 +221,7 @@ class Run:
             log = open(log_path, "w")  # noqa: SIM115
             popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
                                      start_new_session=True,  # Ctrl-C reaches the runner only
-                                     preexec_fn=_die_with_parent)
+                                     preexec_fn=_child_setup(self.batch))
             self.procs.append(Proc(node, popen, log, log_path))
 
     def proc(self, node: str) -> Proc:
@@ -287,7 +316,8 @@ def run(scenario: Path, out: Path, seed: int | None = None,
         shutil.copyfile(scenario, out / "scenario.yaml")
     write_status(out, "running")
     try:
-        doc = _run_graph(Run(scenario, out, seed, node_overrides, on_progress))
+        doc = _run_graph(Run(scenario, out, seed, node_overrides, on_progress,
+                             batch=flat_out(checked, node_overrides)))
     except KeyboardInterrupt:
         write_status(out, "interrupted", "Ctrl-C: every node stopped, the bag closed")
         raise RunInterrupted("interrupted (Ctrl-C): every node stopped, the bag closed") from None
