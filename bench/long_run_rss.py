@@ -6,7 +6,7 @@
 Runs scenarios/static_2h.yaml (six positions, tactical-grade IMU, noise on: the bag is also
 the Allan-deviation recording) with each static window set to sim-hours / 6, while sampling
 the VmRSS of every node process from /proc/<pid>/status every --period wall seconds. Prints
-wall time, RTF, and per node the peak RSS (ru_maxrss, the `RESOURCES ... peak_rss_mb=` line
+wall time, RTF, and per node the peak RSS (VmHWM, the `RESOURCES ... peak_rss_mb=` line
 each node prints at exit), the first/middle/last RSS sample and the growth: the slope of a
 least-squares line through the samples of the second half of the poses (warm-up excluded),
 in MB per sim hour.

@@ -139,6 +139,16 @@ def steady_timer(node: Node, period_s: float, callback: Callable[[], None]) -> A
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
+def peak_rss_mb() -> float:
+    """This process' resident-set high-water mark (VmHWM). Not getrusage's ru_maxrss: that
+    survives fork and exec, so a node would report its parent's peak if it was larger."""
+    with open("/proc/self/status") as status:
+        for line in status:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def scheduling_policy() -> str:
     """This process' scheduling policy: 'other' (the default), 'batch' (the runner's
     flat-out graph: labtwin_cli.runner.batch_scheduling), ..."""
@@ -188,6 +198,5 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.try_shutdown()
         usage = resource.getrusage(resource.RUSAGE_SELF)
         print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
-              f"peak_rss_mb={usage.ru_maxrss / 1024:.1f} sched={scheduling_policy()}",
-              flush=True)
+              f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()}", flush=True)
     return int(done.result() or 0) if done.done() else 1
