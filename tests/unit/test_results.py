@@ -1,5 +1,5 @@
-"""labtwin_cli.results.stream_counts: the sample accounting of results.yaml, against a hand
-count of a bag with a gap and a repeat."""
+"""labtwin_cli.results.stream_counts: the sample accounting of results.yaml, against hand
+counts of bags with a gap and a repeat, and with two samples swapped."""
 
 from __future__ import annotations
 
@@ -12,15 +12,28 @@ from labtwin.topics import IMU_DATA, RECORDED_TOPICS
 from labtwin_cli.results import stream_counts
 
 
-def test_stream_counts_count_a_gap_and_a_repeat(tmp_path):
-    indices = [*range(0, 10), *range(12, 3000), 50]  # 10 and 11 missing, 50 twice
+def imu_bag(path, indices) -> None:
     stamps = rc.sample_stamp_ns(np.array(indices), 400.0)
     raws = imu_serializer("uut").build(stamps, {"angular_velocity": np.zeros((len(stamps), 3)),
                                                 "linear_acceleration": np.zeros((len(stamps), 3))})
-    writer = bagio.BagWriter(tmp_path / "bag", [(t, m) for t, m, _ in RECORDED_TOPICS])
+    writer = bagio.BagWriter(path, [(t, m) for t, m, _ in RECORDED_TOPICS])
     for stamp, raw in zip(stamps, raws):
         writer.write(IMU_DATA, int(stamp), raw)
     writer.close()
+
+
+def test_a_reordered_stream_loses_nothing(tmp_path):
+    indices = [*range(0, 50), 51, 50, *range(52, 100)]  # 50 arrived after 51
+    imu_bag(tmp_path / "bag", indices)
+    source = bagio.BagSource(tmp_path / "bag")
+    samples, lost = stream_counts(source, 400.0)
+    source.close()
+    assert samples[IMU_DATA] == 100 and lost[IMU_DATA] == 0
+
+
+def test_stream_counts_count_a_gap_and_a_repeat(tmp_path):
+    indices = [*range(0, 10), *range(12, 3000), 50]  # 10 and 11 missing, 50 twice
+    imu_bag(tmp_path / "bag", indices)
     source = bagio.BagSource(tmp_path / "bag")
     samples, lost = stream_counts(source, 400.0)
     source.close()

@@ -40,7 +40,7 @@ from labtwin.bag import BagError, BagSource, imu_errors_block
 from labtwin.cdr import CdrError, header_stamps_ns
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
-from labtwin.sampling import sample_indices
+from labtwin.sampling import IndexCount, sample_indices
 from labtwin.schedule import BUILTIN_SCHEDULES
 from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
 
@@ -56,44 +56,12 @@ class OfflineError(ValueError):
 
 
 @dataclass
-class StreamCount:
-    """Samples of a stream and how many are missing or repeated (results.stream_counts'
-    accounting, but streaming: no set of all indices)."""
-
-    samples: int = 0
-    lost: int = 0
-    repeats: int = 0
-    last: int | None = None
-
-    def add(self, index: int) -> None:
-        self.samples += 1
-        if self.last is not None:
-            self.lost += index - self.last - 1 if index > self.last else 1
-            self.repeats += index <= self.last
-        self.last = index if self.last is None else max(self.last, index)
-
-    def add_many(self, indices: np.ndarray) -> None:
-        """add() of each index, vectorised."""
-        if not len(indices):
-            return
-        if self.last is None:
-            self.add(int(indices[0]))
-            indices = indices[1:]
-        running = np.maximum.accumulate(np.concatenate([[self.last], indices]))
-        step = indices - running[:-1]
-        self.samples += len(indices)
-        self.lost += int(np.where(step > 0, step - 1, 1).sum())
-        self.repeats += int((step <= 0).sum())
-        self.last = int(running[-1])
-
-
-@dataclass
 class Replay:
     """What the replay of one bag found."""
 
     seq: Sequencer
-    counts: dict[str, StreamCount] = field(
-        default_factory=lambda: {t: StreamCount() for t in STREAMS})
+    counts: dict[str, IndexCount] = field(
+        default_factory=lambda: {t: IndexCount() for t in STREAMS})
     warnings: list[str] = field(default_factory=list)
     gaps: int = 0
     truth_raw: bytes | None = None

@@ -17,7 +17,7 @@ import yaml
 
 from labtwin import bag as bagio
 from labtwin.cdr import header_stamps_ns, parse_batch_header
-from labtwin.sampling import sample_indices
+from labtwin.sampling import IndexCount, sample_indices
 from labtwin.topics import BATCH_TOPICS, IMU_INJECTED_ERRORS, SAMPLE_TOPICS
 from labtwin_cli import environment_report
 
@@ -37,25 +37,19 @@ def injected_errors(source: bagio.BagSource) -> dict | None:
 
 def stream_counts(source: bagio.BagSource, rate_hz: float) -> tuple[dict, dict]:
     """Samples per stream and how many are missing or repeated between the first and last
-    (read by chunks: labtwin.bag.BagSource.batches)."""
-    indices: dict[str, list[np.ndarray]] = {t: [] for t in SAMPLE_TOPICS + BATCH_TOPICS}
-    for batch in source.batches(list(indices)):
+    (labtwin.sampling.IndexCount, as the offline replay counts; read by chunks:
+    labtwin.bag.BagSource.batches)."""
+    counts = {t: IndexCount() for t in SAMPLE_TOPICS + BATCH_TOPICS}
+    for batch in source.batches(list(counts)):
         if batch.topic in SAMPLE_TOPICS:
             stamps = header_stamps_ns(batch.buffer, batch.starts, batch.ends)
-            indices[batch.topic].append(sample_indices(stamps, rate_hz))
+            counts[batch.topic].add_many(sample_indices(stamps, rate_hz))
         else:
             for raw in batch.raws():
                 first, count = parse_batch_header(raw)
-                indices[batch.topic].append(np.arange(first, first + count, dtype=np.int64))
-    samples, lost = {}, {}
-    for topic, parts in indices.items():
-        idx = np.sort(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
-        unique = int(np.count_nonzero(np.diff(idx))) + 1 if len(idx) else 0  # (np.unique
-        # hashes: ~60 ms a stream)
-        samples[topic] = len(idx)
-        span = int(idx.max() - idx.min() + 1) if len(idx) else 0
-        lost[topic] = span - unique + (len(idx) - unique)
-    return samples, lost
+                if count:
+                    counts[batch.topic].add_run(first, first + count - 1)
+    return ({t: c.samples for t, c in counts.items()}, {t: c.lost for t, c in counts.items()})
 
 
 def error_block(estimate: dict, truth: dict) -> dict:
