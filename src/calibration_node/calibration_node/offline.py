@@ -37,10 +37,10 @@ from calibration_node.sequencer import (
     sequencer_from_params,
 )
 from labtwin.bag import BagError, BagSource, imu_errors_block
-from labtwin.cdr import CdrError, header_stamps_ns
+from labtwin.cdr import CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
-from labtwin.sampling import IndexCount, sample_indices
+from labtwin.sampling import IndexCount
 from labtwin.schedule import BUILTIN_SCHEDULES
 from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
 
@@ -151,8 +151,7 @@ def run_replay(source: BagSource, replay: Replay) -> None:
             if batch.topic == IMU_INJECTED_ERRORS:
                 replay.truth_raw = replay.truth_raw or batch.raws()[0]
                 continue
-            indices = sample_indices(header_stamps_ns(batch.buffer, batch.starts, batch.ends),
-                                     seq.rate_hz)
+            indices = batch.sample_indices(seq.rate_hz)
             replay.counts[batch.topic].add_many(indices)  # counted even once done
             merge.push(batch.topic, indices, batch.raws())
         merge.finish()

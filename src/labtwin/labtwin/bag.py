@@ -41,7 +41,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from labtwin.cdr import header_stamp_ns, row_stamps_ns
+from labtwin.cdr import header_stamp_ns, header_stamps_ns, row_stamps_ns
+from labtwin.sampling import sample_indices
 
 INTERFACE_PACKAGE = "lab_interfaces"
 
@@ -230,9 +231,16 @@ class MessageBatch:
     def __len__(self) -> int:
         return len(self.starts)
 
-    def raws(self) -> list[bytes]:
-        buffer = self.buffer
-        return [buffer[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist())]
+    def raws(self, picked: np.ndarray | None = None) -> list[bytes]:
+        """The messages; only those at the positions `picked`, if given."""
+        buffer, starts, ends = self.buffer, self.starts, self.ends
+        if picked is not None:
+            starts, ends = starts[picked], ends[picked]
+        return [buffer[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
+
+    def sample_indices(self, rate_hz: float) -> np.ndarray:
+        """Sample index of every message from its std_msgs/Header stamp."""
+        return sample_indices(header_stamps_ns(self.buffer, self.starts, self.ends), rate_hz)
 
     @classmethod
     def of(cls, topic: str, raws: Sequence[bytes]) -> MessageBatch:

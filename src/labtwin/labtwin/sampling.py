@@ -65,6 +65,14 @@ class IndexCount:
     def add_run(self, first: int, last: int) -> None:
         """The consecutive indices first .. last."""
         self.samples += last - first + 1
+        if not self._extend(first, last):  # overlaps what was seen: one by one
+            for index in range(first, last + 1):
+                if not self._extend(index, index):
+                    self._fill(index)
+
+    def _extend(self, first: int, last: int) -> bool:
+        """Take a run wholly above or below the indices seen (the gap between becomes a
+        hole); False if it overlaps them."""
         if self._lo is None:
             self._lo, self._hi = first, last
         elif first > self._hi:
@@ -76,14 +84,11 @@ class IndexCount:
                 self._holes.insert(0, (last + 1, self._lo - 1))
             self._lo = first
         else:
-            for index in range(first, last + 1):  # overlaps what was seen: one by one
-                self._place(index)
+            return False
+        return True
 
-    def _place(self, index: int) -> None:
-        if index > self._hi or index < self._lo:
-            self.samples -= 1  # add_run counts it again
-            self.add_run(index, index)
-            return
+    def _fill(self, index: int) -> None:
+        """An index inside the seen range: it fills its hole, or it is a repeat."""
         k = bisect_right(self._holes, index, key=lambda hole: hole[0]) - 1
         if k < 0 or not self._holes[k][0] <= index <= self._holes[k][1]:
             self.repeats += 1

@@ -17,10 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from labtwin import bag as bagio
-from labtwin.cdr import header_stamps_ns, parse_imu
+from labtwin.cdr import parse_imu
 from labtwin.earth import STANDARD_GRAVITY
 from labtwin.estimation import estimate_triad
-from labtwin.sampling import sample_indices
 from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
@@ -70,10 +69,9 @@ def _measured_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]
     """Mean IMU output per window (gyro for rate poses, accelerometer for static poses)."""
     raws: list[list[bytes]] = [[] for _ in windows]
     for batch in source.batches([IMU_DATA]):
-        index = sample_indices(header_stamps_ns(batch.buffer, batch.starts, batch.ends), rate_hz)
+        index = batch.sample_indices(rate_hz)
         for w, (_, lo, hi) in enumerate(windows):
-            picked = np.flatnonzero((index >= lo) & (index <= hi))
-            raws[w] += [batch.buffer[batch.starts[k]:batch.ends[k]] for k in picked.tolist()]
+            raws[w] += batch.raws(np.flatnonzero((index >= lo) & (index <= hi)))
     means = []
     for (kind, lo, hi), window in zip(windows, raws):
         if len(window) != hi - lo + 1:

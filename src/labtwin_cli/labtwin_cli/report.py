@@ -114,9 +114,8 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     """Allan deviation (Figure 10 analogue) of a graded sensor over the run's longest static
     pose, beside its noise model: allan_gyro.png and allan_accel.png (none for grade ideal)."""
     from imu_node.schema import OPEN_PREFIXES, SCHEMA, model_params
-    from labtwin.cdr import header_stamps_ns, parse_imu
+    from labtwin.cdr import parse_imu
     from labtwin.params import validate
-    from labtwin.sampling import sample_indices
     from labtwin.topics import IMU_DATA
     from labtwin_cli.commands import allan
 
@@ -133,9 +132,8 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     try:
         raws = []
         for batch in source.batches([IMU_DATA]):
-            index = sample_indices(header_stamps_ns(batch.buffer, batch.starts, batch.ends), rate)
-            picked = np.flatnonzero((index >= first) & (index < first + pose["samples"]))
-            raws += [batch.buffer[batch.starts[k]:batch.ends[k]] for k in picked.tolist()]
+            index = batch.sample_indices(rate)
+            raws += batch.raws(np.flatnonzero((index >= first) & (index < first + pose["samples"])))
     finally:
         source.close()
     _, gyro, accel = parse_imu(raws)

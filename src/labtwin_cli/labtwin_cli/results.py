@@ -16,8 +16,8 @@ import numpy as np
 import yaml
 
 from labtwin import bag as bagio
-from labtwin.cdr import header_stamps_ns, parse_batch_header
-from labtwin.sampling import IndexCount, sample_indices
+from labtwin.cdr import parse_batch_header
+from labtwin.sampling import IndexCount
 from labtwin.topics import BATCH_TOPICS, IMU_INJECTED_ERRORS, SAMPLE_TOPICS
 from labtwin_cli import environment_report
 
@@ -42,8 +42,7 @@ def stream_counts(source: bagio.BagSource, rate_hz: float) -> tuple[dict, dict]:
     counts = {t: IndexCount() for t in SAMPLE_TOPICS + BATCH_TOPICS}
     for batch in source.batches(list(counts)):
         if batch.topic in SAMPLE_TOPICS:
-            stamps = header_stamps_ns(batch.buffer, batch.starts, batch.ends)
-            counts[batch.topic].add_many(sample_indices(stamps, rate_hz))
+            counts[batch.topic].add_many(batch.sample_indices(rate_hz))
         else:
             for raw in batch.raws():
                 first, count = parse_batch_header(raw)
