@@ -35,7 +35,13 @@ def assert_no_sample_lost(doc: dict) -> None:
     samples, lost = doc["run"]["samples"], doc["run"]["lost_samples"]
     assert all(lost[s] == 0 for s in STREAMS), lost
     assert len({samples[s] for s in STREAMS}) == 1, samples  # every stage saw every sample
-    assert samples["/imu/data"] == round(doc["run"]["sim_time_s"] * 400)
+    # the clock ran to the last window's close plus the lockstep slack (sequencer)
+    closed = round(doc["run"]["sim_time_s"] * 400)
+    assert closed < samples["/imu/data"] <= closed + 1 + 4 + 1
+    streams = doc["run"]["streams"]
+    for s in ("/imu/data", "/joint_states"):  # the calibration's own view of the streams, from their stamps
+        assert streams[s]["lost_samples"] == streams[s]["duplicates"] == 0, streams[s]
+        assert streams[s]["period_s"] == 1 / 400 and streams[s]["jitter_p99_s"] < 1e-8
 
 
 @pytest.mark.graph
@@ -153,6 +159,7 @@ def test_runner_overrides_beat_the_scenarios_own_node_block(tmp_path):
     doc = run(DATA / "tiny.yaml", tmp_path / "run", seed=5,
               overrides={"calibration_node": {"rate_turns": "2"}})
     rate_poses = [p for p in doc["poses"] if p["kind"] == "rate"]
-    assert [p["samples"] for p in rate_poses] == [800] * 6  # 2 turns x 1 s x 400 Hz
+    # 2 turns x 1 s x 400 Hz: 800 intervals, both end samples (the trapezoid rule)
+    assert [p["samples"] for p in rate_poses] == [801] * 6
     assert doc["run"]["seed"] == 5
     assert_recovered(doc)

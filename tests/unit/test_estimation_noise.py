@@ -14,7 +14,7 @@ from labtwin.estimation import estimate_triad
 
 G = 9.80745
 FACES = G * np.vstack([np.eye(3), -np.eye(3)])
-REFERENCE = np.vstack([FACES] * 8)  # the 24-position set twice: 48 poses, dof 44 per axis
+REFERENCE = np.vstack([FACES] * 8)  # 48 poses: dof 44 per axis, 132 pooled
 BIAS = np.array([1e-3, -2e-3, 3e-3])
 SCALE = np.array([2e-4, -1e-4, 5e-5])
 MIS = np.array([[0, -1e-4, 2e-4], [1e-4, 0, -3e-4], [-2e-4, 3e-4, 0]])
@@ -42,8 +42,8 @@ def test_three_sigma_covers_the_error_and_the_normalised_error_is_one():
     ratio = errors / sigmas
     assert errors.shape == (SEEDS, 12) and np.all(sigmas > 0)
     assert np.mean(np.abs(ratio) < 3.0) >= 0.99
-    dof = len(REFERENCE) - 4
-    # (error/sigma)^2 is F(1, dof) with mean dof/(dof-2) = 1.045 for 44; 4800 draws (400
+    dof = 3 * (len(REFERENCE) - 4)  # the residual variance pooled over the 3 axes: 132
+    # (error/sigma)^2 is F(1, dof) with mean dof/(dof-2) = 1.015 for 132; 4800 draws (400
     # seeds, 12 parameters correlated within a seed): a 15% band is > 5 standard errors
     assert abs(np.mean(ratio**2) - dof / (dof - 2)) < 0.15
 

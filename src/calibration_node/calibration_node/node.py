@@ -14,7 +14,9 @@ only turns its events into table commands, progress, flow credit and the result.
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import yaml
@@ -26,17 +28,24 @@ from sensor_msgs.msg import Imu, JointState
 
 from calibration_node import procedure
 from calibration_node.schema import SCHEMA
-from calibration_node.sequencer import Event, RunFeed, run_block, sequencer_from_params
+from calibration_node.sequencer import (
+    Event,
+    lockstep_hold,
+    lockstep_slack,
+    run_block,
+    sequencer_from_params,
+)
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit
-from lab_interfaces.srv import MoveAxes, SpinAxis, StopAxes
+from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
+from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
 from labtwin.estimation import UnderdeterminedError
-from labtwin.sampling import sample_index
-from labtwin.schedule import Step
+from labtwin.sampling import sample_stamp_ns
+from labtwin.schedule import AXES, Step
 
-SERVICE_TIMEOUT_S = 2.0  # wall time to wait for the table's answer before asking again
-SERVICE_RETRIES = 5
+WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
+WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait
 STREAM_TYPES = {rc.IMU_DATA: "sensor_msgs/msg/Imu", rc.JOINT_STATES: "sensor_msgs/msg/JointState"}
 
 
@@ -59,6 +68,100 @@ def incompatibility(offered: QoSProfile, expected: QoSProfile) -> str | None:
     return "; ".join(reasons) or None
 
 
+def command_in_effect(name: str, request: object, status: GetAxesStatus.Response,
+                      position_tol: float, rate_tol: float) -> bool:
+    """Whether the table's status shows a move / spin request acting (read before any
+    resend, so a command is never executed twice): a spinning axis in rate mode nearer the
+    commanded rate than half of it, a moved axis in position mode at its target or heading
+    for it."""
+    index = {axis: k for k, axis in enumerate(status.axes)}
+    if name == "spin":
+        k = index.get(request.axis)
+        return (k is not None and status.modes[k] == "rate"
+                and abs(status.velocity[k] - request.rate) <= 0.5 * abs(request.rate) + rate_tol)
+    axes = list(request.axes) or list(AXES)
+    for axis, target in zip(axes, request.positions):
+        k = index.get(axis)
+        if k is None or status.modes[k] != "position":
+            return False
+        offset = float(wrap_angle(target - status.position[k]))
+        if abs(offset) > position_tol and status.velocity[k] * offset <= 0.0:
+            return False
+    return True
+
+
+class TableCall:
+    """One table command that takes effect once: sent, its answer waited for however late;
+    after each `service_timeout_s` without it the table's status is read, and the request
+    is sent again only when the status answers and shows it not acting. After
+    `service_retries` status reads without an answer the calibration fails."""
+
+    def __init__(self, node: CalibrationNode, name: str, request: object,
+                 on_success: Callable[[], None]) -> None:
+        self.node, self.name, self.request, self.on_success = node, name, request, on_success
+        self.client = node.table[name]
+        self.finished = False
+        self.status_reads = self.sends = 0
+        self.status: Future | None = None
+        self.started = time.monotonic()
+        self.send()
+        self.timer = rc.steady_timer(node, node.p["service_timeout_s"], self.on_timeout)
+
+    def send(self) -> None:
+        self.sends += 1
+        self.client.call_async(self.request).add_done_callback(self.on_response)
+
+    def finish(self) -> None:
+        self.finished = True
+        self.timer.cancel()
+        self.node.destroy_timer(self.timer)
+
+    def on_response(self, future: Future) -> None:
+        if self.finished or future.cancelled():
+            return
+        self.finish()
+        response = future.result()
+        if not response.success:
+            self.node.fail(f"turntable refused {self.name} {self.request}: {response.reason}")
+            return
+        self.on_success()
+
+    def on_timeout(self) -> None:
+        if self.finished:
+            return
+        waited = time.monotonic() - self.started
+        if self.status_reads >= self.node.p["service_retries"]:
+            self.finish()
+            self.node.fail(f"no answer from {self.client.srv_name} after {waited:.1f} s "
+                           f"({self.sends} request(s), {self.status_reads} status read(s); "
+                           f"service_timeout_s = {self.node.p['service_timeout_s']}, "
+                           f"service_retries = {self.node.p['service_retries']})")
+            return
+        if self.status is not None and not self.status.done():
+            return  # the status read is late too: a slow table, keep waiting
+        self.status_reads += 1
+        self.node.get_logger().warning(f"{self.client.srv_name}: no answer after {waited:.1f} s, "
+                                       "reading the table's status")
+        self.status = self.node.table["status"].call_async(GetAxesStatus.Request())
+        self.status.add_done_callback(self.on_status)
+
+    def on_status(self, future: Future) -> None:
+        if self.finished or future.cancelled():
+            return
+        p = self.node.p
+        if command_in_effect(self.name, self.request, future.result(),
+                             math.radians(p["settle_position_tol_deg"]),
+                             math.radians(p["settle_rate_tol_deg_s"])):
+            self.node.get_logger().warning(f"{self.client.srv_name}: the status shows the "
+                                           "command acting; going on without its answer")
+            self.finish()
+            self.on_success()
+        else:
+            self.node.get_logger().warning(f"{self.client.srv_name}: the status shows the "
+                                           "command not acting: sending it again")
+            self.send()
+
+
 class CalibrationNode(Node):
     def __init__(self, **node_options: object) -> None:
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
@@ -66,41 +169,45 @@ class CalibrationNode(Node):
                          **node_options)
         self.p = rc.read_parameters(self, SCHEMA)
         self.done: Future = Future()
-        self.rate_hz = self.p["sample_rate_hz"]
+        self.rate_hz = self.p["sample_rate_hz"]  # the twin's clock (lockstep credit only)
+        self.lockstep = bool(self.p["use_sim_time"])
         self.seq = sequencer_from_params(self.p)
         self.steps: list[Step] = self.seq.steps
         # The clock may run ahead by at most one averaging window: a command must never be
         # due at a sample that has already been produced.
-        shortest = min(s.window_samples(self.rate_hz) for s in self.steps)
+        shortest = min(max(1, round(s.window_s * self.rate_hz)) for s in self.steps)
         self.window = min(max(1, round(self.p["credit_window_s"] * self.rate_hz)), shortest)
         rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
-        # Window samples go in runs of at most a quarter credit window: credit is granted
-        # per quarter window of processed samples, so a pending run never holds the clock.
-        self.feed = RunFeed(self.seq, self.on_events, max_run=self.window // 4)
-        self.stream_qos = rc.stream_qos(self.p["sample_topic_depth"])
+        self.depth = self.p["sample_topic_depth"]
+        self.stream_qos: dict[str, QoSProfile] = {}  # topic -> the subscription's QoS
         self.qos_events: dict[str, str] = {}  # topic -> incompatible policy DDS reported
-        for msg_type, topic, callback in ((Imu, rc.IMU_DATA, self.on_imu),
-                                          (JointState, rc.JOINT_STATES, self.on_joints)):
-            events = SubscriptionEventCallbacks(
-                incompatible_qos=lambda status, topic=topic: self.on_incompatible(topic, status))
-            self.create_subscription(msg_type, topic, callback, self.stream_qos, raw=True,
-                                     event_callbacks=events)
         self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
         self.pub_progress = self.create_publisher(CalibrationProgress, rc.CALIBRATION_PROGRESS,
                                                   rc.control_qos())
         self.pub_result = self.create_publisher(CalibrationResult, rc.CALIBRATION_RESULT,
                                                 rc.latched_qos())
         self.table = {"move": self.create_client(MoveAxes, rc.SRV_MOVE),
-                        "spin": self.create_client(SpinAxis, rc.SRV_SPIN),
-                        "stop": self.create_client(StopAxes, rc.SRV_STOP)}
+                      "spin": self.create_client(SpinAxis, rc.SRV_SPIN),
+                      "stop": self.create_client(StopAxes, rc.SRV_STOP),
+                      "status": self.create_client(GetAxesStatus, rc.SRV_STATUS)}
         self.started_schedule = False
         self.failed = False
         self.failure = ""  # why the calibration failed (also on /calibration/result)
         self.credit = 0
+        self.hold = 0  # lockstep: the clock is held below it while a window is open
+        self.window_step: Step | None = None
+        self.newest = dict.fromkeys(STREAM_TYPES, -1)  # lockstep: newest sample index
+        self.next_check = 0  # lockstep: processed count at which to advance next
+        self.arrived = dict.fromkeys(STREAM_TYPES, 0)
+        self.waiting = 0  # wall time: samples added since the last advance
         self.started = time.monotonic()
+        if self.p["stream_qos"] != "auto":
+            self.subscribe()
         self.startup_timer = rc.steady_timer(self, 0.05, self.check_startup)
         self.last_progress = (0, time.monotonic())
         rc.steady_timer(self, 1.0, self.check_stall)
+        if not self.lockstep:
+            rc.steady_timer(self, WALL_ADVANCE_S, self.advance)
 
     @property
     def phase(self) -> str:
@@ -110,6 +217,19 @@ class CalibrationNode(Node):
         return self.seq.phase if self.started_schedule else "startup"
 
     # --- startup ------------------------------------------------------------------------------
+    def subscribe(self) -> None:
+        """The stream subscriptions, raw: QoS `stream_qos` (auto: adapted to the publishers
+        discovered now, as rosbag2's recorder does)."""
+        for msg_type, topic, callback in ((Imu, rc.IMU_DATA, self.on_imu),
+                                          (JointState, rc.JOINT_STATES, self.on_joints)):
+            qos = rc.subscription_qos(self, topic, self.p["stream_qos"], self.depth)
+            self.stream_qos[topic] = qos
+            events = SubscriptionEventCallbacks(
+                incompatible_qos=lambda status, topic=topic: self.on_incompatible(topic, status))
+            self.create_subscription(msg_type, topic, callback, qos, raw=True,
+                                     event_callbacks=events)
+            self.get_logger().info(f"subscribed to {topic} with {qos_text(qos)}")
+
     def check_startup(self) -> None:
         if self.started_schedule:
             return
@@ -118,6 +238,8 @@ class CalibrationNode(Node):
         missing += [problem for t in STREAM_TYPES if (problem := self.stream_problem(t))]
         if not missing:
             self.startup_timer.cancel()
+            if not self.stream_qos:
+                self.subscribe()
             self.started_schedule = True
             self.grant(0)
             self.start_step()
@@ -125,14 +247,23 @@ class CalibrationNode(Node):
             self.fail(f"timed out after {self.p['startup_timeout_s']} s waiting for "
                       + ", ".join(missing))
 
+    def expected_qos(self, topic: str) -> QoSProfile | None:
+        """The QoS a publisher must be compatible with (None: auto adapts to any)."""
+        if self.p["stream_qos"] == "auto":
+            return self.stream_qos.get(topic)
+        return rc.named_qos(self.p["stream_qos"], self.depth)
+
     def stream_problem(self, topic: str) -> str | None:
         """None if `topic` has a publisher this node can match, else what is wrong with it:
         no publisher, or only publishers of another type or incompatible QoS (named)."""
-        expected = f"{STREAM_TYPES[topic]} with QoS {qos_text(self.stream_qos)}"
+        expected_qos = self.expected_qos(topic)
+        expected = STREAM_TYPES[topic] + (f" with QoS {qos_text(expected_qos)}"
+                                          if expected_qos is not None else " (any QoS)")
         infos = self.get_publishers_info_by_topic(topic)
         bad = []
         for info in infos:
-            why = incompatibility(info.qos_profile, self.stream_qos)
+            why = (None if expected_qos is None
+                   else incompatibility(info.qos_profile, expected_qos))
             if info.topic_type != STREAM_TYPES[topic]:
                 why = f"type {info.topic_type}"
             if why is None:
@@ -152,17 +283,17 @@ class CalibrationNode(Node):
         policy = qos_policy_name_from_kind(status.last_policy_kind)
         self.qos_events[topic] = policy
         self.get_logger().warning(f"{topic}: a publisher offers an incompatible {policy} QoS "
-                                  f"policy: expected {qos_text(self.stream_qos)}")
+                                  f"policy: expected {qos_text(self.stream_qos[topic])}")
 
     def check_stall(self) -> None:
         """Wall-clock watchdog: data must keep coming while a pose settles or averages."""
         done, since = self.last_progress
-        if self.processed() != done or self.phase not in ("settle", "window"):
-            self.last_progress = (self.processed(), time.monotonic())
+        arrived = sum(self.arrived.values())
+        if arrived != done or self.phase not in ("settle", "window"):
+            self.last_progress = (arrived, time.monotonic())
         elif time.monotonic() - since > self.p["stall_timeout_s"]:
-            quiet = [t for t, n in self.seq.next_index.items() if n is None or n <= done]
-            self.fail(f"no data for {self.p['stall_timeout_s']} s on {', '.join(quiet)} "
-                      "(expected RELIABLE samples at sample_rate_hz) while in phase "
+            self.fail(f"no data for {self.p['stall_timeout_s']} s on "
+                      f"{', '.join(STREAM_TYPES)} (received {self.arrived}) while in phase "
                       f"'{self.phase}' of pose '{self.seq.step.label}'")
 
     # --- data ---------------------------------------------------------------------------------
@@ -173,14 +304,37 @@ class CalibrationNode(Node):
         self.on_sample(rc.JOINT_STATES, raw)
 
     def on_sample(self, topic: str, raw: bytes) -> None:
-        """Step sequencing is the pure Sequencer's (shared with the offline replay, through
-        the same RunFeed); the node turns its events into table commands, progress, credit
-        and the result."""
+        """Samples go to the pure Sequencer by their stamps (shared with the offline replay);
+        it is advanced in bulk: in lockstep once a quarter credit window is in or the clock's
+        credit is used up, at wall time every WALL_ADVANCE_S (a timer) or WALL_ADVANCE_SAMPLES."""
         if self.failed:
             return
-        self.feed.add(topic, sample_index(header_stamp_ns(raw), self.rate_hz), raw)
-        if topic not in self.feed.runs:  # a sample held in a run changes no count yet
-            self.advance()
+        stamp = header_stamp_ns(raw)
+        self.arrived[topic] += 1
+        if self.lockstep:
+            self.seq.add(topic, stamp, raw)
+            index = round(stamp * self.rate_hz / 1e9)
+            if index > self.newest[topic]:
+                self.newest[topic] = index
+                if self.processed() >= self.next_check:
+                    self.advance()
+        else:
+            self.seq.add(topic, stamp, raw, time.time_ns())
+            self.waiting += 1
+            if self.waiting >= WALL_ADVANCE_SAMPLES:
+                self.advance()
+
+    def processed(self) -> int:
+        """Lockstep: samples received on both streams (the index of the first one missing)."""
+        return min(self.newest.values()) + 1
+
+    def advance(self) -> None:
+        if self.failed or not self.started_schedule:
+            return
+        self.waiting = 0
+        self.on_events(self.seq.advance())
+        if self.lockstep and not self.failed:
+            self.grant_lockstep()
 
     def on_events(self, events: list[Event]) -> None:
         for event in events:
@@ -189,36 +343,42 @@ class CalibrationNode(Node):
             self.on_event(event)
 
     def on_event(self, event: Event) -> None:
-        if event.kind == "gap":  # the window check refuses to average one
-            self.get_logger().error(event.message)
-        elif event.kind == "settle":
-            self.grant(event.index + self.window)
-        elif event.kind == "window":
+        if event.kind == "window":
+            if self.lockstep:
+                self.hold = lockstep_hold(self.seq, self.rate_hz)
+                self.window_step = self.seq.step
             self.publish_progress()
-        elif event.kind in ("refused", "timeout"):
+        elif event.kind == "refused":  # the pose is left out; the others may still suffice
+            self.get_logger().error(event.message)
+        elif event.kind == "timeout":
             self.fail(event.message)
         elif event.kind == "command":
             self.start_step()
         elif event.kind == "done":
             self.complete()
 
-    def processed(self) -> int:
-        """Samples received on both streams (the index of the first one still missing)."""
-        return self.seq.processed()
-
-    def advance(self) -> None:
-        if self.phase in ("settle", "window"):
-            done = self.processed()
-            hold = self.seq.window_end + 1 if self.phase == "window" else None
-            credit = done + self.window if hold is None else min(done + self.window, hold)
-            if credit > self.credit and (credit >= self.credit + self.window // 4
-                                         or credit == hold):
-                self.grant(credit)
+    def grant_lockstep(self) -> None:
+        """Credit: a credit window ahead while settling; while a window is open, never past
+        the hold (moved on by the slack while the window is still open when all samples
+        below it are in); none while a command is in flight."""
+        done, phase = self.processed(), self.seq.phase
+        if phase == "window":
+            while done >= self.hold:
+                self.hold += lockstep_slack(self.window_step, self.rate_hz)
+            credit = min(done + self.window, self.hold)
+        elif phase == "settle":
+            credit = done + self.window
+        else:
+            credit = self.credit
+        if credit > self.credit and (credit >= self.credit + self.window // 4
+                                     or credit == self.hold):
+            self.grant(credit)
+        self.next_check = min(self.credit, done + max(1, self.window // 4))
 
     def grant(self, credit: int) -> None:
         self.credit = max(self.credit, credit)
         self.pub_credit.publish(FlowCredit(consumer="calibration_node", credit=self.credit,
-                                           processed=self.processed()))
+                                           processed=max(0, self.processed())))
 
     # --- schedule -----------------------------------------------------------------------------
     def start_step(self) -> None:
@@ -233,59 +393,28 @@ class CalibrationNode(Node):
             calls.append(("spin", SpinAxis.Request(axis=step.spin_axis, rate=step.spin_rate)))
         self.call_chain(calls, self.begin_settle)
 
-    def call_chain(self, calls: list, then) -> None:
+    def call_chain(self, calls: list, then: Callable[[], None]) -> None:
+        if self.failed:
+            return
         if not calls:
             then()
             return
         name, request = calls[0]
-        client = self.table[name]
-
-        def on_response(future: Future) -> None:
-            if future.cancelled():
-                return
-            self.destroy_timer(timer)
-            response = future.result()
-            if not response.success:
-                self.fail(f"turntable refused {name} {request}: {response.reason}")
-                return
-            self.call_chain(calls[1:], then)
-
-        def send() -> Future:
-            future = client.call_async(request)
-            future.add_done_callback(on_response)
-            return future
-
-        def on_timeout() -> None:
-            # A request sent right after discovery can be lost (the reply path not matched
-            # yet); commands are idempotent and the twin's clock waits, so send it again.
-            nonlocal pending, attempts
-            pending.cancel()
-            client.remove_pending_request(pending)
-            if attempts > SERVICE_RETRIES:
-                timer.cancel()
-                self.fail(f"no answer from {client.srv_name} after {attempts} attempts")
-                return
-            attempts += 1
-            pending = send()
-
-        attempts = 1  # requests sent
-        pending = send()
-        timer = rc.steady_timer(self, SERVICE_TIMEOUT_S, on_timeout)
+        TableCall(self, name, request, lambda: self.call_chain(calls[1:], then))
 
     def begin_settle(self) -> None:
+        """The command acts: in lockstep at the hold (the clock is held there; step 0 at the
+        first sample), at wall time in the joint samples that arrive from now on."""
         if self.failed:
             return
-        # At wall time the first command may precede any data: settling starts then at the
-        # first sample that arrives. In lockstep the clock holds at the command index.
-        started = None not in self.seq.next_index.values()
-        index = self.processed() if started else None
-        lockstep = self.seq.lockstep_index()
-        if self.p["use_sim_time"] and started and lockstep is not None and index != lockstep:
-            self.get_logger().error(f"command of pose '{self.seq.step.label}' acts at sample "
-                                    f"{index}, expected {lockstep} (lockstep): the offline "
-                                    "replay of this run will not match")
-        self.seq.command_effective(index)
-        self.grant((index or 0) + self.window)  # the twin's first samples: 0 .. window - 1
+        if self.lockstep and self.seq.step_index > 0:
+            self.seq.command_effective(int(sample_stamp_ns(self.hold, self.rate_hz)) - 1)
+            self.grant(self.hold + self.window)
+        else:
+            self.seq.command_effective(None)
+            self.grant(max(0, self.processed()) + self.window)
+        self.next_check = 0
+        self.advance()
 
     # --- result -------------------------------------------------------------------------------
     def publish_progress(self) -> None:
@@ -293,19 +422,25 @@ class CalibrationNode(Node):
         msg = CalibrationProgress(step=number, steps=len(self.steps), label=step.label,
                                   phase=self.phase)
         self.pub_progress.publish(msg)
+        elapsed = self.seq.seconds(self.seq.streams[rc.JOINT_STATES].latest)
         print(f"PROGRESS step={number} steps={len(self.steps)} "
-              f"sim_time={self.processed() / self.rate_hz:.3f} phase={self.phase} "
-              f"label={step.label}", flush=True)
+              f"sim_time={elapsed:.3f} phase={self.phase} label={step.label}", flush=True)
 
     def complete(self) -> None:
+        warnings: list[str] = []
         try:
-            estimates = procedure.estimate(self.seq.poses,
-                                           self.p["estimate_g_sensitivity"])
+            estimates = procedure.estimate_available(self.seq.poses, warnings,
+                                                     self.p["estimate_g_sensitivity"])
         except UnderdeterminedError as exc:
             self.fail(str(exc))
             return
-        doc = procedure.results_document(estimates, self.seq.poses)
+        for line in warnings:
+            self.get_logger().error(line)
+        doc = procedure.results_document(estimates, self.seq.poses, self.seq.origin_ns or 0)
         doc["run"] = run_block(self.p, self.seq)
+        if warnings or len(self.seq.poses) < len(self.steps):
+            doc["run"]["status"] = "partial"
+            doc["run"]["warnings"] = warnings
         if self.p["results_path"]:
             path = Path(self.p["results_path"])
             path.parent.mkdir(parents=True, exist_ok=True)

@@ -5,41 +5,58 @@ gyro g-sensitivity unknowns on request). No rclpy."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from labtwin.angles import wrap_angle
-from labtwin.cdr import parse_imu, parse_joint_states
-from labtwin.estimation import TriadEstimate, estimate_triad
+from labtwin.estimation import TriadEstimate, UnderdeterminedError, estimate_triad
 from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
 from labtwin.schedule import AXES, Step
-from labtwin.topics import JOINT_NAMES
 
 
 @dataclass
 class SettleDetector:
-    """'Settled' = every commanded axis within tolerance of its command for `hold` samples."""
+    """'Settled' = every commanded axis within tolerance of its command, continuously for
+    `hold_s` seconds of joint-state time (the stamps' time, whatever the stream's rate)."""
 
     step: Step
     position_tol: float  # rad
     rate_tol: float  # rad/s
-    hold: int
-    run: int = 0
+    hold_s: float
+    run_start_ns: int | None = None  # first stamp of the current run of in-tolerance samples
 
-    def update(self, position: np.ndarray, velocity: np.ndarray) -> bool:
-        """Feed one measured joint sample (outer, middle, inner); True once settled."""
-        ok = True
+    def within(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Per joint sample (rows outer, middle, inner): every commanded axis in tolerance."""
+        ok = np.ones(len(position), dtype=bool)
         for axis, target in self.step.positions.items():
             i = AXES.index(axis)
-            ok &= abs(float(wrap_angle(position[i] - target))) <= self.position_tol
-            ok &= abs(velocity[i]) <= self.rate_tol
+            ok &= np.abs(wrap_angle(position[:, i] - target)) <= self.position_tol
+            ok &= np.abs(velocity[:, i]) <= self.rate_tol
         if self.step.spin_axis is not None:
-            spin = velocity[AXES.index(self.step.spin_axis)]
-            ok &= abs(spin - self.step.spin_rate) <= self.rate_tol
-        self.run = self.run + 1 if ok else 0
-        return self.run >= self.hold
+            spin = velocity[:, AXES.index(self.step.spin_axis)]
+            ok &= np.abs(spin - self.step.spin_rate) <= self.rate_tol
+        return ok
+
+    def first_settled(self, stamps_ns: np.ndarray, position: np.ndarray,
+                      velocity: np.ndarray) -> int | None:
+        """Feed joint samples in stamp order: the position of the first at which the pose
+        counts as settled (the samples after it are not taken in), or None."""
+        ok = self.within(position, velocity)
+        n = len(ok)
+        if n == 0:
+            return None
+        # each sample's run start: the stamp after the last out-of-tolerance sample
+        last_bad = np.maximum.accumulate(np.where(~ok, np.arange(n), -1))
+        carried = self.run_start_ns if self.run_start_ns is not None else int(stamps_ns[0])
+        starts = np.where(last_bad >= 0, stamps_ns[np.minimum(last_bad + 1, n - 1)], carried)
+        starts = np.where(last_bad == np.arange(n), 0, starts)
+        held = ok & ((stamps_ns - starts) * 1e-9 >= self.hold_s)
+        hits = np.flatnonzero(held)
+        if len(hits):
+            return int(hits[0])
+        self.run_start_ns = None if not ok[-1] else int(starts[-1])
+        return None
 
 
 @dataclass(frozen=True)
@@ -52,166 +69,145 @@ class PoseMean:
     measured_force: np.ndarray
     reference_rate: np.ndarray
     reference_force: np.ndarray
+    duration_s: float = 0.0
 
 
 def reference_motion(stamps_ns: np.ndarray, js_stamps_ns: np.ndarray, js_position: np.ndarray,
-                     js_velocity: np.ndarray, lab: Lab, mount: Mount
+                     js_velocity: np.ndarray, lab: Lab, mount: Mount, origin_ns: int = 0
                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Estimated UUT rate and specific force at the IMU stamps from measured joint states.
+    """Estimated UUT rate and specific force at the IMU stamps from measured joint states:
+    the unwrapped positions and the rates interpolated linearly in time, the joint
+    accelerations the slope of the rates between the bracketing joint samples (a joint
+    sample at an IMU stamp is used as it is)."""
+    t = (np.asarray(stamps_ns) - origin_ns) * 1e-9
+    tj = (np.asarray(js_stamps_ns) - origin_ns) * 1e-9
+    unwrapped = np.unwrap(js_position, axis=0)
+    return _reference(t, tj, unwrapped, js_velocity, lab, mount)
 
-    Joint samples at the IMU's own stamps are used as they are (the twin's lockstep case);
-    otherwise the unwrapped positions and the rates are interpolated linearly in time.
-    Joint accelerations are the time derivative of the measured rates.
-    """
-    if len(js_stamps_ns) == len(stamps_ns) and np.array_equal(js_stamps_ns, stamps_ns):
-        position, velocity = js_position, js_velocity
+
+def _reference(t: np.ndarray, tj: np.ndarray, unwrapped: np.ndarray, velocity: np.ndarray,
+               lab: Lab, mount: Mount) -> tuple[np.ndarray, np.ndarray]:
+    position = np.stack([np.interp(t, tj, unwrapped[:, i]) for i in range(3)], -1)
+    rate = np.stack([np.interp(t, tj, velocity[:, i]) for i in range(3)], -1)
+    if len(tj) > 1:
+        j = np.clip(np.searchsorted(tj, t, side="right") - 1, 0, len(tj) - 2)
+        acceleration = (velocity[j + 1] - velocity[j]) / (tj[j + 1] - tj[j])[:, None]
     else:
-        t, tj = (stamps_ns - stamps_ns[0]) * 1e-9, (js_stamps_ns - stamps_ns[0]) * 1e-9
-        unwrapped = np.unwrap(js_position, axis=0)
-        position = np.stack([np.interp(t, tj, unwrapped[:, i]) for i in range(3)], -1)
-        velocity = np.stack([np.interp(t, tj, js_velocity[:, i]) for i in range(3)], -1)
-    t = (stamps_ns - stamps_ns[0]) * 1e-9
-    acceleration = np.gradient(velocity, t, axis=0) if len(t) > 1 else np.zeros_like(velocity)
-    return uut_motion(JointMotion(position, velocity, acceleration), lab, mount)
+        acceleration = np.zeros_like(rate)
+    return uut_motion(JointMotion(position, rate, acceleration), lab, mount)
+
+
+def interval_integrals(t: np.ndarray, f: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Integral over [lo, hi] of the piecewise-linear interpolant of samples (t, f), per
+    interval between consecutive samples ((N - 1, k); the trapezoid rule, each interval
+    clipped to [lo, hi] with the interpolated values at the cut): every sample is weighted
+    by the time it stands for, whatever the spacing of the stamps."""
+    t0, t1, f0, f1 = t[:-1], t[1:], f[:-1], f[1:]
+    a, b = np.maximum(t0, lo), np.minimum(t1, hi)
+    span = (t1 - t0)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fa = np.where((a > t0)[:, None], f0 + (f1 - f0) * ((a - t0)[:, None] / span), f0)
+        fb = np.where((b < t1)[:, None], f0 + (f1 - f0) * ((b - t0)[:, None] / span), f1)
+    width = np.maximum(b - a, 0.0)[:, None]
+    return np.where(width > 0.0, width * (fa + fb) * 0.5, 0.0)
+
+
+def time_mean(t: np.ndarray, f: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Time-weighted mean over [lo, hi] (interval_integrals over the covered span)."""
+    span = min(hi, t[-1]) - max(lo, t[0])
+    return interval_integrals(t, f, lo, hi).sum(0) / span
 
 
 def pose_mean(step: Step, imu: tuple[np.ndarray, np.ndarray, np.ndarray],
-              joints: tuple[np.ndarray, np.ndarray, np.ndarray], lab: Lab, mount: Mount
-              ) -> PoseMean:
-    """Average measured output and reference motion over one pose's window, all at once
-    (the definition WindowMean streams; kept as the reference for its tests)."""
+              joints: tuple[np.ndarray, np.ndarray, np.ndarray], lab: Lab, mount: Mount,
+              start_ns: int, end_ns: float) -> PoseMean:
+    """Time-weighted means of the measured output and of the reference motion over the window
+    [start_ns, end_ns], all at once (the definition WindowMean streams; kept as the
+    reference for its tests). The IMU samples run from the last one at or before the start
+    to the first one at or after the end."""
     stamps, omega, force = imu
-    ref_omega, ref_force = reference_motion(stamps, *joints, lab, mount)
-    return PoseMean(step.label, step.kind, len(stamps), int(stamps[0]), omega.mean(0),
-                    force.mean(0), ref_omega.mean(0), ref_force.mean(0))
+    ref_omega, ref_force = reference_motion(stamps, *joints, lab, mount, start_ns)
+    t = (stamps - start_ns) * 1e-9
+    hi = (end_ns - start_ns) * 1e-9
+    inside = int(np.count_nonzero((stamps >= start_ns) & (stamps <= end_ns)))
+    means = [time_mean(t, v, 0.0, hi) for v in (omega, force, ref_omega, ref_force)]
+    return PoseMean(step.label, step.kind, inside, int(start_ns), *means,
+                    duration_s=min(hi, t[-1]) - max(0.0, t[0]))
 
 
-BLOCK = 4096  # samples parsed and folded at a time: memory per window is O(BLOCK), not O(N)
-OVERLAP = 3  # rows each side of a block: gradient (1) + the interpolation's bracket (1) + 1
+BLOCK = 4096  # IMU intervals folded at a time: memory per window is O(BLOCK), not O(N)
 
 
 def _add(total: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
-    """Running column sums in the order np.sum(axis=0) of the whole window uses: numpy
-    reduces an (N, 3) array along axis 0 row by row, so seeding the next block with the
-    running total gives the one-shot sum bit for bit (tested)."""
-    return rows.sum(0) if total is None else np.vstack([total[None], rows]).sum(0)
-
-
-def gradient(f: np.ndarray, t: np.ndarray, uniform_dx: float | None) -> np.ndarray:
-    """np.gradient(f, t, axis=0) (edge_order 1) with numpy's arithmetic, but the choice
-    between its uniform-spacing formula (`uniform_dx`, the window's spacing) and the general
-    one made by the caller: numpy picks it from the spacings of the array it is given, and a
-    block's spacings may be uniform where the window's are not."""
-    out = np.empty_like(f)
-    dx = np.diff(t)
-    if uniform_dx is not None:
-        out[1:-1] = (f[2:] - f[:-2]) / (2.0 * uniform_dx)
-        first = last = uniform_dx
-    else:
-        dx1, dx2 = dx[:-1, None], dx[1:, None]
-        a = -(dx2) / (dx1 * (dx1 + dx2))
-        b = (dx2 - dx1) / (dx1 * dx2)
-        c = dx1 / (dx2 * (dx1 + dx2))
-        out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
-        first, last = dx[0], dx[-1]
-    out[0] = (f[1] - f[0]) / first
-    out[-1] = (f[-1] - f[-2]) / last
-    return out
+    return rows.sum(0) if total is None else total + rows.sum(0)
 
 
 class WindowMean:
-    """Streaming pose_mean: the samples of one window [0, n) of both streams (fed in index
-    order, the sequencer checks that) are parsed and folded in blocks of BLOCK, so a 2-hour
-    window holds a few blocks of raw messages instead of every message.
+    """Streaming pose_mean over the window that starts at `start_ns`: joint and IMU samples
+    are fed in stamp order (each stream on its own: any rates, any interleaving) and the
+    IMU intervals are folded in chunks of `block` once the joint states cover them, so a
+    2-hour window holds a few blocks instead of every sample.
 
-    Same arithmetic as pose_mean: per block [a, b) the reference motion is computed on the
-    rows [a - OVERLAP, b + OVERLAP) clipped to the window, with the window's first IMU stamp
-    as the time origin, then cut to [a, b). np.gradient's central difference at k uses only
-    k - 1 and k + 1 and its one-sided ends only occur at the window's ends; its uniform-
-    spacing shortcut is decided for the whole window (both variants are summed while the
-    spacings seen so far are uniform); np.interp uses only the bracketing joint samples; the
-    unwrapping of the joint positions carries its running correction from block to block;
-    the sums are _add's. So the means equal pose_mean's bit for bit (tests/unit/
-    test_schedules.py). One exception: whether the joint stamps equal the IMU stamps (use
-    the samples as they are) or not (interpolate) is decided per block; a window mixing both
-    (never the twin's: its streams share the sample stamps) can differ by rounding.
+    The chunks are counted from the window's first IMU sample and their sums added in
+    order, so the result does not depend on how the two streams interleaved on arrival
+    (paced == flat out bit for bit). Interval contributions and references are computed
+    element by element with pose_mean's formulas (equal to it to rounding: tested).
     """
 
-    def __init__(self, step: Step, n: int, lab: Lab, mount: Mount, block: int = BLOCK) -> None:
-        self.step, self.n, self.lab, self.mount = step, n, lab, mount
-        self.block = max(block, 2 * OVERLAP)
-        self.pending: dict[str, list[bytes]] = {"imu": [], "js": []}
-        self.parsed = 0  # window samples parsed into the tail arrays (both streams)
-        self.folded = 0  # window samples folded into the sums
-        self.base = 0  # window index of the first row of the tail arrays
-        self.tail: dict[str, np.ndarray] = {}
-        self.sums: dict[str, np.ndarray | None] = dict.fromkeys(
-            ("omega", "force", "ref_omega", "ref_force", "uniform_omega", "uniform_force"))
-        self.origin = 0  # first IMU stamp (ns): the time origin of every block
-        self.dx0: float | None = None  # the window's first spacing (s)
-        self.uniform = True  # every spacing so far equals dx0
-        self.unwrap_carry: tuple[np.ndarray, np.ndarray] | None = None
+    def __init__(self, step: Step, start_ns: int, lab: Lab, mount: Mount,
+                 block: int = BLOCK) -> None:
+        self.step, self.origin, self.lab, self.mount = step, int(start_ns), lab, mount
+        self.block = max(1, block)
+        self.end: float | None = None  # s from the origin, once known
+        self.joints: dict[str, np.ndarray] = {"t": np.zeros(0), "position": np.zeros((0, 3)),
+                                              "velocity": np.zeros((0, 3))}
+        self._unwrap_carry: tuple[np.ndarray, np.ndarray] | None = None
+        self.imu: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # pending, unreferenced
+        self._pending = 0
+        self._last: tuple[float, np.ndarray] | None = None  # last folded IMU sample: t, values
+        self.sums: np.ndarray | None = None  # (4, 3): omega, force, ref omega, ref force
+        self.first_t: float | None = None
+        self.last_t: float | None = None
+        self.inside = 0
 
-    def add(self, stream: str, raw: bytes) -> None:
-        """Feed the next window sample of stream 'imu' or 'js'."""
-        self.add_many(stream, (raw,))
+    def add_joints(self, stamps_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray
+                   ) -> None:
+        t = (np.asarray(stamps_ns) - self.origin) * 1e-9
+        j = self.joints
+        self.joints = {"t": np.concatenate([j["t"], t]),
+                       "position": np.vstack([j["position"], self._unwrap(position)]),
+                       "velocity": np.vstack([j["velocity"], velocity])}
 
-    def add_many(self, stream: str, raws: Sequence[bytes]) -> None:
-        """Feed the next window samples of one stream: the same blocks as one add() each (a
-        block is parsed once both streams hold BLOCK pending, whatever the interleaving)."""
-        self.pending[stream].extend(raws)
-        pending = self.pending
-        while len(pending["imu"]) >= self.block and len(pending["js"]) >= self.block:
-            self._parse(self.block)
-            self._fold(self.parsed - OVERLAP)
+    def add_imu(self, stamps_ns: np.ndarray, omega: np.ndarray, force: np.ndarray) -> None:
+        t = (np.asarray(stamps_ns) - self.origin) * 1e-9
+        if self.first_t is None and len(t):
+            self.first_t = float(t[0])
+        if len(t):
+            self.last_t = float(t[-1])
+        self.imu.append((t, omega, force))
+        self._pending += len(t)
+        self._fold(final=False)
+
+    def set_end(self, end_ns: float) -> None:
+        self.end = (end_ns - self.origin) * 1e-9
 
     def result(self) -> PoseMean:
-        """The pose mean once all n samples of both streams were fed."""
-        self._parse(min(len(v) for v in self.pending.values()))
-        if self.parsed != self.n:
-            raise ValueError(f"window of {self.n} samples got {self.parsed} of both streams")
-        self._fold(self.n)
-        s = self.sums
-        pick = ("uniform_omega", "uniform_force") if self.uniform else ("ref_omega",
-                                                                        "ref_force")
-        return PoseMean(self.step.label, self.step.kind, self.n, self.origin,
-                        s["omega"] / self.n, s["force"] / self.n, s[pick[0]] / self.n,
-                        s[pick[1]] / self.n)
-
-    def _parse(self, count: int) -> None:
-        if count == 0:
-            return
-        imu = parse_imu(self.pending["imu"][:count])
-        js = parse_joint_states(self.pending["js"][:count], JOINT_NAMES)
-        for stream in self.pending:
-            del self.pending[stream][:count]
-        if self.parsed == 0:
-            self.origin = int(imu[0][0])
-        t = (imu[0] - self.origin) * 1e-9
-        self._spacing(t)
-        new = {"t": t, "imu_stamps": imu[0], "omega": imu[1], "force": imu[2],
-               "js_stamps": js[0], "position": js[1], "unwrapped": self._unwrap(js[1]),
-               "velocity": js[2]}
-        self.tail = new if not self.tail else {
-            k: np.concatenate([self.tail[k], v]) for k, v in new.items()}
-        self.parsed += count
-
-    def _spacing(self, t: np.ndarray) -> None:
-        """Track whether the window's time spacings are all equal (np.gradient's test)."""
-        joined = np.concatenate([self.tail["t"][-1:], t]) if self.tail else t
-        dx = np.diff(joined)
-        if len(dx) and self.dx0 is None:
-            self.dx0 = float(dx[0])
-        if len(dx):
-            self.uniform = self.uniform and bool((dx == self.dx0).all())
+        """The pose mean once the IMU samples reach the end (set_end) and the joints cover
+        them."""
+        self._fold(final=True)
+        lo, hi = max(0.0, self.first_t), min(self.end, self.last_t)
+        span = hi - lo
+        means = (self.sums / span).reshape(4, 3)
+        return PoseMean(self.step.label, self.step.kind, self.inside, self.origin, *means,
+                        duration_s=span)
 
     def _unwrap(self, position: np.ndarray) -> np.ndarray:
-        """np.unwrap(position, axis=0) of the whole window, block by block: numpy's own
-        steps, with the last raw position and the running correction carried over."""
-        if self.unwrap_carry is None:
+        """np.unwrap over every joint sample of the window, block by block (the last raw
+        position and the running correction carried)."""
+        if self._unwrap_carry is None:
             joined, correction = position, np.zeros((0, 3))
         else:
-            last, running = self.unwrap_carry
+            last, running = self._unwrap_carry
             joined, correction = np.vstack([last[None], position]), running[None]
         dd = np.diff(joined, axis=0)
         ddmod = np.mod(dd + np.pi, 2 * np.pi) - np.pi
@@ -219,54 +215,66 @@ class WindowMean:
         fix = ddmod - dd
         np.copyto(fix, 0, where=np.abs(dd) < np.pi)
         cumulative = np.cumsum(np.vstack([correction, fix]), axis=0)  # sequential: exact
-        out = position.copy()
-        if self.unwrap_carry is None:
+        if self._unwrap_carry is None:
+            out = position.copy()
             out[1:] = position[1:] + cumulative
             running = cumulative[-1] if len(cumulative) else np.zeros(3)
         else:
             out = position + cumulative[1:]
             running = cumulative[-1]
-        self.unwrap_carry = (position[-1].copy(), running)
+        self._unwrap_carry = (position[-1].copy(), running)
         return out
 
-    def _fold(self, end: int) -> None:
-        """Fold window samples [folded, end) into the sums; keep OVERLAP rows before it."""
-        a, b = self.folded, min(end, self.n)
-        if b <= a:
-            return
-        lo, hi = max(a - OVERLAP, self.base), min(b + OVERLAP, self.parsed)
-        rows = {k: v[lo - self.base:hi - self.base] for k, v in self.tail.items()}
-        cut = slice(a - lo, b - lo)
-        parts = [("omega", rows["omega"]), ("force", rows["force"])]
-        ref = self._reference(rows, None)
-        parts += [("ref_omega", ref[0]), ("ref_force", ref[1])]
-        if self.uniform:  # the window may still turn out uniformly spaced
-            ref = self._reference(rows, self.dx0)
-            parts += [("uniform_omega", ref[0]), ("uniform_force", ref[1])]
-        for key, values in parts:
-            self.sums[key] = _add(self.sums[key], values[cut])
-        self.folded = b
-        keep = max(b - OVERLAP, self.base)
-        self.tail = {k: v[keep - self.base:] for k, v in self.tail.items()}
-        self.base = keep
+    def _covered(self) -> float:
+        return float(self.joints["t"][-1]) if len(self.joints["t"]) else -np.inf
 
-    def _reference(self, rows: dict[str, np.ndarray], uniform_dx: float | None
-                   ) -> tuple[np.ndarray, np.ndarray]:
-        """reference_motion on `rows` (time origin: the window's first IMU stamp)."""
-        stamps, t = rows["imu_stamps"], rows["t"]
-        if np.array_equal(rows["js_stamps"], stamps):
-            position, velocity = rows["position"], rows["velocity"]
-        else:
-            tj = (rows["js_stamps"] - self.origin) * 1e-9
-            position = np.stack([np.interp(t, tj, rows["unwrapped"][:, i]) for i in range(3)],
-                                -1)
-            velocity = np.stack([np.interp(t, tj, rows["velocity"][:, i]) for i in range(3)],
-                                -1)
-        if self.n > 1:
-            acceleration = gradient(velocity, t, uniform_dx)
-        else:
-            acceleration = np.zeros_like(velocity)
-        return uut_motion(JointMotion(position, velocity, acceleration), self.lab, self.mount)
+    def _fold(self, final: bool) -> None:
+        """Fold whole chunks of `block` IMU intervals once the joints cover them; at the end
+        (final) the rest too, still chunk by chunk (the same partition in every run)."""
+        while self._pending:
+            n = self._chunk_size(self._pending)
+            if n is None:
+                if not final:
+                    return
+                n = self._pending
+            elif not final and self._pending_t(n - 1) > self._covered():
+                return
+            self._fold_rows(n)
+
+    def _pending_t(self, k: int) -> float:
+        for t, _, _ in self.imu:
+            if k < len(t):
+                return float(t[k])
+            k -= len(t)
+        raise IndexError(k)
+
+    def _chunk_size(self, available: int) -> int | None:
+        """IMU samples that make the next chunk: `block` intervals (one more sample for the
+        window's very first interval, which has no folded sample before it)."""
+        need = self.block + (0 if self._last is not None else 1)
+        return need if available >= need else None
+
+    def _fold_rows(self, n: int) -> None:
+        t = np.concatenate([c[0] for c in self.imu])
+        omega = np.vstack([c[1] for c in self.imu])
+        force = np.vstack([c[2] for c in self.imu])
+        rows_t, rest_t = t[:n], t[n:]
+        j = self.joints
+        ref = _reference(rows_t, j["t"], j["position"], j["velocity"], self.lab, self.mount)
+        values = np.concatenate([omega[:n], force[:n], ref[0], ref[1]], axis=1)
+        if self._last is not None:
+            rows_t = np.concatenate([[self._last[0]], rows_t])
+            values = np.vstack([self._last[1][None], values])
+        hi = self.end if self.end is not None else np.inf
+        if len(rows_t) > 1:
+            part = interval_integrals(rows_t, values, 0.0, hi).sum(0)
+            self.sums = part if self.sums is None else self.sums + part
+        self.inside += int(np.count_nonzero((t[:n] >= 0.0) & (t[:n] <= hi)))
+        self._last = (float(rows_t[-1]), values[-1].copy())
+        self.imu = [(rest_t, omega[n:], force[n:])] if len(rest_t) else []
+        self._pending = len(rest_t)
+        keep = max(0, int(np.searchsorted(j["t"], self._last[0], side="right")) - 1)
+        self.joints = {k: v[keep:] for k, v in j.items()}
 
 
 def estimate(poses: list[PoseMean], g_sensitivity: bool = False) -> dict[str, TriadEstimate]:
@@ -282,6 +290,24 @@ def estimate(poses: list[PoseMean], g_sensitivity: bool = False) -> dict[str, Tr
     if static:
         out["accel"] = estimate_triad([p.measured_force for p in static],
                                       [p.reference_force for p in static], "accelerometer")
+    return out
+
+
+def estimate_available(poses: list[PoseMean], warnings: list[str],
+                       g_sensitivity: bool = False) -> dict[str, TriadEstimate]:
+    """estimate() per sensor, so a run that lost the static poses still gives the gyro (a
+    warning names what is missing); UnderdeterminedError if neither can be estimated."""
+    out, reasons = {}, []
+    for kind in ("rate", "static"):
+        subset = [p for p in poses if p.kind == kind]
+        try:
+            out.update(estimate(subset, g_sensitivity))
+        except UnderdeterminedError as exc:
+            reasons.append(str(exc))
+    if not out:
+        raise UnderdeterminedError("no calibration from these poses: " + "; ".join(
+            reasons or ["no pose was averaged"]))
+    warnings.extend(reasons)
     return out
 
 
@@ -301,9 +327,11 @@ def sigma_block(est: TriadEstimate) -> dict:
     return block
 
 
-def results_document(estimates: dict[str, TriadEstimate], poses: list[PoseMean]) -> dict:
+def results_document(estimates: dict[str, TriadEstimate], poses: list[PoseMean],
+                     origin_ns: int = 0) -> dict:
     """results.yaml content of the calibration itself (the runner adds truth and error).
-    Per pose: its residual (3, the sensor's unit) and `residual_rms` (RMS over the axes)."""
+    Per pose: its residual (3, the sensor's unit), `residual_rms` (RMS over the axes), its
+    start as a duration from the run's first stamp `origin_ns` and its averaged span."""
     doc: dict = {name: triad_block(est) for name, est in estimates.items()}
     doc["sigma"] = {name: sigma_block(est) for name, est in estimates.items()}
     residual = {}
@@ -313,6 +341,7 @@ def results_document(estimates: dict[str, TriadEstimate], poses: list[PoseMean])
         residual.update({label: {f"{name}_residual": r.tolist(), "residual_rms": float(rms)}
                          for label, r, rms in zip(labels, est.residuals, est.residual_rms())})
     doc["poses"] = [{"label": p.label, "kind": p.kind, "samples": p.samples,
-                     "start_time_s": p.start_ns * 1e-9, **residual.get(p.label, {})}
+                     "start_time_s": (p.start_ns - origin_ns) * 1e-9,
+                     "duration_s": p.duration_s, **residual.get(p.label, {})}
                     for p in poses]
     return doc

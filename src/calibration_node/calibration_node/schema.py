@@ -31,6 +31,20 @@ SCHEMA = {
                                0.1, 3600.0),
     "stall_timeout_s": Param("float", 30.0, "wall time without new samples before giving up",
                              0.1, 86400.0),
+    "imu_rate_hz": Param("float", 0.0, "nominal /imu/data rate (Hz; 0 = estimate it from the "
+                         "stamps)", 0.0, 100000.0),
+    "joint_states_rate_hz": Param("float", 0.0, "nominal /joint_states rate (Hz; 0 = estimate "
+                                  "it from the stamps)", 0.0, 100000.0),
+    "gap_periods": Param("float", 1.5, "an interval over this many nominal periods of a stream "
+                         "is a gap (refuses a window it lies in)", 1.01, 1000.0),
+    "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
+                        "auto (match the discovered publishers, as rosbag2 does) or a profile",
+                        choices=("auto", "reliable_transient_local", "reliable_volatile",
+                                 "best_effort")),
+    "service_timeout_s": Param("float", 5.0, "wall time to wait for the table's answer before "
+                               "its status is read", 0.05, 3600.0),
+    "service_retries": Param("int", 5, "status reads (and, where the command did not take "
+                             "effect, resends) before giving up on a table command", 0, 1000),
     "sample_topic_depth": Param("int", 4000, "queue depth of /imu/data and /joint_states", 10,
                                 1000000),
     "results_path": Param("str", "", "results.yaml to write ('' = publish only)"),

@@ -1,366 +1,503 @@
-"""Step sequencing of a calibration in sample-index terms (pure, no rclpy): ONE implementation
-that the online node drives from its subscriptions and the offline replay (`offline.py`)
-drives from the samples of a bag, so both average exactly the same samples.
+"""Step sequencing of a calibration in TIME, from each stream's own stamps (pure, no rclpy):
+ONE implementation that the online node drives from its subscriptions and the offline
+replay (`offline.py`) drives from a bag, so both average exactly the same samples.
 
-Per step of the schedule (its settle rule: the parameters' SettleRule with the step's own
-`settle` values, SettleRule.for_step):
+Nothing here assumes a sample index shared by the streams, a k / rate grid or equal rates:
+/imu/data and /joint_states each keep their own stamps and their own nominal period
+(labtwin.streams.StreamStats: estimated from the stamps unless given), and arrive in any
+interleaving. Per step of the schedule (its SettleRule, with the step's own `settle`):
   command  the step's table command is due. The driver sends it (node) or not (replay) and
-           calls `command_effective(index)` with the first sample the command acts on.
-  settle   measured /joint_states samples from that index on feed a SettleDetector; at the
-           first sample j where every commanded axis has held its command for `hold`
-           samples the window is [j + 1, j + N] (N = Step.window_samples). No settle by
-           command index + timeout samples: the pose fails ("timeout", terminal).
-  window   /imu/data and /joint_states samples in the window are folded into a streaming
-           average (procedure.WindowMean: the arithmetic of procedure.pose_mean, a few
-           blocks of memory however long the window); the indices are checked as they come
-           (a window is averaged only if each stream brings exactly lo, lo + 1, ..., hi);
-           once both streams have passed its end the pose is averaged, or refused if a
-           stream has a gap or a repeat in it (never averaged over a gap); then the next
-           step's command is due. While settling, only the samples past the settle check's
-           current joint sample are held (the IMU may run ahead of the joint states).
+           calls `command_effective(t_ns)`: joint samples stamped after t_ns show its effect
+           (None: the joint samples added from now on).
+  settle   from there, joint samples feed a SettleDetector: settled at the first joint
+           sample at which every commanded axis has held its command for `hold_s` seconds
+           of joint-state time. The window starts at that sample's stamp t_s. No settle
+           within `timeout_s` of joint-state time from the first joint sample of the step:
+           the pose fails ("timeout", terminal).
+  window   a static window is [t_s, t_s + window_s]; a rate window ends at t_e where the
+           measured, unwrapped angle of the spinning axis has covered the step's whole
+           turns since t_s (interpolated between joint samples). Both streams are averaged
+           with each sample's own time weight (procedure.WindowMean: the trapezoid rule of
+           the IMU samples over [t_s, t_e], the reference motion from the joint states
+           interpolated at the IMU stamps). The window closes once the IMU has a sample at
+           or after t_e and the joint states cover it; the pose is averaged, or refused if
+           a stream has a gap inside it (an interval over `gap_periods` of its period: one
+           warning per gap naming stream, time span and size). Then the next command is due.
+Duplicates and late (out-of-order) samples are counted and left out (StreamStats.accept);
+drops outside windows are counted, never fatal. Times in messages and results are durations
+from the first stamp of the run (`origin_ns`), never epoch seconds.
 
-When a command takes effect (`lockstep_index`):
-  twin (use_sim_time, lockstep): step 0 acts from the first sample produced (the node
-    commands the table before it grants the clock any credit); step k + 1 acts from
-    window_end(k) + 1, because the node holds the clock's flow credit at window_end + 1
-    until the table has answered. The offline replay uses this rule, so on the twin's bag
-    it reproduces the online windows sample for sample (estimates bit-identical). The recorded
-    /calibration/progress messages are not needed (and carry no sample stamp).
-  real table (wall time): the node uses the first sample after the table's answer, which a
-    bag does not record. The replay of such a bag still starts settle detection at
-    window_end + 1: the table holds the previous pose until the command acts, and no step
-    of the built-in schedules accepts the previous step's pose as settled (different
-    positions, spin axis or spin rate), so the window starts after the real settle (a
-    schedule file that repeats a pose in consecutive steps gives this up for such a bag). Only
-    the settle timeout then counts from window_end + 1 instead of the real command time.
-    Windows come from the schedule + settle detection on the recorded joint states alone.
+When a command takes effect:
+  twin (sim time, lockstep; `lockstep_hold`): the node holds the clock's flow credit at a
+    sample index computed from the window's planned end, so every command acts at a sample
+    that does not depend on machine speed; the offline replay of the twin's bag uses the
+    same rule and reproduces the online windows. Only this rule knows the twin's sample
+    rate; the sequencer never does.
+  real table (wall time): the joint samples that arrive after the table's answer. A replay
+    of such a bag starts the next step's settle detection right after the window closed
+    (the table holds the previous pose until the command acts, and no built-in schedule
+    accepts the previous pose as settled).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
-from labtwin.cdr import CdrError, parse_joint_states
+from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.kinematics import Lab, Mount
-from labtwin.schedule import Step
+from labtwin.schedule import AXES, Step
+from labtwin.streams import GAP_PERIODS, Gap, StreamStats
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
+HISTORY = 16  # joint samples kept from before a window (the IMU's first interval needs them)
+PARSE = 4096  # samples parsed at a time
 
 
 @dataclass(frozen=True)
 class SettleRule:
-    """When a pose counts as settled, in SI and samples."""
+    """When a pose counts as settled, in SI and seconds."""
 
     position_tol: float  # rad
     rate_tol: float  # rad/s
-    hold: int  # samples the command must be held
-    timeout: int  # samples from the command to give up
-    timeout_s: float  # the same, as the parameter was given (for messages)
+    hold_s: float  # time the command must be held
+    timeout_s: float  # from the step's first joint sample to giving up
 
     @classmethod
-    def from_params(cls, p: Mapping, rate_hz: float) -> SettleRule:
+    def from_params(cls, p: Mapping) -> SettleRule:
         """From calibration_node parameters (schema.SCHEMA names, degrees and seconds)."""
         return cls(math.radians(p["settle_position_tol_deg"]),
-                   math.radians(p["settle_rate_tol_deg_s"]),
-                   max(1, round(p["settle_hold_s"] * rate_hz)),
-                   round(p["settle_timeout_s"] * rate_hz), p["settle_timeout_s"])
+                   math.radians(p["settle_rate_tol_deg_s"]), p["settle_hold_s"],
+                   p["settle_timeout_s"])
 
-    def for_step(self, step: Step, rate_hz: float) -> SettleRule:
+    def for_step(self, step: Step) -> SettleRule:
         """This rule with the step's own settle values (a schedule file's `settle`)."""
         own = step.settle
-        rule = self
-        if own.position_tol is not None:
-            rule = replace(rule, position_tol=own.position_tol)
-        if own.rate_tol is not None:
-            rule = replace(rule, rate_tol=own.rate_tol)
-        if own.hold_s is not None:
-            rule = replace(rule, hold=max(1, round(own.hold_s * rate_hz)))
-        if own.timeout_s is not None:
-            rule = replace(rule, timeout=round(own.timeout_s * rate_hz),
-                           timeout_s=own.timeout_s)
-        return rule
+        values = {"position_tol": own.position_tol, "rate_tol": own.rate_tol,
+                  "hold_s": own.hold_s, "timeout_s": own.timeout_s}
+        return replace(self, **{k: v for k, v in values.items() if v is not None})
 
 
 @dataclass(frozen=True)
 class Event:
-    """What a sample caused. kind: 'gap', 'settle' (settling opened at the first sample),
-    'window' (window opened), 'pose' (averaged), 'refused' (gap in a window, not averaged),
-    'timeout' (did not settle; terminal), 'command' (next step's command due), 'done'."""
+    """What feeding samples caused. kind: 'window' (opened), 'pose' (averaged), 'refused'
+    (a gap inside the window: not averaged), 'timeout' (did not settle; terminal),
+    'command' (next step's command due), 'done'."""
 
     kind: str
     message: str = ""
-    index: int = 0
+
+
+@dataclass
+class _Stream:
+    """One stream's samples: added in arrival order, accepted in stamp order (StreamStats),
+    consumed by the sequencer from `pos`."""
+
+    stats: StreamStats
+    new_stamps: list[int] = field(default_factory=list)
+    new_raws: list[bytes] = field(default_factory=list)
+    new_received: list[int] = field(default_factory=list)
+    stamps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    raws: list[bytes] = field(default_factory=list)
+    pos: int = 0
+    latest: int | None = None  # newest stamp added
+
+    def accept(self) -> None:
+        """Move the samples added since the last call behind the consumed ones."""
+        if not self.new_stamps:
+            return
+        stamps = np.array(self.new_stamps, dtype=np.int64)
+        received = (np.array(self.new_received, dtype=np.int64)
+                    if len(self.new_received) == len(stamps) else None)
+        keep = self.stats.accept(stamps, received)
+        raws = self.new_raws
+        if not keep.all():
+            raws = [r for r, k in zip(raws, keep.tolist()) if k]
+            stamps = stamps[keep]
+        self.new_stamps, self.new_raws, self.new_received = [], [], []
+        if self.pos:
+            self.stamps, self.raws = self.stamps[self.pos:], self.raws[self.pos:]
+            self.pos = 0
+        self.stamps = np.concatenate([self.stamps, stamps])
+        self.raws.extend(raws)
+
+    @property
+    def available(self) -> int:
+        return len(self.stamps) - self.pos
+
+
+@dataclass
+class _Window:
+    start_ns: int
+    end_ns: float | None  # None: a rate window whose turns are not yet covered
+    mean: WindowMean
+    spin_start: float | None = None
+    spin_unwrapped: float = 0.0
+    spin_last: float | None = None
+    imu_end_ns: int | None = None  # the IMU's first sample at or after the end
+    js_last_ns: int | None = None
+    imu_last_ns: int | None = None
+    imu_started: bool = False
+    gaps: dict[str, list[Gap]] = field(default_factory=lambda: {t: [] for t in STREAMS})
 
 
 class Sequencer:
-    """State of a schedule run, advanced one sample at a time (see the module docstring)."""
+    """State of a schedule run, advanced by stamped samples of the two streams (see the
+    module docstring). `periods`: nominal period (s) per stream, 0 = estimate."""
 
-    def __init__(self, steps: Sequence[Step], rate_hz: float, rule: SettleRule, lab: Lab,
-                 mount: Mount) -> None:
+    def __init__(self, steps: Sequence[Step], rule: SettleRule, lab: Lab, mount: Mount,
+                 periods: Mapping[str, float] | None = None,
+                 gap_periods: float = GAP_PERIODS) -> None:
         if not steps:
             raise ValueError("empty schedule: expected at least one step")
-        self.steps, self.rate_hz, self.rule = list(steps), rate_hz, rule
-        self.lab, self.mount = lab, mount
+        self.steps, self.rule, self.lab, self.mount = list(steps), rule, lab, mount
+        periods = periods or {}
+        self.streams = {t: _Stream(StreamStats(t, periods.get(t, 0.0), gap_periods))
+                        for t in STREAMS}
         self.step_index = 0
         self.phase = "command"  # command, settle, window, done, failed
-        self.command_index: int | None = None
-        self.window_start = self.window_end = 0
-        self.deadline = 0
         self.poses: list[PoseMean] = []
-        self.finished_at = 0  # samples processed when the last window closed
-        self.next_index: dict[str, int | None] = dict.fromkeys(STREAMS)
-        self._early: dict[str, deque[tuple[int, bytes]]] = {t: deque() for t in STREAMS}
-        self._mean: WindowMean | None = None
-        self._window_count: dict[str, int] = dict.fromkeys(STREAMS, 0)
-        self._window_bad: dict[str, bool] = dict.fromkeys(STREAMS, False)
-        self._detector: SettleDetector | None = None
+        self.origin_ns: int | None = None  # first stamp of the run (durations count from it)
+        self.finished_ns: int | None = None  # when the last window closed
+        self.closed_ns: int | None = None  # stamp of the sample that closed the last window
+        self.command_ns: int | None = None
+        self.window: _Window | None = None
         self._rule = rule
-        self._await_first = False
+        self._detector: SettleDetector | None = None
+        self._settle_from: int | None = None  # first joint stamp of this step's settling
+        self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY)
 
     @property
     def step(self) -> Step:
         return self.steps[self.step_index]
 
-    def processed(self) -> int:
-        """Samples received on both streams (the index of the first one still missing)."""
-        if None in self.next_index.values():
-            return 0
-        return min(self.next_index.values())
+    # --- driver interface -------------------------------------------------------------------
+    def add(self, topic: str, stamp_ns: int, raw: bytes, received_ns: int | None = None
+            ) -> None:
+        """One serialized sample of /imu/data or /joint_states (any order; cheap: the work
+        is done in advance())."""
+        stream = self.streams[topic]
+        stream.new_stamps.append(stamp_ns)
+        stream.new_raws.append(raw)
+        if received_ns is not None:
+            stream.new_received.append(received_ns)
+        if stream.latest is None or stamp_ns > stream.latest:
+            stream.latest = stamp_ns
 
-    def lockstep_index(self) -> int | None:
-        """Sample the current command acts on in lockstep (None: the first sample to come)."""
-        return None if self.step_index == 0 else self.window_end + 1
+    def add_many(self, topic: str, stamps_ns: np.ndarray, raws: Sequence[bytes],
+                 received_ns: np.ndarray | None = None) -> None:
+        """add() of a batch of one stream."""
+        if not len(stamps_ns):
+            return
+        stream = self.streams[topic]
+        stream.new_stamps.extend(np.asarray(stamps_ns, dtype=np.int64).tolist())
+        stream.new_raws.extend(raws)
+        if received_ns is not None:
+            stream.new_received.extend(np.asarray(received_ns, dtype=np.int64).tolist())
+        top = int(np.max(stamps_ns))
+        if stream.latest is None or top > stream.latest:
+            stream.latest = top
 
-    def command_effective(self, index: int | None) -> None:
-        """The current step's command acts from sample `index` on; None: from the first
-        sample that arrives (at wall time the first command may precede any data)."""
+    def command_effective(self, stamp_ns: int | None) -> None:
+        """The current step's command shows in joint samples stamped after `stamp_ns`;
+        None: in the joint samples added from now on (at wall time, the answer's arrival)."""
         if self.phase != "command":
             raise RuntimeError(f"command_effective in phase '{self.phase}', expected 'command'")
-        self._rule = self.rule.for_step(self.step, self.rate_hz)
+        if stamp_ns is None:
+            stamp_ns = self.streams[JOINT_STATES].latest
+        self.command_ns = stamp_ns
+        self._rule = self.rule.for_step(self.step)
         self._detector = SettleDetector(self.step, self._rule.position_tol,
-                                        self._rule.rate_tol, self._rule.hold)
+                                        self._rule.rate_tol, self._rule.hold_s)
+        self._settle_from = None
         self.phase = "settle"
-        self._await_first = index is None
-        if index is not None:
-            self._open(index)
 
-    def _open(self, index: int) -> None:
-        self.command_index = index
-        self.deadline = index + self._rule.timeout
+    def advance(self) -> list[Event]:
+        """Take in what was added and move through the schedule as far as it allows."""
+        for stream in self.streams.values():
+            stream.accept()
+            if stream.available and (self.origin_ns is None
+                                     or stream.stamps[stream.pos] < self.origin_ns):
+                self.origin_ns = int(stream.stamps[stream.pos])
+        events: list[Event] = []
+        while True:
+            if self.phase == "settle":
+                progressed = self._settle(events)
+            elif self.phase == "window":
+                progressed = self._window_step(events)
+            else:
+                return events
+            if not progressed:
+                return events
 
-    def sample(self, topic: str, index: int, raw: bytes) -> list[Event]:
-        """Feed one serialized sample of /imu/data or /joint_states (its sample index)."""
-        events = []
-        expected = self.next_index[topic]
-        if expected is not None and index != expected:
-            events.append(Event("gap", f"gap in {topic}: got sample {index}, expected {expected}",
-                                index))
-        self.next_index[topic] = index + 1
-        if self._await_first:
-            self._await_first = False
-            self._open(index)
-            events.append(Event("settle", index=index))
-        if self._keep(topic, index, raw) and topic == JOINT_STATES and self.phase == "settle":
-            events += self._settle(index, raw)
-        if self.phase == "window" and self.processed() > self.window_end:
-            events += self._finish()
-        return events
+    def seconds(self, stamp_ns: float | None) -> float:
+        """A stamp as a duration from the run's first stamp (s)."""
+        if stamp_ns is None or self.origin_ns is None:
+            return 0.0
+        return (stamp_ns - self.origin_ns) * 1e-9
 
-    def window_run(self, topic: str, first: int, raws: Sequence[bytes]) -> list[Event] | None:
-        """Feed samples first, first + 1, ... of one stream at once, exactly as sample() one
-        by one would, when they are the stream's next ones and all inside the open window
-        with no gap so far (the offline replay's bulk path). None: not such a run, nothing
-        done; feed them to sample() instead."""
-        last = first + len(raws) - 1
-        if (self.phase != "window" or self._await_first or not raws
-                or self.next_index[topic] != first or first < self.window_start
-                or last > self.window_end or first < (self.command_index or 0)
-                or first != self.window_start + self._window_count[topic]
-                or any(self._window_bad.values())):
+    def planned_end_ns(self) -> int | None:
+        """Where the open window should end on the nominal table (a rate window: its turns
+        at the commanded rate; exact for a static one)."""
+        if self.window is None:
             return None
-        self.next_index[topic] = last + 1
-        self._window_count[topic] += len(raws)
-        self._mean.add_many("imu" if topic == IMU_DATA else "js", raws)
-        if self.processed() > self.window_end:
-            return self._finish()
-        return []
+        if self.window.end_ns is not None:
+            return math.ceil(self.window.end_ns)
+        return self.window.start_ns + round(self.step.window_s * 1e9)
 
-    def _keep(self, topic: str, index: int, raw: bytes) -> bool:
-        """Hold or fold a sample from the current command on; True if it was kept."""
-        keep = self.phase in ("settle", "window") and index >= self.command_index
-        if not keep:
+    # --- settle -----------------------------------------------------------------------------
+    def _settle(self, events: list[Event]) -> bool:
+        js = self.streams[JOINT_STATES]
+        if self.command_ns is not None:  # samples from before the command: history only
+            skip = int(np.searchsorted(js.stamps, self.command_ns, side="right"))
+            if skip > js.pos:
+                self._remember(js, max(js.pos, skip - HISTORY), skip)
+                js.pos = skip
+        if not js.available:
             return False
-        if self.phase == "window":
-            self._window_sample(topic, index, raw)
-        else:
-            self._early[topic].append((index, raw))  # may lie in the window to come
+        end = min(js.pos + PARSE, len(js.stamps))
+        stamps, position, velocity = parse_joint_states(js.raws[js.pos:end], JOINT_NAMES)
+        if self._settle_from is None:
+            self._settle_from = int(stamps[0])
+        hit = self._detector.first_settled(stamps, position, velocity)
+        limit = self._settle_from + self._rule.timeout_s * 1e9
+        late = np.flatnonzero(stamps[:len(stamps) if hit is None else hit + 1] > limit)
+        if len(late):
+            self.phase = "failed"
+            events.append(Event("timeout", f"pose '{self.step.label}' did not settle within "
+                                           f"{self._rule.timeout_s} s of joint-state time"))
+            return False
+        used = len(stamps) if hit is None else hit + 1
+        for k in range(max(0, used - HISTORY), used):
+            self._history.append((int(stamps[k]), position[k], velocity[k]))
+        js.pos += used
+        if hit is not None:
+            self._open_window(int(stamps[hit]), events)
         return True
 
-    def _window_sample(self, topic: str, index: int, raw: bytes) -> None:
-        """Fold a window sample; any index out of the sequence lo, lo + 1, ... marks the
-        stream's window as not averageable (counted, no longer folded)."""
-        lo, hi = self.window_start, self.window_end
-        if not lo <= index <= hi:
-            return
-        count = self._window_count[topic]
-        self._window_count[topic] = count + 1
-        if index != lo + count:
-            self._window_bad[topic] = True
-        if not any(self._window_bad.values()):
-            self._mean.add("imu" if topic == IMU_DATA else "js", raw)
+    def _remember(self, stream: _Stream, lo: int, hi: int) -> None:
+        if hi > lo:
+            stamps, position, velocity = parse_joint_states(stream.raws[lo:hi], JOINT_NAMES)
+            for k in range(len(stamps)):
+                self._history.append((int(stamps[k]), position[k], velocity[k]))
 
-    def _settle(self, index: int, raw: bytes) -> list[Event]:
-        _, position, velocity = parse_joint_states([raw], JOINT_NAMES)
-        for queue in self._early.values():  # the window opens after this sample at the soonest
-            while queue and queue[0][0] <= index:
-                queue.popleft()
-        if self._detector.update(position[0], velocity[0]):
-            self._open_window(index + 1)
-            return [Event("window", index=self.window_start)]
-        if index >= self.deadline:
-            self.phase = "failed"
-            return [Event("timeout", f"pose '{self.step.label}' did not settle within "
-                                     f"{self._rule.timeout_s} s of sim time", index)]
-        return []
-
-    def _open_window(self, start: int) -> None:
-        n = self.step.window_samples(self.rate_hz)
-        self.window_start, self.window_end = start, start + n - 1
+    def _open_window(self, start_ns: int, events: list[Event]) -> None:
+        step = self.step
+        end = None if step.kind == "rate" else start_ns + step.window_s * 1e9
+        mean = WindowMean(step, start_ns, self.lab, self.mount)
+        if end is not None:
+            mean.set_end(end)
+        history = list(self._history)
+        mean.add_joints(np.array([h[0] for h in history]), np.array([h[1] for h in history]),
+                        np.array([h[2] for h in history]))
+        self.window = _Window(start_ns, end, mean, js_last_ns=start_ns)
+        if step.kind == "rate":
+            self.window.spin_start = self.window.spin_last = float(
+                history[-1][1][AXES.index(step.spin_axis)])
         self.phase = "window"
-        self._mean = WindowMean(self.step, n, self.lab, self.mount)
-        self._window_count = dict.fromkeys(STREAMS, 0)
-        self._window_bad = dict.fromkeys(STREAMS, False)
-        early, self._early = self._early, {t: deque() for t in STREAMS}
-        for topic, queue in early.items():
-            for index, raw in queue:
-                self._window_sample(topic, index, raw)
+        events.append(Event("window"))
 
-    def window_problem(self) -> str | None:
-        """Why the current window cannot be averaged (a gap or a repeat), or None."""
-        lo, hi = self.window_start, self.window_end
+    # --- window -----------------------------------------------------------------------------
+    def _window_step(self, events: list[Event]) -> bool:
+        w = self.window
+        progressed = self._window_joints(w) | self._window_imu(w)
+        end_covered = (w.imu_end_ns is not None and w.js_last_ns is not None
+                       and w.js_last_ns >= w.imu_end_ns)
+        if end_covered:
+            self._finish(events)
+            return True
+        return progressed
+
+    def _window_joints(self, w: _Window) -> bool:
+        """Feed joint samples: until the end is known (a rate window's turns), then up to
+        the first one at or after both the end and the IMU's end sample."""
+        js = self.streams[JOINT_STATES]
+        need = None if w.end_ns is None else max(w.end_ns, w.imu_end_ns or 0)
+        if not js.available or (need is not None and w.js_last_ns >= need):
+            return False
+        end = min(js.pos + PARSE, len(js.stamps))
+        stamps, position, velocity = parse_joint_states(js.raws[js.pos:end], JOINT_NAMES)
+        count = len(stamps)
+        if need is None:
+            found = self._turns_end(w, stamps, position)
+            if found is not None:
+                count = found + 1
+        else:
+            count = min(count, int(np.searchsorted(stamps, need, side="left")) + 1)
+        self._check_gaps(w, JOINT_STATES, stamps[:count], w.js_last_ns)
+        w.mean.add_joints(stamps[:count], position[:count], velocity[:count])
+        for k in range(max(0, count - HISTORY), count):
+            self._history.append((int(stamps[k]), position[k], velocity[k]))
+        w.js_last_ns = int(stamps[count - 1])
+        js.pos += count
+        return True
+
+    def _turns_end(self, w: _Window, stamps: np.ndarray, position: np.ndarray) -> int | None:
+        """Track the spinning axis' measured angle; at the first sample past the step's whole
+        turns set the window's end (interpolated) and return that sample's position."""
+        angle = position[:, AXES.index(self.step.spin_axis)]
+        steps = np.diff(np.concatenate([[w.spin_last], angle]))
+        steps = np.mod(steps + np.pi, 2 * np.pi) - np.pi  # the short way: |rate| dt < pi
+        covered = w.spin_unwrapped + np.cumsum(steps)
+        target = 2 * np.pi * self.step.turns
+        past = np.flatnonzero(np.abs(covered) >= target)
+        if not len(past):
+            w.spin_unwrapped, w.spin_last = float(covered[-1]), float(angle[-1])
+            return None
+        k = int(past[0])
+        before = w.spin_unwrapped if k == 0 else float(covered[k - 1])
+        t_before = w.js_last_ns if k == 0 else int(stamps[k - 1])
+        fraction = (target - abs(before)) / (abs(float(covered[k])) - abs(before))
+        w.end_ns = t_before + fraction * (int(stamps[k]) - t_before)
+        w.mean.set_end(w.end_ns)
+        return k
+
+    def _window_imu(self, w: _Window) -> bool:
+        """Feed IMU samples the joints cover, from the last one at or before the start to
+        the first one at or after the end."""
+        imu = self.streams[IMU_DATA]
+        if w.imu_end_ns is not None or not imu.available:
+            return False
+        if not w.imu_started:  # the first interval starts at the last sample <= start
+            ahead = int(np.searchsorted(imu.stamps, w.start_ns, side="right"))
+            if ahead >= len(imu.stamps):
+                return False  # the sample after the start has not come: wait for it
+            imu.pos = max(imu.pos, ahead - 1)
+            w.imu_started = True
+        stamps = imu.stamps
+        if w.end_ns is None:  # a rate window: only as far as the joints tell it goes on
+            stop = int(np.searchsorted(stamps, w.js_last_ns, side="right"))
+        else:  # up to and including the first sample at or after the end
+            stop = int(np.searchsorted(stamps, w.end_ns, side="left")) + 1
+        stop = min(stop, imu.pos + PARSE, len(stamps))
+        if stop <= imu.pos:
+            return False
+        t, omega, force = parse_imu(imu.raws[imu.pos:stop])
+        self._check_gaps(w, IMU_DATA, t, w.imu_last_ns)
+        w.mean.add_imu(t, omega, force)
+        w.imu_last_ns = int(t[-1])
+        if w.end_ns is not None and t[-1] >= w.end_ns:
+            w.imu_end_ns = int(t[-1])
+        imu.pos = stop
+        return True
+
+    def _check_gaps(self, w: _Window, topic: str, stamps: np.ndarray, before: int | None
+                    ) -> None:
+        """Collect the intervals that are gaps of this stream (its period as known now)."""
+        stats = self.streams[topic].stats
+        period = stats.period_s()
+        if period is None or not len(stamps):
+            return
+        joined = stamps if before is None else np.concatenate([[before], stamps])
+        dt = np.diff(joined)
+        limit = stats.gap_periods * period * 1e9
+        for k in np.flatnonzero(dt > limit):
+            w.gaps[topic].append(Gap(int(joined[k]), int(joined[k + 1]),
+                                     max(1, round(dt[k] / (period * 1e9)) - 1)))
+
+    def window_problem(self) -> list[str]:
+        """Why the current window cannot be averaged: one line per gap (stream, time span as
+        durations from the run's first stamp, size)."""
+        w, lines = self.window, []
         for topic in STREAMS:
-            got = self._window_count[topic]
-            if self._window_bad[topic] or got != hi - lo + 1:
-                return (f"pose '{self.step.label}': {topic} has {got} of {hi - lo + 1} "
-                        f"samples in the averaging window [{lo}, {hi}] (a gap or a repeat): "
-                        "not averaged")
-        return None
+            period = self.streams[topic].stats.period_s() or 0.0
+            for gap in w.gaps[topic]:
+                lines.append(
+                    f"pose '{self.step.label}': {topic} has no samples for "
+                    f"{(gap.end_ns - gap.start_ns) * 1e-6:.1f} ms inside the averaging window "
+                    f"(t = {self.seconds(gap.start_ns):.4f} .. {self.seconds(gap.end_ns):.4f} "
+                    f"s, ~{gap.missing} samples missing at {1 / period:.6g} Hz): not averaged")
+        return lines
 
-    def _finish(self) -> list[Event]:
-        problem = self.window_problem()
-        if problem is None:
-            self.poses.append(self._mean.result())
-        events = [Event("refused", problem) if problem else Event("pose", self.step.label)]
-        self._mean = None
-        self._early = {t: deque() for t in STREAMS}
-        self.finished_at = self.processed()
+    def _finish(self, events: list[Event]) -> None:
+        w = self.window
+        problems = self.window_problem()
+        if problems:
+            events.extend(Event("refused", line) for line in problems)
+        else:
+            self.poses.append(w.mean.result())
+            events.append(Event("pose", self.step.label))
+        self.closed_ns = max(w.imu_end_ns, w.js_last_ns)
+        self.finished_ns = self.closed_ns
+        self.window = None
+        # the joint samples after the end wait for the next step (its command decides)
         if self.step_index + 1 < len(self.steps):
             self.step_index += 1
             self.phase = "command"
-            events.append(Event("command", index=self.window_end + 1))
+            events.append(Event("command"))
         else:
             self.phase = "done"
             events.append(Event("done"))
-        return events
+
+    # --- results ----------------------------------------------------------------------------
+    def stream_report(self) -> dict:
+        """results.yaml `run.streams`: per stream what StreamStats found."""
+        return {topic: s.stats.report() for topic, s in self.streams.items()}
+
+    def imu_clock_drift_ppm(self) -> float | None:
+        """The IMU clock's rate relative to the joint-state clock (ppm), where both streams'
+        receive times tell it (at wall time and from a bag's log times)."""
+        imu = self.streams[IMU_DATA].stats.clock_drift_ppm()
+        js = self.streams[JOINT_STATES].stats.clock_drift_ppm()
+        return None if imu is None or js is None else float(f"{imu - js:.6g}")
 
 
-class RunFeed:
-    """Feeds (topic, index, raw) samples to a Sequencer the way both drivers need it:
-    consecutive samples of a stream inside the open averaging window are collected into runs
-    that go in through Sequencer.window_run (the same result as one by one, without the
-    per-sample bookkeeping); anything else flushes the runs and goes through
-    Sequencer.sample. `on_events` gets the events in the order one-by-one feeding gives them
-    (a driver acts on a 'command' before the next sample goes in).
+# --- the twin's lockstep rule (sim time only: the one place that knows the sample rate) ------
+def lockstep_slack(step: Step, rate_hz: float) -> int:
+    """Samples the clock may run past a window's planned end: the window of a table whose
+    rate is off by up to 0.1% still closes inside it."""
+    return max(4, math.ceil(step.window_s * rate_hz * 1e-3))
 
-    A run is flushed at the window's last sample (the next command is due at once) and at
-    `max_run` samples, so a driver's sample count (`processed`, which grants flow credit)
-    lags by fewer than `max_run` samples. CdrError names the stream and the first sample
-    of the run or the sample."""
 
-    def __init__(self, seq: Sequencer, on_events: Callable[[list[Event]], None],
-                 max_run: int = 1 << 30) -> None:
-        self.seq, self.on_events, self.max_run = seq, on_events, max(1, max_run)
-        self.runs: dict[str, tuple[int, list[bytes]]] = {}
+def first_index_at(stamp_ns: float, rate_hz: float) -> int:
+    """The twin's first sample index k with k / rate >= stamp (ns)."""
+    k = math.ceil(stamp_ns * 1e-9 * rate_hz - 1e-6)
+    return k if k * 1e9 / rate_hz >= stamp_ns - 0.5 else k + 1
 
-    def add(self, topic: str, index: int, raw: bytes) -> None:
-        seq = self.seq
-        if seq.phase == "window" and seq.window_start <= index <= seq.window_end:
-            run = self.runs.get(topic)
-            if run is None or index == run[0] + len(run[1]):
-                if run is None:
-                    self.runs[topic] = run = (index, [])
-                run[1].append(raw)
-                if index == seq.window_end or len(run[1]) >= self.max_run:
-                    self.flush()
-                return
-        self.flush()
-        self._one(topic, index, raw)
 
-    def add_run(self, topic: str, first: int, raws: Sequence[bytes]) -> None:
-        """add() of samples first, first + 1, ... of one stream; in one go when they all lie
-        in the open window before its last sample (the offline replay's bulk)."""
-        seq = self.seq
-        if not (seq.phase == "window" and seq.window_start <= first
-                and first + len(raws) <= seq.window_end):
-            for k, raw in enumerate(raws):
-                self.add(topic, first + k, raw)
-            return
-        run = self.runs.get(topic)
-        if run is not None and first != run[0] + len(run[1]):
-            self.flush()
-            run = None
-        if run is None:
-            self.runs[topic] = run = (first, [])
-        run[1].extend(raws)
-        if len(run[1]) >= self.max_run:
-            self.flush()
+def lockstep_hold(seq: Sequencer, rate_hz: float) -> int:
+    """The first hold of the open window: the clock produces samples below it until the
+    node has the table's answer to the next command, which then acts at the hold."""
+    return first_index_at(seq.planned_end_ns(), rate_hz) + lockstep_slack(seq.step, rate_hz)
 
-    def flush(self) -> None:
-        """Feed the collected runs (IMU first: the order of the streams inside a window
-        does not matter), one by one where the sequencer does not take a run whole."""
-        runs, self.runs = self.runs, {}
-        for topic in sorted(runs, key=lambda t: t != IMU_DATA):
-            first, raws = runs[topic]
-            try:
-                events = self.seq.window_run(topic, first, raws)
-            except CdrError as exc:
-                raise CdrError(f"{topic} samples from {first}: {exc}") from exc
-            if events is None:
-                for k, raw in enumerate(raws):
-                    self._one(topic, first + k, raw)
-            else:
-                self.on_events(events)
 
-    def _one(self, topic: str, index: int, raw: bytes) -> None:
-        if self.seq.phase in ("done", "failed"):
-            return
-        try:
-            events = self.seq.sample(topic, index, raw)
-        except CdrError as exc:
-            raise CdrError(f"{topic} sample {index}: {exc}") from exc
-        self.on_events(events)
+def lockstep_command_index(step: Step, hold: int, closing_index: int, rate_hz: float) -> int:
+    """Where the next command acts after a window whose last sample was `closing_index`:
+    the hold, moved on by the slack until the window closed below it (the node extends the
+    hold the same way while the window is still open)."""
+    slack = lockstep_slack(step, rate_hz)
+    while closing_index > hold - 1:
+        hold += slack
+    return hold
 
 
 def run_block(p: Mapping, seq: Sequencer) -> dict:
-    """results.yaml `run` block of a finished calibration (online and offline alike)."""
-    block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": seq.rate_hz,
-             "sim_time_s": seq.finished_at / seq.rate_hz, "status": "ok"}
+    """results.yaml `run` block of a finished calibration (online and offline alike):
+    durations from the run's first stamp, per-stream rates, jitter, losses and drift."""
+    duration = seq.seconds(seq.finished_ns)
+    block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": p["sample_rate_hz"],
+             "sim_time_s": duration, "duration_s": duration, "status": "ok",
+             "streams": seq.stream_report(), "imu_clock_drift_ppm": seq.imu_clock_drift_ppm()}
     if p["estimate_g_sensitivity"]:
         block["estimate_g_sensitivity"] = True
     return block
 
 
 def sequencer_from_params(p: Mapping) -> Sequencer:
-    """The schedule (checked: plan.checked_steps), settle rule and surveyed lab / assumed
-    mount of calibration_node parameters (validated against schema.SCHEMA): one
-    construction for node and replay."""
+    """The schedule (checked: plan.checked_steps), settle rule, surveyed lab / assumed mount
+    and stream periods of calibration_node parameters (validated against schema.SCHEMA):
+    one construction for node and replay."""
     from calibration_node.plan import checked_steps, lab_and_mount
 
-    rate = p["sample_rate_hz"]
     lab, mount = lab_and_mount(p)
-    return Sequencer(checked_steps(p), rate, SettleRule.from_params(p, rate), lab, mount)
+    periods = {IMU_DATA: 1.0 / p["imu_rate_hz"] if p["imu_rate_hz"] > 0 else 0.0,
+               JOINT_STATES: (1.0 / p["joint_states_rate_hz"] if p["joint_states_rate_hz"] > 0
+                              else 0.0)}
+    return Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods,
+                     p["gap_periods"])

@@ -1,9 +1,15 @@
 """imu_node: the unit under test. Turns the true UUT motion into sensor_msgs/Imu on /imu/data
 with the UUT's errors: eq (7)/(8) for `grade: ideal`, else the full model of eq (5)/(6) with
 Allan-deviation noise (imu_node.ieee647). Publishes the injected deterministic errors once
-(transient-local) so the runner can fill results.yaml's `truth` block from the bag."""
+(transient-local) so the runner can fill results.yaml's `truth` block from the bag.
+
+With `hardware.enabled` (wall time only) /imu/data is what a real IMU driver sends instead:
+samples on the device's own clock and rate (imu_node.hardware), emitted from a wall timer.
+"""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -12,11 +18,15 @@ from rclpy.task import Future
 from sensor_msgs.msg import Imu
 
 from imu_node.error_model import apply_simplified
+from imu_node.hardware import DeviceClock, DeviceSampler
 from imu_node.ieee647 import ImuModel, ImuModelParams
-from imu_node.schema import OPEN_PREFIXES, SCHEMA, model_params
+from imu_node.schema import OPEN_PREFIXES, SCHEMA, check_hardware, model_params
 from lab_interfaces.msg import ImuErrors, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.cdr import BatchSerializer, locate_double
+
+HARDWARE_TICK_S = 0.01  # hardware mode: wall time between emissions of the covered samples
+NOISE_STREAM = 0x1E0  # seed key of drops and stamp jitter: independent of the table's drops
 
 
 def white_noise_variance(params: ImuModelParams | None) -> tuple[float, float]:
@@ -53,22 +63,36 @@ class ImuNode(Node):
         super().__init__("imu_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
         self.p = rc.read_parameters(self, SCHEMA, OPEN_PREFIXES)
+        check_hardware(self.p)
+        self.hardware = self.p["hardware.enabled"]
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
+        # the sensor's own rate: the graded model's noise and covariance are per output sample
+        out_rate = self.p["hardware.rate_hz"] if self.hardware else self.rate_hz
         self.params = model_params(self.p)
         self.model = (None if self.params is None
-                      else ImuModel(self.params, self.rate_hz, self.p["seed"]))
+                      else ImuModel(self.params, out_rate, self.p["seed"]))
         self.errors = self._ideal_errors() if self.model is None else self._model_errors()
         gyro_n2, accel_n2 = white_noise_variance(self.params)
-        self.serializer = imu_serializer(self.p["frame_id"], gyro_n2 * self.rate_hz,
-                                         accel_n2 * self.rate_hz)
-        self.pub_imu = self.create_publisher(Imu, rc.IMU_DATA,
-                                             rc.stream_qos(self.p["sample_topic_depth"]))
+        self.serializer = imu_serializer(self.p["frame_id"], gyro_n2 * out_rate,
+                                         accel_n2 * out_rate)
+        depth = self.p["sample_topic_depth"]
+        self.pub_imu = self.create_publisher(Imu, rc.IMU_DATA, (
+            rc.named_qos(self.p["hardware.qos"], depth) if self.hardware
+            else rc.stream_qos(depth)))
         self.pub_errors = self.create_publisher(ImuErrors, rc.IMU_INJECTED_ERRORS, rc.latched_qos())
         self.pub_errors.publish(self._injected_errors())
         self.create_subscription(SampleBatch, rc.TRUE_UUT_MOTION, self.on_motion,
                                  rc.stream_qos(self.p["batch_topic_depth"]))
         self.next_index: int | None = None
+        if self.hardware:
+            self.sampler = DeviceSampler(DeviceClock(
+                out_rate, self.p["hardware.clock_offset_s"], self.p["hardware.clock_drift_ppm"],
+                self.p["hardware.phase"]))
+            seed = self.p["hardware.seed"] if self.p["hardware.seed"] >= 0 else self.p["seed"]
+            self.drops, self.jitter = (np.random.default_rng(s) for s in
+                                       np.random.SeedSequence([seed, NOISE_STREAM]).spawn(2))
+            rc.steady_timer(self, HARDWARE_TICK_S, self.emit_device_samples)
 
     def _ideal_errors(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """(bias, scale factor, misalignment) per triad from the gyro.* / accel.* parameters."""
@@ -100,8 +124,17 @@ class ImuNode(Node):
             block.misalignment = mis.ravel().tolist()
         return msg
 
+    def measure(self, omega: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor's view of true rate and specific force, (N, 3) each."""
+        if self.model is None:
+            return (apply_simplified(omega, *self.errors["gyro"]),
+                    apply_simplified(force, *self.errors["accel"]))
+        return self.model.apply(omega, force)
+
     def on_motion(self, msg: SampleBatch) -> None:
         if msg.count == 0:
+            if self.hardware:
+                self.emit_device_samples()
             self.pub_imu.wait_for_all_acked(rc.ACK_TIMEOUT)
             if not self.done.done():
                 self.done.set_result(0)
@@ -110,16 +143,37 @@ class ImuNode(Node):
             self.get_logger().error(f"true-motion batch starts at sample {msg.first_index}, "
                                     f"expected {self.next_index}: samples lost upstream")
         data = rc.unpack_batch(msg)
-        if self.model is None:
-            omega = apply_simplified(data["angular_rate"], *self.errors["gyro"])
-            force = apply_simplified(data["specific_force"], *self.errors["accel"])
-        else:
-            omega, force = self.model.apply(data["angular_rate"], data["specific_force"])
+        self.next_index = msg.first_index + msg.count
+        if self.hardware:  # emitted by the wall timer once covered
+            self.sampler.add(msg.first_index, msg.rate_hz, data["angular_rate"],
+                             data["specific_force"])
+            return
+        omega, force = self.measure(data["angular_rate"], data["specific_force"])
         index = msg.first_index + np.arange(msg.count)
         stamps = rc.sample_stamp_ns(index, msg.rate_hz)
         rc.publish_serialized(self.pub_imu, self.serializer.build(
             stamps, {"angular_velocity": omega, "linear_acceleration": force}))
-        self.next_index = msg.first_index + msg.count
+
+    def emit_device_samples(self) -> None:
+        """Hardware mode: publish every device sample the true motion covers by now, each
+        stamped with its device time or with the host clock as it goes out (+ jitter); a
+        seeded fraction is lost after measuring, so the noise stays one continuous stream."""
+        k, _, omega, force = self.sampler.take()
+        if not len(k):
+            return
+        omega, force = self.measure(omega, force)
+        kept = self.drops.random(len(k)) >= self.p["hardware.drop_probability"]
+        jitter = np.round(self.jitter.standard_normal(len(k))
+                          * (self.p["hardware.stamp_jitter_s"] * 1e9)).astype(np.int64)
+        values = {"angular_velocity": omega[kept], "linear_acceleration": force[kept]}
+        if self.p["hardware.stamp"] == "device":
+            stamps = self.sampler.clock.stamps_ns(k[kept]) + jitter[kept]
+            rc.publish_serialized(self.pub_imu, self.serializer.build(stamps, values))
+            return
+        for i, extra in enumerate(jitter[kept]):  # stamped on the way out, one by one
+            rc.publish_serialized(self.pub_imu, self.serializer.build(
+                np.array([time.time_ns() + extra]),
+                {name: block[i:i + 1] for name, block in values.items()}))
 
 
 def main(args: list[str] | None = None) -> None:

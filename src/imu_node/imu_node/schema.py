@@ -9,6 +9,9 @@ values overridable term by term in SI with `model.<dotted field>` parameters, e.
 Errors follow eq (7)/(8) with the errors on the true side (imu_node.error_model):
 bias in rad/s (gyro) and m/s^2 (accel), scale factor and misalignment dimensionless,
 misalignment row-major 3x3 with zero diagonal.
+
+`hardware.*` (off by default, wall time only) makes /imu/data what a real IMU driver sends:
+the device's own rate, clock (offset, drift, phase), stamps, drops and QoS (imu_node.hardware).
 """
 
 from __future__ import annotations
@@ -41,6 +44,47 @@ SCHEMA = {
     "accel.misalignment": Param("float[]", ZERO9, "accelerometer misalignment M_f (-)",
                                 -0.5, 0.5, length=9),
 }
+
+PUBLISHER_QOS = ("reliable_volatile", "best_effort", "reliable_transient_local")  # ros_common
+HARDWARE = {
+    "hardware.enabled": Param("bool", False, "behave like a real IMU and its driver (wall time "
+                              "only): own rate, device clock, stamps, drops, QoS"),
+    "hardware.rate_hz": Param("float", 400.0, "the IMU's output rate (Hz), independent of "
+                              "sample_rate_hz", 1.0, 5000.0),
+    "hardware.clock_offset_s": Param("float", 0.0, "device clock offset: t_dev = t_host (1 + "
+                                     "drift) + offset (s)", -1e5, 1e5),
+    "hardware.clock_drift_ppm": Param("float", 0.0, "device clock drift (ppm; > 0: the IMU's "
+                                      "clock runs fast)", -1000.0, 1000.0),
+    "hardware.phase": Param("float", 0.0, "samples at device times (k + phase) / rate_hz "
+                            "(fraction of a period)", 0.0, 1.0),
+    "hardware.stamp": Param("str", "device", "header stamp: device (the sample's device time) "
+                            "or host (host clock at publishing, as a driver stamping on "
+                            "receipt)", choices=("device", "host")),
+    "hardware.stamp_jitter_s": Param("float", 0.0, "Gaussian noise added to each stamp, 1 "
+                                     "sigma (s)", 0.0, 1.0),
+    "hardware.drop_probability": Param("float", 0.0, "fraction of /imu/data messages lost (-)",
+                                       0.0, 0.5),
+    "hardware.seed": Param("int", -1, "seed of drops and stamp jitter (-1 = seed)",
+                           -1, 2**31 - 1),
+    "hardware.qos": Param("str", "reliable_volatile", "QoS of /imu/data in hardware mode "
+                          "(reliable_volatile: the ROS default a stock driver offers)",
+                          choices=PUBLISHER_QOS),
+}
+SCHEMA.update(HARDWARE)
+
+
+def check_hardware(values: dict[str, Any]) -> None:
+    """Hardware mode runs on the host clock, so it needs use_sim_time false; hardware.* values
+    without hardware.enabled would be silently ignored, so they are refused."""
+    if values["hardware.enabled"]:
+        if values["use_sim_time"]:
+            raise ParameterError("imu_node.hardware.enabled = true needs use_sim_time = false "
+                                 "(a real IMU runs at wall time), got use_sim_time = true")
+        return
+    changed = [n for n, spec in HARDWARE.items() if values[n] != spec.default]
+    if changed:
+        raise ParameterError(f"imu_node.{changed[0]} = {values[changed[0]]!r} has no effect "
+                             "without hardware.enabled = true")
 
 
 def model_params(values: dict[str, Any]) -> ImuModelParams | None:
@@ -77,3 +121,4 @@ def _matrix_from_row_major(name: str, value: Any) -> Any:
 def validate_extra(values: dict[str, Any]) -> None:
     """Runner hook: checks what the schema leaves open."""
     model_params(values)
+    check_hardware(values)

@@ -8,13 +8,21 @@ reads such a bag back).
 Per-sample messages are held in a list per topic and written WRITE_BATCH at a time
 (BagWriter.write_stamped: the MCAP records built with numpy), at each flush and at close: each
 topic keeps its own order in the file (not the order across topics) and every message its
-stamp as log time; the credit follows the newest sample received, written or not."""
+stamp as log time; the credit follows the newest sample received, written or not.
+
+At wall time (use_sim_time false: real drivers, whose stamps may be device times) every
+message is logged with its receive time on the host clock instead, as rosbag2 does. The
+per-sample subscriptions are created once their publishers are discovered, with the QoS
+`stream_qos` (auto: adapted to those publishers, e.g. BEST_EFFORT for a sensor-data driver),
+also as rosbag2's recorder does; the twin's RELIABLE, TRANSIENT_LOCAL publishers get exactly
+the subscription they always had."""
 
 from __future__ import annotations
 
 import time
 
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 from lab_interfaces.msg import FlowCredit
@@ -49,14 +57,18 @@ class RecorderNode(Node):
         self.closing = False
         self.since_update = 0
         self.pending: dict[str, list[bytes]] = {t: [] for t in SAMPLE_TOPICS}
+        self.wall = not self.p["use_sim_time"]
+        self.received: dict[str, list[int]] = {t: [] for t in SAMPLE_TOPICS}  # wall: ns
+        self.stream_subs: dict[str, Subscription] = {}
         self.update_every = max(1, min(UPDATE_EVERY, self.window // 8))
         qos = {"sample": rc.stream_qos(self.p["sample_topic_depth"]),
                "batch": rc.stream_qos(self.p["batch_topic_depth"]),
                "latched": rc.latched_qos(), "control": rc.control_qos(), "clock": 10,
                "credit": rc.credit_qos()}
         for topic, msgtype, kind in rc.RECORDED_TOPICS:
-            self.create_subscription(rc.message_class(msgtype), topic, self._callback(topic, kind),
-                                     qos[kind], raw=True)
+            if kind != "sample":  # those once their publishers are known (subscribe_streams)
+                self.create_subscription(rc.message_class(msgtype), topic,
+                                         self._callback(topic, kind), qos[kind], raw=True)
         self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
         rc.steady_timer(self, 0.1, self.housekeeping)
         # A killed recorder keeps every chunk closed before its death (labtwin.bag.BagWriter).
@@ -73,7 +85,7 @@ class RecorderNode(Node):
             else:  # unstamped: the newest sample's time
                 self.note_pending()
                 stamp = self.last_stamp
-            self.writer.write(topic, stamp, raw)
+            self.writer.write(topic, time.time_ns() if self.wall else stamp, raw)
             if kind == "batch":
                 first, count = parse_batch_header(raw)
                 self.next_sample[topic] = first + count
@@ -84,14 +96,30 @@ class RecorderNode(Node):
 
     def _sample_callback(self, topic: str):
         """Per-sample messages (/imu/data, /joint_states): the hot path, one append."""
-        held = self.pending[topic]
+        held, received = self.pending[topic], self.received[topic]
 
         def on_sample(raw: bytes) -> None:
             held.append(raw)
             self.since_update += 1
             if self.since_update >= self.update_every:  # credit bookkeeping: not per sample
                 self.update()
-        return on_sample
+
+        def on_sample_at_wall_time(raw: bytes) -> None:
+            received.append(time.time_ns())  # EventsExecutor (7.1.6) gives no MessageInfo
+            on_sample(raw)
+        return on_sample_at_wall_time if self.wall else on_sample
+
+    def subscribe_streams(self, all_topics: bool) -> None:
+        """Subscribe to each per-sample topic whose publishers are discovered (every one if
+        `all_topics`), with the QoS `stream_qos` resolves for them."""
+        for topic, msgtype, kind in rc.RECORDED_TOPICS:
+            if kind != "sample" or topic in self.stream_subs:
+                continue
+            if all_topics or self.count_publishers(topic):
+                qos = rc.subscription_qos(self, topic, self.p["stream_qos"],
+                                          self.p["sample_topic_depth"])
+                self.stream_subs[topic] = self.create_subscription(
+                    rc.message_class(msgtype), topic, self._sample_callback(topic), qos, raw=True)
 
     def note_pending(self) -> None:
         """next_sample and last_stamp from the newest held sample of each stream."""
@@ -104,9 +132,13 @@ class RecorderNode(Node):
     def write_pending(self) -> None:
         self.note_pending()
         for topic, held in self.pending.items():
-            if held:
+            if held and self.wall:  # receive times
+                for raw, stamp in zip(held, self.received[topic]):
+                    self.writer.write(topic, stamp, raw)
+                self.received[topic].clear()
+            elif held:
                 self.writer.write_stamped(topic, held)
-                held.clear()
+            held.clear()
 
     def processed(self) -> int:
         return min(self.next_sample.values())
@@ -144,18 +176,26 @@ class RecorderNode(Node):
             self.close(1)
 
     def announce(self) -> None:
-        """The first credit, once a publisher of every stream topic is discovered: data flows
-        only after it, and a subscription matched late keeps only `*_topic_depth` messages
-        of what it missed (TRANSIENT_LOCAL). After `discovery_timeout_s` (a recording of real
-        drivers has no truth topics) the credit goes out anyway."""
+        """The first credit, once a publisher of every stream topic is discovered and the
+        per-sample subscriptions have matched theirs: data flows only after it, and a
+        subscription matched late keeps only `*_topic_depth` messages of what it missed
+        (TRANSIENT_LOCAL). After `discovery_timeout_s` (a recording of real drivers has no
+        truth topics) the credit goes out anyway."""
+        timeout = self.p["discovery_timeout_s"]
+        timed_out = time.monotonic() - self.started >= timeout
+        self.subscribe_streams(timed_out)
         waiting = [t for t, _, kind in rc.RECORDED_TOPICS
                    if kind in ("sample", "batch") and self.count_publishers(t) == 0]
-        timeout = self.p["discovery_timeout_s"]
-        if waiting and time.monotonic() - self.started < timeout:
+        unmatched = [t for t, sub in self.stream_subs.items()
+                     if self.count_publishers(t) and not sub.get_publisher_count()]
+        if (waiting or unmatched) and not timed_out:
             return
         if waiting:
             self.get_logger().warning(f"no publisher on {', '.join(waiting)} after {timeout} s: "
                                       "recording without them")
+        if unmatched:
+            self.get_logger().warning(f"stream_qos {self.p['stream_qos']} matches no publisher "
+                                      f"of {', '.join(unmatched)} (incompatible QoS)")
         self.grant(self.window)
 
     def flush(self) -> None:

@@ -15,4 +15,8 @@ SCHEMA = {
                                  "stream topic before granting the first credit", 0.0, 600.0),
     "flush_period_s": Param("float", 0.05, "wall time between flushes of the bag: what a "
                             "killed recorder can lose at most", 0.001, 60.0),
+    "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
+                        "auto adapts to the publishers discovered (as rosbag2 does), else a "
+                        "fixed profile", choices=("auto", "reliable_transient_local",
+                                                  "reliable_volatile", "best_effort")),
 }

@@ -227,6 +227,7 @@ class MessageBatch:
     buffer: bytes
     starts: np.ndarray  # int64
     ends: np.ndarray  # int64
+    log_ns: np.ndarray | None = None  # the recorder's log (receive) times, where read
 
     def __len__(self) -> int:
         return len(self.starts)
@@ -240,14 +241,20 @@ class MessageBatch:
 
     def sample_indices(self, rate_hz: float) -> np.ndarray:
         """Sample index of every message from its std_msgs/Header stamp."""
-        return sample_indices(header_stamps_ns(self.buffer, self.starts, self.ends), rate_hz)
+        return sample_indices(self.stamps_ns(), rate_hz)
+
+    def stamps_ns(self) -> np.ndarray:
+        """The std_msgs/Header stamp of every message (int64 ns)."""
+        return header_stamps_ns(self.buffer, self.starts, self.ends)
 
     @classmethod
-    def of(cls, topic: str, raws: Sequence[bytes]) -> MessageBatch:
+    def of(cls, topic: str, raws: Sequence[bytes], log_ns: Sequence[int] | None = None
+           ) -> MessageBatch:
         """A batch of separate messages (joined into one buffer)."""
         lengths = np.array([len(r) for r in raws], dtype=np.int64)
         ends = np.cumsum(lengths)
-        return cls(topic, b"".join(raws), ends - lengths, ends)
+        logs = None if log_ns is None else np.asarray(log_ns, dtype=np.int64)
+        return cls(topic, b"".join(raws), ends - lengths, ends, logs)
 
 
 GROUP = 4096  # messages per batch when read one by one (rosbags, a truncated file)
@@ -258,16 +265,18 @@ def grouped(messages: Iterable[tuple[str, int, bytes]], topics: Iterable[str]
             ) -> Iterator[MessageBatch]:
     """MessageBatch per topic of every GROUP messages (each topic's own order kept)."""
     topics = set(topics)
-    pending: dict[str, list[bytes]] = {}
+    pending: dict[str, tuple[list[bytes], list[int]]] = {}
     count = 0
-    for topic, _, raw in messages:
+    for topic, log_ns, raw in messages:
         if topic in topics:
-            pending.setdefault(topic, []).append(raw)
+            raws, logs = pending.setdefault(topic, ([], []))
+            raws.append(raw)
+            logs.append(log_ns)
             count += 1
             if count >= GROUP:
-                yield from (MessageBatch.of(t, r) for t, r in pending.items())
+                yield from (MessageBatch.of(t, r, g) for t, (r, g) in pending.items())
                 pending, count = {}, 0
-    yield from (MessageBatch.of(t, r) for t, r in pending.items())
+    yield from (MessageBatch.of(t, r, g) for t, (r, g) in pending.items())
 
 
 def _chunk_reader_refusal(summary) -> str | None:
@@ -361,7 +370,8 @@ def _chunk_batches(data: bytes, offsets: Mapping[int, np.ndarray], wanted: Mappi
                            f"{len(data)} bytes)")
         length = u8[at[:, None] + np.arange(1, 9)].copy().view("<u8").ravel().astype(np.int64)
         starts = at + _MESSAGE_DATA
-        yield MessageBatch(wanted[channel], data, starts, starts + length - 22)
+        log_ns = u8[at[:, None] + np.arange(15, 23)].copy().view("<u8").ravel().astype(np.int64)
+        yield MessageBatch(wanted[channel], data, starts, starts + length - 22, log_ns)
 
 
 def imu_errors_block(raw: bytes) -> dict:

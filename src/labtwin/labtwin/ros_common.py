@@ -200,3 +200,43 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
               f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()}", flush=True)
     return int(done.result() or 0) if done.done() else 1
+
+
+QOS_PROFILES = ("auto", "reliable_transient_local", "reliable_volatile", "best_effort")
+
+
+def named_qos(name: str, depth: int) -> QoSProfile:
+    """A KEEP_LAST `depth` profile by name: reliable_transient_local (the twin's streams),
+    reliable_volatile (the ROS default a stock driver offers), best_effort (sensor-data QoS:
+    BEST_EFFORT, VOLATILE)."""
+    reliability, durability = {
+        "reliable_transient_local": (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL),
+        "reliable_volatile": (ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE),
+        "best_effort": (ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE),
+    }[name]
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
+def adapted_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
+    """The subscription QoS that matches every discovered publisher, as rosbag2's recorder
+    adapts: BEST_EFFORT if any publisher is best-effort, TRANSIENT_LOCAL only if all are
+    (a VOLATILE publisher cannot feed a TRANSIENT_LOCAL subscription). With no publisher:
+    the twin's stream QoS."""
+    if not offered:
+        return stream_qos(depth)
+    best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def subscription_qos(node: Node, topic: str, setting: str, depth: int) -> QoSProfile:
+    """QoS of a subscription to `topic`: `setting` 'auto' adapts to the publishers
+    discovered now (adapted_qos), else the named profile (named_qos)."""
+    if setting == "auto":
+        return adapted_qos([i.qos_profile for i in node.get_publishers_info_by_topic(topic)],
+                           depth)
+    return named_qos(setting, depth)

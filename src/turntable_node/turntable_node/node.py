@@ -9,6 +9,9 @@ The servo trajectory is ideal; the error models of section 5 (turntable_node.imp
 turn it into the TRUE joint motion (rate stability, tracking error), which drives eq (3)/(4)
 with the TRUE lab (section 4), the gimbals' non-orthogonality and wobble (Figure 9) and the
 foundation's motion; /joint_states carry the MEASURED (resolver) view of it.
+
+With `hardware.enabled` (wall time only) /joint_states and the services behave like a real
+driver's instead (turntable_node.hardware).
 """
 
 from __future__ import annotations
@@ -29,8 +32,9 @@ from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.kinematics import BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
 from turntable_node import config
+from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
-from turntable_node.schema import SCHEMA
+from turntable_node.schema import SCHEMA, check_hardware
 from turntable_node.servo import AxisLimits, AxisServo
 
 
@@ -53,6 +57,8 @@ class TurntableNode(Node):
                          **node_options)
         self.p = rc.read_parameters(self, SCHEMA)
         self._check_payload()
+        check_hardware(self.p)
+        self.hardware = self.p["hardware.enabled"]
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         rates = np.radians(self.p["max_rate_deg_s"])
@@ -65,16 +71,18 @@ class TurntableNode(Node):
         self.next_index = 0
         self.js_serializer = joint_state_serializer()
         depth = self.p["batch_topic_depth"]
-        self.pub_js = self.create_publisher(JointState, rc.JOINT_STATES,
-                                            rc.stream_qos(self.p["sample_topic_depth"]))
+        js_depth = self.p["sample_topic_depth"]
+        self.pub_js = self.create_publisher(JointState, rc.JOINT_STATES, (
+            rc.named_qos(self.p["hardware.qos"], js_depth) if self.hardware
+            else rc.stream_qos(js_depth)))
         self.pub_true_js = self.create_publisher(SampleBatch, rc.TRUE_JOINT_STATES,
                                                  rc.stream_qos(depth))
         self.pub_motion = self.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION,
                                                 rc.stream_qos(depth))
-        self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move)
-        self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin)
-        self.create_service(StopAxes, rc.SRV_STOP, self.on_stop)
-        self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)
+        services = [self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move),
+                    self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin),
+                    self.create_service(StopAxes, rc.SRV_STOP, self.on_stop),
+                    self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)]
         if self.p["use_sim_time"]:
             self.create_subscription(SampleBatch, rc.FOUNDATION_STATE, self.on_foundation,
                                      rc.stream_qos(depth))
@@ -82,6 +90,11 @@ class TurntableNode(Node):
             self._wall_start = time.monotonic()
             self.next_index = round(time.time() * self.rate_hz)
             rc.steady_timer(self, self.p["wall_batch_size"] / self.rate_hz, self.on_wall_tick)
+        if self.hardware:
+            self.drops = drop_generator(self.p["hardware.seed"], self.p["seed"])
+            rc.steady_timer(self, 1.0 / self.p["hardware.joint_rate_hz"], self.on_joint_timer)
+            if self.p["hardware.answer_delay_s"] > 0.0:
+                defer_responses(self, services, self.p["hardware.answer_delay_s"])
 
     def _check_payload(self) -> None:
         mass, limit = self.p["uut.mass_kg"], self.p["max_payload_kg"]
@@ -98,6 +111,12 @@ class TurntableNode(Node):
     def now_s(self) -> float:
         """Sim time of the next sample to be produced: where a new command takes effect."""
         return self.next_index / self.rate_hz
+
+    @property
+    def command_s(self) -> float:
+        """Where a command takes effect: the next sample; in hardware mode the host clock at
+        the request's arrival (joint states up to then are out already), never earlier."""
+        return max(self.now_s, time.time()) if self.hardware else self.now_s
 
     def on_foundation(self, msg: SampleBatch) -> None:
         if msg.count == 0:  # end of stream: forward it, then finish
@@ -145,11 +164,25 @@ class TurntableNode(Node):
         times = index / self.rate_hz
         true, measured = self.joints(times, first)
         motion = self.motion(true, base)
-        stamps = rc.sample_stamp_ns(index, self.rate_hz)
-        rc.publish_serialized(self.pub_js, self.js_serializer.build(
-            stamps, {"position": wrap_angle(measured.position), "velocity": measured.velocity}))
+        if not self.hardware:  # else on_joint_timer publishes them
+            stamps = rc.sample_stamp_ns(index, self.rate_hz)
+            rc.publish_serialized(self.pub_js, self.js_serializer.build(
+                stamps, {"position": wrap_angle(measured.position),
+                         "velocity": measured.velocity}))
         self._publish_batches(first, (true, *motion))
         self.next_index = first + count
+
+    def on_joint_timer(self) -> None:
+        """Hardware mode: one joint state stamped with the host clock now (timer jitter and
+        all), the resolvers' view of the joints at that instant; a seeded fraction lost."""
+        stamp_ns = time.time_ns()
+        if self.drops.random() < self.p["hardware.drop_probability"]:
+            return
+        t = stamp_ns * 1e-9
+        _, measured = self.joints(np.array([t]), round(t * self.rate_hz))
+        rc.publish_serialized(self.pub_js, self.js_serializer.build(
+            np.array([stamp_ns]), {"position": wrap_angle(measured.position),
+                                   "velocity": measured.velocity}))
 
     def _publish_batches(self, first: int, data: tuple | None) -> None:
         if data is None:
@@ -188,8 +221,9 @@ class TurntableNode(Node):
             if reason is None and not math.isfinite(target):
                 reason = f"position of axis '{axis}' is {target}: expected a finite angle (rad)"
         if reason is None:
+            t0 = self.command_s
             for axis, target in zip(axes, positions):
-                self.servos[axis].move(self.now_s, target)
+                self.servos[axis].move(t0, target)
         return self._respond(response, reason, f"move {dict(zip(axes, positions))}")
 
     def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response
@@ -201,7 +235,7 @@ class TurntableNode(Node):
                 reason = (f"rate {request.rate} rad/s of axis '{request.axis}' exceeds the rate "
                           f"limit {limit:.6g} rad/s ({math.degrees(limit):.6g} deg/s)")
         if reason is None:
-            self.servos[request.axis].spin(self.now_s, request.rate)
+            self.servos[request.axis].spin(self.command_s, request.rate)
         return self._respond(response, reason, f"spin {request.axis} at {request.rate} rad/s")
 
     def on_stop(self, request: StopAxes.Request, response: StopAxes.Response
@@ -209,8 +243,9 @@ class TurntableNode(Node):
         axes = list(request.axes) or list(rc.JOINT_NAMES)
         reason = next((r for r in map(self._axis_error, axes) if r), None)
         if reason is None:
+            t0 = self.command_s
             for axis in axes:
-                self.servos[axis].stop(self.now_s)
+                self.servos[axis].stop(t0)
         return self._respond(response, reason, f"stop {axes}")
 
     def _respond(self, response, reason: str | None, what: str):
@@ -222,7 +257,8 @@ class TurntableNode(Node):
 
     def on_status(self, _request: GetAxesStatus.Request, response: GetAxesStatus.Response
                   ) -> GetAxesStatus.Response:
-        t = max(self.now_s - 1.0 / self.rate_hz, 0.0)
+        # hardware mode: the controller's state now; else the last produced sample
+        t = time.time() if self.hardware else max(self.now_s - 1.0 / self.rate_hz, 0.0)
         response.axes = list(rc.JOINT_NAMES)
         response.modes = [s.mode for s in self.servos.values()]
         response.settled = [s.settled(t) for s in self.servos.values()]

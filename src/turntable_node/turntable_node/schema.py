@@ -6,11 +6,14 @@ values; payload 16 kg and the 0.4 m x 0.4 m free space at the inner gimbal are f
 per-axis resolver / tracking / rate-stability errors) are all off by default, so the ideal
 scenario is bit-identical to the ideal table; angles in arcsec or deg, rates in ppm at this
 boundary (turntable_node.config converts them to SI).
+
+`hardware.*` (off by default, wall time only) makes /joint_states and the services behave
+like a real table driver's: see turntable_node.hardware.
 """
 
 from typing import Any
 
-from labtwin.params import Param
+from labtwin.params import Param, ParameterError
 from turntable_node.config import build
 
 SCHEMA = {
@@ -97,8 +100,41 @@ def _axis_params(axis: str) -> dict[str, Param]:
 
 SCHEMA.update({name: spec for axis in AXES for name, spec in _axis_params(axis).items()})
 
+PUBLISHER_QOS = ("reliable_volatile", "best_effort", "reliable_transient_local")  # ros_common
+HARDWARE = {
+    "hardware.enabled": Param("bool", False, "behave like a real table driver (wall time only): "
+                              "/joint_states on their own timer, host-clock stamps"),
+    "hardware.joint_rate_hz": Param("float", 100.0, "rate of /joint_states in hardware mode "
+                                    "(Hz; a driver polling the controller)", 1.0, 5000.0),
+    "hardware.qos": Param("str", "reliable_volatile", "QoS of /joint_states in hardware mode "
+                          "(reliable_volatile: the ROS default a stock driver offers)",
+                          choices=PUBLISHER_QOS),
+    "hardware.drop_probability": Param("float", 0.0, "fraction of joint-state messages lost "
+                                       "(-)", 0.0, 0.5),
+    "hardware.seed": Param("int", -1, "seed of the drops (-1 = seed)", -1, 2**31 - 1),
+    "hardware.answer_delay_s": Param("float", 0.0, "wall time before the /turntable/* "
+                                     "services answer; the command acts at once (s)", 0.0, 30.0),
+}
+SCHEMA.update(HARDWARE)
+
+
+def check_hardware(values: dict[str, Any]) -> None:
+    """Hardware mode runs on the host clock, so it needs use_sim_time false; hardware.* values
+    without hardware.enabled would be silently ignored, so they are refused."""
+    if values["hardware.enabled"]:
+        if values["use_sim_time"]:
+            raise ParameterError("turntable_node.hardware.enabled = true needs use_sim_time = "
+                                 "false (a real table runs at wall time), got use_sim_time = "
+                                 "true")
+        return
+    changed = [n for n, spec in HARDWARE.items() if values[n] != spec.default]
+    if changed:
+        raise ParameterError(f"turntable_node.{changed[0]} = {values[changed[0]]!r} has no "
+                             "effect without hardware.enabled = true")
+
 
 def validate_extra(values: dict[str, Any]) -> None:
     """Cross-parameter checks (list lengths, integer orders, model limits): builds the models
     once so the runner refuses what the node would refuse."""
     build(values)
+    check_hardware(values)

@@ -1,0 +1,219 @@
+"""Offline calibration of bags that look like a real lab's recording (tests/hardware_bags.py):
+/imu/data and /joint_states at their own rates on their own clocks, host stamps with jitter,
+receive-time log times, a drifting or offset IMU clock, dropped, repeated and reordered
+messages, BEST_EFFORT QoS. Every case is noise-free, so a calibration that picks its windows
+by time from the recorded joint states and estimates against the reference motion at the
+IMU's stamps must recover the injected errors to far below a navigation-grade requirement:
+gyro bias 0.01 deg/h, accel bias 1 ug, scale factors 1 ppm, misalignments 0.5 arcsec.
+
+The table holds each pose for settle_hold + 1.3 x window + 0.5 s (a real run does not know
+when the calibration closes its window), so each window must start settle_hold_s after the
+table arrived and end before it moves on; a hole in a window must be named and never
+averaged over.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hardware_bags import (
+    IMU_TOPIC,
+    JOINT_TOPIC,
+    BagRecord,
+    Drop,
+    HardwareConfig,
+    SensorErrors,
+    TableProfile,
+    plan_motion,
+    qos,
+    write_hardware_bag,
+)
+
+from calibration_node import offline
+from calibration_node.schema import SCHEMA
+from labtwin.params import validate
+from labtwin.schedule import builtin
+from labtwin_cli.cli import main
+
+DEG_H = math.radians(1.0) / 3600.0  # rad/s per deg/h
+UG = 9.80665e-6  # m/s^2 per micro standard gravity
+PPM = 1e-6
+ARCSEC = math.radians(1.0) / 3600.0
+TOLERANCE = {"gyro": {"bias": (0.01 * DEG_H, "deg/h", DEG_H)},
+             "accel": {"bias": (1.0 * UG, "ug", UG)}}
+for _block in TOLERANCE.values():
+    _block.update(scale_factor=(1.0 * PPM, "ppm", PPM),
+                  misalignment=(0.5 * ARCSEC, "arcsec", ARCSEC))
+
+RATE_DEG_S, STATIC_S, SETTLE_HOLD_S = 90.0, 1.0, 0.3  # one turn = 4 s per rate pose
+GIVEN = {"schedule": "six_rate_six_position", "rate_deg_s": RATE_DEG_S, "rate_turns": 1,
+         "static_window_s": STATIC_S, "settle_hold_s": SETTLE_HOLD_S,
+         "settle_timeout_s": 30.0, "use_sim_time": False}
+STEPS = builtin("six_rate_six_position", math.radians(RATE_DEG_S), 1, STATIC_S)
+LABELS = [s.label for s in STEPS]
+TABLE = TableProfile(accel_deg_s2=100.0, move_rate_deg_s=90.0, settle_hold_s=SETTLE_HOLD_S)
+MOTION = plan_motion(STEPS, TABLE)  # < 80 s of emulated time
+
+GYRO = SensorErrors(
+    bias=tuple(b * DEG_H for b in (1.5, -2.0, 0.8)),
+    scale_factor=tuple(s * PPM for s in (120.0, -80.0, 45.0)),
+    misalignment=tuple(tuple(a * ARCSEC for a in row)
+                       for row in ((0, 20, -15), (10, 0, 25), (-30, 5, 0))))
+ACCEL = SensorErrors(
+    bias=tuple(b * UG for b in (250.0, -400.0, 150.0)),
+    scale_factor=tuple(s * PPM for s in (300.0, -150.0, 90.0)),
+    misalignment=tuple(tuple(a * ARCSEC for a in row)
+                       for row in ((0, -12, 18), (22, 0, -8), (6, -25, 0))))
+
+
+def params() -> dict:
+    """The offline defaults, updated with this schedule through the schema."""
+    values = offline.calibration_params(None)
+    values.update(validate("calibration_node", SCHEMA, GIVEN))
+    return values
+
+
+def mid_move(label: str) -> float:
+    hold = MOTION.hold(label)
+    return 0.5 * (hold.command_s + hold.arrive_s)
+
+
+def mid_window(label: str) -> float:
+    return 0.5 * sum(MOTION.hold(label).window)
+
+
+def after_window(label: str) -> float:
+    """In the hold's margin, well after any window the calibration may have used."""
+    hold = MOTION.hold(label)
+    return 0.5 * (hold.window[1] + 0.05 + hold.end_s)
+
+
+DROPS_OUTSIDE = (
+    Drop(IMU_TOPIC, mid_move("-x rate"), mid_move("-x rate") + 0.05),
+    Drop(IMU_TOPIC, mid_move("-z up"), mid_move("-z up") + 0.03),
+    Drop(IMU_TOPIC, after_window("+y rate")),
+    Drop(IMU_TOPIC, after_window("+x up")),
+    Drop(JOINT_TOPIC, mid_move("+z rate")),
+    Drop(JOINT_TOPIC, mid_move("-x up"), mid_move("-x up") + 0.05),
+    Drop(JOINT_TOPIC, after_window("-y up")),
+    Drop(JOINT_TOPIC, 0.5),  # before the first command
+)
+FAULTS = {  # (topic, true time) of duplicated / reordered messages, inside windows and moves
+    "duplicates": ((IMU_TOPIC, mid_window("+y rate")), (JOINT_TOPIC, mid_window("+y rate")),
+                   (IMU_TOPIC, mid_window("-z up")), (JOINT_TOPIC, mid_window("+x up")),
+                   (IMU_TOPIC, mid_move("-x rate")), (JOINT_TOPIC, mid_move("+y up"))),
+    "reorders": ((IMU_TOPIC, mid_window("+y rate") + 0.1),
+                 (JOINT_TOPIC, mid_window("+y rate") + 0.1),
+                 (IMU_TOPIC, mid_window("-z up") + 0.1), (JOINT_TOPIC, mid_window("+x up") + 0.1),
+                 (IMU_TOPIC, mid_move("-y rate")), (JOINT_TOPIC, mid_move("-z rate"))),
+}
+BEST_EFFORT = {IMU_TOPIC: qos("best_effort", "volatile", depth=5),
+               JOINT_TOPIC: qos("best_effort", "volatile", depth=5)}
+
+CASES = {
+    "imu 200 Hz, joints 100 Hz": {},
+    "imu 1000 Hz, joints 100 Hz": {"imu_rate_hz": 1000.0},
+    "imu off the grid by half a period": {"imu_phase": 0.5},
+    "imu clock drift 50 ppm": {"imu_drift_ppm": 50.0},
+    "imu clock offset 3 ms": {"imu_offset_s": 3e-3},
+    "stamp jitter 50 us": {"imu_jitter_s": 50e-6, "joint_jitter_s": 50e-6},
+    "drops outside the windows": {"drops": DROPS_OUTSIDE},
+    "best effort, volatile": {"qos": BEST_EFFORT},
+    "duplicates and out of order": FAULTS,
+}
+CLEAN = set(CASES) - {"duplicates and out of order"}  # nothing to warn about
+
+
+def emulate(path: Path, **overrides) -> BagRecord:
+    cfg = HardwareConfig(gyro=GYRO, accel=ACCEL, **overrides)
+    rec = write_hardware_bag(path, STEPS, cfg, TABLE)
+    assert rec.duration_s < 80.0
+    return rec
+
+
+def errors_of(doc: dict, rec: BagRecord) -> list[str]:
+    """Every estimate off its injected value by more than the tolerance, in its unit."""
+    out = []
+    for name, truth in (("gyro", rec.gyro), ("accel", rec.accel)):
+        if name not in doc:
+            out.append(f"no {name} estimate")
+            continue
+        for key, (tol, unit, scale) in TOLERANCE[name].items():
+            est = np.asarray(doc[name][key], dtype=float)
+            true = np.asarray(getattr(truth, key), dtype=float)
+            err = est - true
+            if np.abs(err).max() > tol:
+                out.append(f"{name} {key} error {np.array2string(err / scale, precision=4)} "
+                           f"{unit} (tolerance {tol / scale:g} {unit})")
+    return out
+
+
+def check_windows(doc: dict, rec: BagRecord) -> None:
+    """Each pose averaged a whole window at the IMU's rate, starting settle_hold_s after its
+    pose was reached and ending before the table moved on. start_time_s is a duration from
+    the run's first stamp (never epoch seconds): here the first joint sample, taken at true
+    time 0, so it is the emulator's time up to the stamp jitter and the IMU's clock error."""
+    imu_rate = rec.config.imu_rate_hz
+    for pose in doc["poses"]:
+        hold = rec.motion.hold(pose["label"])
+        start = pose["start_time_s"]
+        duration = pose["samples"] / imu_rate
+        assert abs(duration - hold.window_s) <= 2.0 / imu_rate + 1e-9, (pose, hold)
+        assert hold.window[0] - 0.02 <= start <= hold.window[0] + 0.05, (pose, hold)
+        assert start + duration < hold.end_s, (pose, hold)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_hardware_bag_recovers_the_injected_errors(tmp_path, case):
+    rec = emulate(tmp_path / "bag", **CASES[case])
+    doc, warnings, _ = offline.calibrate_bag(rec.path, params())
+    assert [p["label"] for p in doc["poses"]] == LABELS, warnings
+    assert errors_of(doc, rec) == []
+    check_windows(doc, rec)
+    if case in CLEAN:
+        assert warnings == [] and doc["run"]["status"] == "ok"
+
+
+def test_a_hole_inside_a_window_is_named_and_not_averaged_over(tmp_path):
+    label = "+x up"
+    hole = (mid_window(label) - 0.025, mid_window(label) + 0.025)  # 50 ms of /imu/data
+    rec = emulate(tmp_path / "bag", drops=(Drop(IMU_TOPIC, *hole),))
+    assert len(rec.dropped[IMU_TOPIC]) == 10
+    doc, warnings, _ = offline.calibrate_bag(rec.path, params())
+    assert any(IMU_TOPIC in w for w in warnings), warnings
+    assert doc["run"]["status"] == "partial"
+    assert [p["label"] for p in doc["poses"] if p["label"] != label] == [
+        x for x in LABELS if x != label]
+    lo, hi = hole  # start_time_s counts from the run's first stamp (check_windows)
+    for pose in (p for p in doc["poses"] if p["label"] == label):  # if re-windowed: clear of it
+        start = pose["start_time_s"]
+        end = start + pose["samples"] / rec.config.imu_rate_hz
+        assert end <= lo or start >= hi, (pose, hole)
+    assert errors_of(doc, rec) == []  # five static poses still determine the accelerometer
+
+
+def test_labtwin_calibrate_on_a_realistic_bag(tmp_path, capsys):
+    """The CLI with the run's scenario next to the bag: every imperfection at once."""
+    run = tmp_path / "run"
+    rec = emulate(run / "bag", imu_rate_hz=400.0, imu_phase=0.3, imu_drift_ppm=20.0,
+                  imu_offset_s=1e-3, imu_jitter_s=50e-6, joint_jitter_s=50e-6,
+                  drops=DROPS_OUTSIDE[:2], qos=BEST_EFFORT, seed=3)
+    scenario = {"/**": {"ros__parameters": {"use_sim_time": False}},
+                "calibration_node": {"ros__parameters": {
+                    k: v for k, v in GIVEN.items() if k != "use_sim_time"}}}
+    (run / "scenario.yaml").write_text(yaml.safe_dump(scenario))
+    out = tmp_path / "out"
+    code = main(["calibrate", str(rec.path), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "warning" not in captured.err, captured.err
+    doc = yaml.safe_load((out / "results.yaml").read_text())
+    assert [p["label"] for p in doc["poses"]] == LABELS
+    assert errors_of(doc, rec) == []
+    check_windows(doc, rec)
+    assert doc["run"]["status"] == "ok"
+    assert doc["run"]["lost_samples"] == {t: len(d) for t, d in rec.dropped.items()}
