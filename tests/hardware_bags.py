@@ -110,7 +110,9 @@ class SensorErrors:
 @dataclass(frozen=True)
 class TableProfile:
     """The emulated table's own motion rule (not the twin's servo model): limits of its
-    moves and how long it holds a pose. Angles in degrees at this boundary."""
+    moves and how long it holds a pose. Angles in degrees at this boundary. With these
+    defaults six_rate_six_position (90 deg/s, 1 turn, 1 s static) takes 89 s; 100 deg/s^2
+    and 90 deg/s moves take 74 s."""
 
     accel_deg_s2: float = 50.0  # every ramp, positions and spin-up/down alike
     move_rate_deg_s: float = 60.0  # cruise rate limit of a positioning move
@@ -284,6 +286,7 @@ class HardwareConfig:
 
     @property
     def epoch_ns(self) -> int:
+        """Host clock (ns) at true time 0: the offset of every stamp and log time."""
         return int(round(self.epoch_s * 1e9))
 
     def imu_true_times(self, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -319,14 +322,17 @@ class BagRecord:
 
     @property
     def gyro(self) -> SensorErrors:
+        """The injected gyro errors (the truth of a calibration)."""
         return self.config.gyro
 
     @property
     def accel(self) -> SensorErrors:
+        """The injected accelerometer errors."""
         return self.config.accel
 
     @property
     def holds(self) -> list[Hold]:
+        """When each step's pose was reached and held (true time)."""
         return self.motion.holds
 
 
@@ -371,8 +377,9 @@ def _nearest(times: np.ndarray, t: float) -> int:
 
 def _log_times(true_s: np.ndarray, cfg: HardwareConfig, rng: np.random.Generator
                ) -> np.ndarray:
-    """Receive time (ns) of each message of one stream: true time + latency, never before
-    the previous message of the same stream (+1 us)."""
+    """Receive time (ns) of each message of one stream: true time + latency, at least 1 us
+    after the previous message of the same stream (one connection delivers in order), so
+    a duplicate or a reordered message logged 0.5 us after another lands right there."""
     lo, hi = cfg.latency_s
     raw = cfg.epoch_ns + np.rint((true_s + rng.uniform(lo, hi, len(true_s))) * 1e9).astype(
         np.int64)
@@ -433,7 +440,7 @@ def write_hardware_bag(path: str | Path, steps: Sequence[Step],
         times, logs = streams[topic]
         k = _nearest(times, t)
         if keep[topic][k]:
-            writes.append((int(logs[k]) + 20_000, topic, k))  # the same bytes, 20 us later
+            writes.append((int(logs[k]) + 500, topic, k))  # the same bytes, right after
             duplicated[topic].append(float(times[k]))
     reordered: dict[str, list[float]] = {IMU_TOPIC: [], JOINT_TOPIC: []}
     for topic, t in config.reorders:
@@ -444,7 +451,7 @@ def write_hardware_bag(path: str | Path, steps: Sequence[Step],
             continue
         k_next = k + 1 + int(after[0])
         i = writes.index((int(logs[k]), topic, k))
-        writes[i] = (int(logs[k_next]) + 10_000, topic, k)  # logged after the next one
+        writes[i] = (int(logs[k_next]) + 500, topic, k)  # logged right after the next one
         reordered[topic].append(float(times[k]))
     writes.sort(key=lambda w: w[0])
 

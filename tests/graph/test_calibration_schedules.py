@@ -70,7 +70,7 @@ def test_calibration_runs_a_schedule_file_to_completion(ros, tmp_path):
     assert [p["label"] for p in doc["poses"]] == (
         ["+x rate", "-x rate", "+y rate", "-y rate", "+z rate", "-z rate"]
         + [label for label, _ in STATIC_POSES])
-    assert [p["samples"] for p in doc["poses"]] == [400] * 6 + [100] * 6
+    assert [p["samples"] for p in doc["poses"]] == [401] * 6 + [101] * 6  # both end samples
     assert all(0.0 <= p["residual_rms"] < 1e-12 for p in doc["poses"])  # ideal IMU: exact
     assert doc["run"]["schedule"] == schedule
 
@@ -84,9 +84,9 @@ def test_underdetermined_schedule_file_is_refused_at_start(ros, tmp_path):
         CalibrationNode(context=ros.context, **overrides({"estimate_g_sensitivity": True}))
 
 
-def startup_failure(ros, probe_setup) -> str:
+def startup_failure(ros, probe_setup, **params) -> str:
     calib = ros.add(CalibrationNode(context=ros.context, **overrides({
-        "startup_timeout_s": 1.5})))
+        "startup_timeout_s": 1.5, **params})))
     probe_setup(ros.node("probe"))
     assert ros.spin_until(calib.done.done, timeout=15.0)
     assert calib.done.result() == 1
@@ -96,6 +96,9 @@ def startup_failure(ros, probe_setup) -> str:
 def test_startup_timeout_names_a_missing_publisher_and_the_qos_expected(ros):
     reason = startup_failure(ros, lambda probe: None)
     assert reason.startswith("timed out after 1.5 s waiting for service /turntable/move_axes")
+    assert "service /turntable/get_status" in reason  # read before any resend
+    assert "topic /imu/data (no publisher; expected sensor_msgs/msg/Imu (any QoS))" in reason
+    reason = startup_failure(ros, lambda probe: None, stream_qos="reliable_transient_local")
     assert ("topic /imu/data (no publisher; expected sensor_msgs/msg/Imu with QoS RELIABLE, "
             "TRANSIENT_LOCAL, KEEP_LAST depth 4000)") in reason
     assert "topic /joint_states (no publisher; expected sensor_msgs/msg/JointState" in reason
@@ -110,7 +113,7 @@ def test_startup_timeout_names_a_publisher_with_incompatible_qos(ros):
         probe.create_publisher(Imu, rc.IMU_DATA, best_effort)
         probe.create_publisher(JointState, rc.JOINT_STATES, rc.stream_qos(4000))  # compatible
 
-    reason = startup_failure(ros, publishers)
+    reason = startup_failure(ros, publishers, stream_qos="reliable_transient_local")
     assert ("topic /imu/data (publisher(s) with incompatible QoS: node '/probe' offers "
             "BEST_EFFORT, VOLATILE (reliability BEST_EFFORT, expected "
             "RELIABLE; durability VOLATILE, expected TRANSIENT_LOCAL); expected "

@@ -138,7 +138,8 @@ def test_two_runs_at_once_keep_to_their_own_domain_and_samples(tmp_path):
         doc = yaml.safe_load((tmp_path / name / "results.yaml").read_text())
         samples = doc["run"]["samples"]
         assert all(doc["run"]["lost_samples"][s] == 0 for s in STREAMS), doc["run"]
-        assert samples["/imu/data"] == round(doc["run"]["sim_time_s"] * 400)
+        closed = round(doc["run"]["sim_time_s"] * 400)  # the last window's close + the
+        assert closed < samples["/imu/data"] <= closed + 6  # lockstep slack (sequencer)
         reader = bagio.open_bag(tmp_path / name / "bag")
         counts = {topic: info.msgcount for topic, info in reader.topics.items()}
         reader.close()

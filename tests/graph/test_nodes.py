@@ -180,7 +180,7 @@ def test_calibration_in_sim_time_recovers_the_injected_errors(ros, tmp_path):
     doc = run_calibration(ros, True, tmp_path)
     assert_recovers_truth(doc)
     assert [p["label"] for p in doc["poses"]][:2] == ["+x rate", "-x rate"]
-    assert all(p["samples"] == 400 for p in doc["poses"][:6])  # one turn at 360 deg/s
+    assert all(p["samples"] == 401 for p in doc["poses"][:6])  # one turn at 360 deg/s, both ends
 
 
 def test_calibration_at_wall_time_without_the_clock_master(ros, tmp_path):

@@ -39,7 +39,7 @@ def assert_no_sample_lost(doc: dict) -> None:
     closed = round(doc["run"]["sim_time_s"] * 400)
     assert closed < samples["/imu/data"] <= closed + 1 + 4 + 1
     streams = doc["run"]["streams"]
-    for s in ("/imu/data", "/joint_states"):  # the calibration's own view of the streams, from their stamps
+    for s in ("/imu/data", "/joint_states"):  # the calibration's own view, from the stamps
         assert streams[s]["lost_samples"] == streams[s]["duplicates"] == 0, streams[s]
         assert streams[s]["period_s"] == 1 / 400 and streams[s]["jitter_p99_s"] < 1e-8
 

@@ -152,6 +152,12 @@ def errors_of(doc: dict, rec: BagRecord) -> list[str]:
     return out
 
 
+def lost(rec: BagRecord) -> dict[str, int]:
+    """results.yaml run.lost_samples of the bag: the messages missing plus the repeats (a
+    reordered message loses nothing)."""
+    return {t: len(rec.dropped[t]) + len(rec.duplicated[t]) for t in (IMU_TOPIC, JOINT_TOPIC)}
+
+
 def check_windows(doc: dict, rec: BagRecord) -> None:
     """Each pose averaged a whole window at the IMU's rate, starting settle_hold_s after its
     pose was reached and ending before the table moved on. start_time_s is a duration from
@@ -174,6 +180,7 @@ def test_hardware_bag_recovers_the_injected_errors(tmp_path, case):
     assert [p["label"] for p in doc["poses"]] == LABELS, warnings
     assert errors_of(doc, rec) == []
     check_windows(doc, rec)
+    assert doc["run"]["lost_samples"] == lost(rec)
     if case in CLEAN:
         assert warnings == [] and doc["run"]["status"] == "ok"
 
@@ -216,4 +223,4 @@ def test_labtwin_calibrate_on_a_realistic_bag(tmp_path, capsys):
     assert errors_of(doc, rec) == []
     check_windows(doc, rec)
     assert doc["run"]["status"] == "ok"
-    assert doc["run"]["lost_samples"] == {t: len(d) for t, d in rec.dropped.items()}
+    assert doc["run"]["lost_samples"] == lost(rec)

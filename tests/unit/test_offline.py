@@ -77,13 +77,21 @@ def errors_cdr() -> bytes:
     return bytes(typestore().serialize_cdr(msg, "lab_interfaces/msg/ImuErrors"))
 
 
-def expected_windows(window: int = WINDOW, steps: int = 6) -> list[tuple[int, int]]:
-    """The lockstep rule for a table that is at each pose at once: settled after HOLD
-    samples, window of `window`, the next command acts right after the window."""
-    out, command = [], 0
-    for _ in range(steps):
-        out.append((command + HOLD, command + HOLD + window - 1))
-        command += HOLD + window
+SLACK = 4  # sequencer.lockstep_slack of these short windows
+
+
+def expected_windows(window: int = WINDOW, steps: int = 6, lockstep: bool = False
+                     ) -> list[tuple[int, int]]:
+    """First and last sample of each window for write_bag's table (pose i from sample
+    i * (HOLD + window) on): settled HOLD samples after the first sample that shows the
+    command and the pose, a window of `window` intervals; the next command shows in the
+    samples after the window's last one (wall-time rule) or from the lockstep hold, the
+    window's end + SLACK."""
+    out, after = [], -1
+    for i in range(steps):
+        lo = max(after + 1, i * (HOLD + window)) + HOLD
+        out.append((lo, lo + window))
+        after = lo + window + (SLACK - 1 if lockstep else 0)
     return out
 
 
@@ -125,12 +133,15 @@ def starts(doc: dict) -> list[int]:
     return [round(p["start_time_s"] * RATE) for p in doc["poses"]]
 
 
-def test_windows_follow_the_lockstep_rule_and_recover_the_bias(tmp_path):
-    write_bag(tmp_path / "bag")
-    doc, warnings, source = offline.calibrate_bag(tmp_path / "bag", params())
+@pytest.mark.parametrize("lockstep", [False, True])
+def test_windows_follow_the_command_rule_and_recover_the_bias(tmp_path, lockstep):
+    write_bag(tmp_path / "bag", tail=60)
+    doc, warnings, source = offline.calibrate_bag(tmp_path / "bag",
+                                                  params(use_sim_time=lockstep))
     assert warnings == [] and source.complete
-    assert starts(doc) == [lo for lo, _ in expected_windows()]
-    assert [p["samples"] for p in doc["poses"]] == [WINDOW] * 6
+    assert starts(doc) == [lo for lo, _ in expected_windows(lockstep=lockstep)]
+    assert [p["samples"] for p in doc["poses"]] == [WINDOW + 1] * 6  # both end samples
+    assert [p["duration_s"] for p in doc["poses"]] == [WINDOW / RATE] * 6
     np.testing.assert_allclose(doc["accel"]["bias"], BIAS, rtol=1e-9)
     np.testing.assert_allclose(doc["accel"]["scale_factor"], 0.0, atol=1e-12)
     assert doc["truth"]["accel"]["bias"] == BIAS.tolist()
@@ -172,8 +183,10 @@ def test_gap_in_a_window_refuses_that_pose_with_a_warning(tmp_path):
     lo, hi = expected_windows()[2]  # '+x up'
     write_bag(tmp_path / "bag", drop={(IMU_DATA, lo + 10)})
     doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
-    assert warnings == [f"pose '+x up': /imu/data has {WINDOW - 1} of {WINDOW} samples in the "
-                        f"averaging window [{lo}, {hi}] (a gap or a repeat): not averaged"]
+    t0, t1 = (lo + 9) / RATE, (lo + 11) / RATE  # the samples either side of the hole
+    assert warnings == [f"pose '+x up': /imu/data has no samples for 5.0 ms inside the "
+                        f"averaging window (t = {t0:.4f} .. {t1:.4f} s, ~1 samples missing "
+                        "at 400 Hz): not averaged"]
     assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "-x up", "+y up", "-y up"]
     assert doc["run"]["status"] == "partial"
     assert doc["run"]["lost_samples"][IMU_DATA] == 1
@@ -234,11 +247,21 @@ def scenario_next_to(bag: Path, window: int) -> None:
         {"calibration_node": {"ros__parameters": block}}))
 
 
-def test_wrong_sample_rate_is_named(tmp_path):
+def test_a_wrong_nominal_rate_is_named(tmp_path):
     write_bag(tmp_path / "bag")
-    with pytest.raises(offline.OfflineError, match=r"repeat a sample index at sample_rate_hz "
-                       r"= 200: expected one sample per 1/200 s"):
-        offline.calibrate_bag(tmp_path / "bag", params(sample_rate_hz=200.0))
+    with pytest.raises(offline.OfflineError, match=r"imu_rate_hz = 200 Hz, but the /imu/data "
+                       r"stamps come at 400 Hz: expected the stream's nominal rate"):
+        offline.calibrate_bag(tmp_path / "bag", params(imu_rate_hz=200.0))
+
+
+def test_the_twins_sample_rate_does_not_matter_at_wall_time(tmp_path):
+    """Only the lockstep rule knows the twin's clock rate: a wall-time replay takes each
+    stream's period from its stamps."""
+    write_bag(tmp_path / "bag")
+    doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
+    other, _, _ = offline.calibrate_bag(tmp_path / "bag", params(sample_rate_hz=200.0))
+    assert warnings == [] and other["accel"] == doc["accel"] and other["poses"] == doc["poses"]
+    assert doc["run"]["streams"][IMU_DATA]["period_s"] == 1 / RATE
 
 
 def truncate(bag: Path, keep: float) -> int:

@@ -68,8 +68,8 @@ def test_defaults_fill_what_a_step_leaves_out(tmp_path):
     assert rate.turns == 3 and rate.window_s == pytest.approx(12.0)  # 3 turns at 90 deg/s
     assert static.window_s == 7.5 and static.settle.hold_s == 2.0
     assert static.settle.position_tol == math.radians(0.01) and static.settle.rate_tol is None
-    rule = SettleRule.from_params(params(), 400.0).for_step(static, 400.0)
-    assert rule.hold == 800 and rule.rate_tol == math.radians(1e-3)
+    rule = SettleRule.from_params(params()).for_step(static)
+    assert rule.hold_s == 2.0 and rule.rate_tol == math.radians(1e-3)
 
 
 # --- hand-computed gravity projections (u = up direction in the UUT frame) ---------------
@@ -264,34 +264,77 @@ def joints_raw(stamp_ns: int, position, velocity) -> bytes:
     return bytes(typestore().serialize_cdr(msg, "sensor_msgs/msg/JointState"))
 
 
-@pytest.mark.parametrize("n, shift_ns", [(2, 0), (5, 0), (1001, 0), (1001, 700_000),
-                                         (1001, -700_000)])
-def test_streaming_mean_is_pose_mean_bit_for_bit(n, shift_ns):
+def _spinning_window(n: int, shift_ns: int, imu_jitter_ns: int = 0):
+    """A spinning middle axis with ripple (positions wrap at +/- pi), joints shifted by
+    shift_ns from the IMU; the IMU stamps jittered (seeded)."""
     rng = np.random.default_rng(n)
-    mount = Mount(np.eye(3), np.array([0.05, -0.02, 0.01]))  # the lever arm uses d/dt omega
-    step = six_rate(7.0, 1)[0]
     imu, js = [], []
-    for k in range(n):  # a spinning middle axis with ripple: positions wrap at +/- pi
+    for k in range(n):
         stamp = 3_000_000_000 + k * 2_500_000
         velocity = [0.0, 7.0 + 0.01 * math.sin(0.3 * k), 0.0]
         position = [0.1, 1.0 + 7.0 * k / 400.0 + 1e-4 * math.cos(k), 0.2]
-        imu.append(imu_raw(stamp, rng.normal(size=3), rng.normal(size=3)))
+        jitter = int(rng.integers(-imu_jitter_ns, imu_jitter_ns + 1)) if imu_jitter_ns else 0
+        imu.append(imu_raw(stamp + jitter, rng.normal(size=3), rng.normal(size=3)))
         js.append(joints_raw(stamp + shift_ns, position, velocity))
-    want = pose_mean(step, parse_imu(imu), parse_joint_states(js, JOINT_NAMES), LAB, mount)
+    return imu, js
+
+
+def _streamed(step, start, end, imu, js, mount, block, rng):
+    mean = WindowMean(step, start, LAB, mount, block)
+    mean.set_end(end)
+    i = j = 0
+    while i < len(imu) or j < len(js):  # interleaved as the two streams arrive
+        if j >= len(js) or (i < len(imu) and rng.random() < 0.5):
+            mean.add_imu(*parse_imu(imu[i:i + 3]))
+            i += 3
+        else:
+            mean.add_joints(*parse_joint_states(js[j:j + 2], JOINT_NAMES))
+            j += 2
+    return mean.result()
+
+
+@pytest.mark.parametrize("n, shift_ns, jitter_ns", [(5, 0, 0), (1001, 0, 0),
+                                                    (1001, 700_000, 0), (1001, -700_000, 0),
+                                                    (1001, 0, 400_000)])
+def test_streaming_mean_is_pose_mean_and_independent_of_the_arrival_order(n, shift_ns,
+                                                                          jitter_ns):
+    mount = Mount(np.eye(3), np.array([0.05, -0.02, 0.01]))  # the lever arm uses d/dt omega
+    step = six_rate(7.0, 1)[0]
+    imu, js = _spinning_window(n, shift_ns, jitter_ns)
+    start, end = 3_000_000_000 + 1_000_000, 3_000_000_000 + (n - 2) * 2_500_000 + 300_000
+    imu_t = parse_imu(imu)
+    lo = max(0, int(np.searchsorted(imu_t[0], start, side="right")) - 1)
+    hi = int(np.searchsorted(imu_t[0], end, side="left")) + 1
+    want = pose_mean(step, tuple(a[lo:hi] for a in imu_t), parse_joint_states(js, JOINT_NAMES),
+                     LAB, mount, start, end)
     for block in (1, 7, 64, 4096):
-        mean = WindowMean(step, n, LAB, mount, block)
-        i = j = 0
-        while i < n or j < n:  # interleaved as the two streams arrive
-            if j >= n or (i < n and rng.random() < 0.5):
-                mean.add("imu", imu[i])
-                i += 1
-            else:
-                mean.add("js", js[j])
-                j += 1
-        got = mean.result()
+        got = [_streamed(step, start, end, imu[lo:hi], js, mount, block,
+                         np.random.default_rng(seed)) for seed in (1, 2)]
         for name in ("measured_rate", "measured_force", "reference_rate", "reference_force"):
-            assert getattr(got, name).tolist() == getattr(want, name).tolist(), (block, name)
-        assert (got.samples, got.start_ns) == (want.samples, want.start_ns)
+            first, second = getattr(got[0], name), getattr(got[1], name)
+            assert first.tolist() == second.tolist(), (block, name)  # any interleaving
+            np.testing.assert_allclose(first, getattr(want, name), rtol=1e-12, atol=1e-15)
+        assert (got[0].samples, got[0].start_ns) == (want.samples, want.start_ns)
+        assert got[0].duration_s == pytest.approx((end - start) * 1e-9, abs=1e-15)
+
+
+def test_the_time_weighted_mean_against_closed_forms():
+    """The trapezoid rule over [lo, hi] with cut intervals: exact for a linear signal on
+    any stamps (mean = its value at the middle), and the mean of a whole sine period on
+    jittered stamps ~0 (a plain sample mean of unevenly spaced samples is not)."""
+    from calibration_node.procedure import time_mean
+
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(0.0, 10.0, 500))
+    f = np.stack([2.0 * t + 1.0, -t], -1)
+    lo, hi = 1.234, 8.765
+    np.testing.assert_allclose(time_mean(t, f, lo, hi), [lo + hi + 1.0, -(lo + hi) / 2],
+                               rtol=1e-13)
+    t = np.arange(0.0, 1.0 + 1e-9, 1e-3) + rng.uniform(-3e-4, 3e-4, 1001)
+    sine = np.sin(2 * np.pi * t)[:, None]
+    assert abs(time_mean(t, sine, 0.0, 1.0)[0]) < 2e-6
+    inside = (t >= 0.0) & (t <= 1.0)
+    assert abs(sine[inside].mean()) > 10 * abs(time_mean(t, sine, 0.0, 1.0)[0])
 
 
 def _template_raws():
@@ -310,13 +353,16 @@ def _template_raws():
 def _static_run_peak(samples: int) -> tuple[int, list]:
     imu, js, at = _template_raws()
     step = builtin("six_position", 1.0, 1, samples / 400.0)[0]
-    rule = SettleRule(1e-5, 1e-5, 4, 10**9, 1e6)
-    seq = Sequencer([step], 400.0, rule, LAB, Mount())
-    seq.command_effective(0)
+    rule = SettleRule(1e-5, 1e-5, 3 / 400, 1e6)
+    seq = Sequencer([step], rule, LAB, Mount())
+    seq.command_effective(None)
     tracemalloc.start()
     for k in range(samples + 10):
-        seq.sample(JOINT_STATES, k, at(js, k))
-        seq.sample(IMU_DATA, k, at(imu, k))
+        seq.add(JOINT_STATES, k * 2_500_000, at(js, k))
+        seq.add(IMU_DATA, k * 2_500_000, at(imu, k))
+        if k % 1000 == 999:
+            seq.advance()
+    seq.advance()
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return peak, seq.poses
@@ -328,7 +374,7 @@ def test_a_long_static_window_is_averaged_in_bounded_memory():
     every raw message of the window: ~25 MB for 32 k)."""
     short, _ = _static_run_peak(8_000)
     long, poses = _static_run_peak(32_000)
-    assert poses[0].samples == 32_000
+    assert poses[0].samples == 32_001  # the window's 32 000 intervals
     np.testing.assert_allclose(poses[0].measured_force, [0.0, 0.0, G], rtol=1e-11)
     assert long < 8e6 and long < 1.3 * short + 1e6, (short, long)
 

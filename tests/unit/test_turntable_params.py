@@ -178,9 +178,9 @@ def _settle_samples(step, imp, start, tols, seconds=10.0, rate_hz=400.0):
         pos[:, AXES.index(step.spin_axis)] = step.spin_rate * t
         vel[:, AXES.index(step.spin_axis)] = step.spin_rate
     _, meas = apply(t, JointMotion(pos, vel, np.zeros_like(pos)), imp, start)
-    det = SettleDetector(step, math.radians(tols[0]), math.radians(tols[1]), 200)
-    return next((j for j in range(len(t)) if det.update(meas.position[j], meas.velocity[j])),
-                None)
+    det = SettleDetector(step, math.radians(tols[0]), math.radians(tols[1]), 199 / rate_hz)
+    stamps = np.round(t * 1e9).astype(np.int64)
+    return det.first_settled(stamps, meas.position, meas.velocity)
 
 
 def test_controller_resolver_poses_settle_with_the_scenario_tolerances():

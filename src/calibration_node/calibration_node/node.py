@@ -109,6 +109,8 @@ class TableCall:
 
     def send(self) -> None:
         self.sends += 1
+        requests = self.node.table_requests
+        requests[self.name] = requests.get(self.name, 0) + 1
         self.client.call_async(self.request).add_done_callback(self.on_response)
 
     def finish(self) -> None:
@@ -190,6 +192,7 @@ class CalibrationNode(Node):
                       "spin": self.create_client(SpinAxis, rc.SRV_SPIN),
                       "stop": self.create_client(StopAxes, rc.SRV_STOP),
                       "status": self.create_client(GetAxesStatus, rc.SRV_STATUS)}
+        self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
         self.started_schedule = False
         self.failed = False
         self.failure = ""  # why the calibration failed (also on /calibration/result)
@@ -345,8 +348,8 @@ class CalibrationNode(Node):
     def on_event(self, event: Event) -> None:
         if event.kind == "window":
             if self.lockstep:
-                self.hold = lockstep_hold(self.seq, self.rate_hz)
-                self.window_step = self.seq.step
+                self.window_step = self.seq.steps[event.step_index]
+                self.hold = lockstep_hold(event, self.window_step, self.rate_hz)
             self.publish_progress()
         elif event.kind == "refused":  # the pose is left out; the others may still suffice
             self.get_logger().error(event.message)
@@ -432,7 +435,7 @@ class CalibrationNode(Node):
             estimates = procedure.estimate_available(self.seq.poses, warnings,
                                                      self.p["estimate_g_sensitivity"])
         except UnderdeterminedError as exc:
-            self.fail(str(exc))
+            self.fail(f"no calibration from the poses averaged: {exc}")
             return
         for line in warnings:
             self.get_logger().error(line)

@@ -130,13 +130,23 @@ def check_topics(source: BagSource) -> None:
             raise OfflineError(f"bag {source.path}: {topic} is {types[topic]}, expected {msgtype}")
 
 
+RATE_PARAMETERS = {IMU_DATA: "imu_rate_hz", JOINT_STATES: "joint_states_rate_hz"}
+
+
 def check_streams(source: BagSource, replay: Replay) -> None:
+    """Both streams have samples, and a nominal rate given as a parameter is what the
+    stamps show (within 10%: else every interval would be judged against a wrong period)."""
     for topic, stream in replay.seq.streams.items():
         if stream.stats.samples == 0:
             where = (f"; recovered {source.recovered} messages of a truncated file"
                      if not source.complete else "")
             raise OfflineError(f"bag {source.path} has no {topic} messages: expected "
                                f"{EXPECTED_TYPES[topic]} samples{where}")
+        given, measured = replay.params[RATE_PARAMETERS[topic]], stream.stats.rate_hz()
+        if given > 0 and measured is not None and abs(measured / given - 1) > 0.1:
+            raise OfflineError(f"bag {source.path}: {RATE_PARAMETERS[topic]} = {given:g} Hz, "
+                               f"but the {topic} stamps come at {measured:.6g} Hz: expected "
+                               "the stream's nominal rate (or 0 to estimate it)")
 
 
 def run_replay(source: BagSource, replay: Replay) -> None:
@@ -197,8 +207,8 @@ def pump(replay: Replay) -> None:
 def on_event(replay: Replay, event: Event) -> None:
     seq = replay.seq
     if event.kind == "window" and replay.lockstep:
-        replay.hold = lockstep_hold(seq, replay.params["sample_rate_hz"])
-        replay.window_step = seq.step
+        replay.window_step = seq.steps[event.step_index]
+        replay.hold = lockstep_hold(event, replay.window_step, replay.params["sample_rate_hz"])
     elif event.kind == "command":
         seq.command_effective(command_stamp(replay))
     elif event.kind in ("refused", "timeout"):

@@ -129,9 +129,8 @@ def pose_mean(step: Step, imu: tuple[np.ndarray, np.ndarray, np.ndarray],
     ref_omega, ref_force = reference_motion(stamps, *joints, lab, mount, start_ns)
     t = (stamps - start_ns) * 1e-9
     hi = (end_ns - start_ns) * 1e-9
-    inside = int(np.count_nonzero((stamps >= start_ns) & (stamps <= end_ns)))
     means = [time_mean(t, v, 0.0, hi) for v in (omega, force, ref_omega, ref_force)]
-    return PoseMean(step.label, step.kind, inside, int(start_ns), *means,
+    return PoseMean(step.label, step.kind, len(stamps), int(start_ns), *means,
                     duration_s=min(hi, t[-1]) - max(0.0, t[0]))
 
 
@@ -168,7 +167,8 @@ class WindowMean:
         self.sums: np.ndarray | None = None  # (4, 3): omega, force, ref omega, ref force
         self.first_t: float | None = None
         self.last_t: float | None = None
-        self.inside = 0
+        self.inside = 0  # IMU samples averaged: the last at or before the start to the
+        # first at or after the end (each carries weight)
 
     def add_joints(self, stamps_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray
                    ) -> None:
@@ -237,7 +237,7 @@ class WindowMean:
                 if not final:
                     return
                 n = self._pending
-            elif not final and self._pending_t(n - 1) > self._covered():
+            elif not final and self._pending_t(n - 1) >= self._covered():  # a joint after it
                 return
             self._fold_rows(n)
 
@@ -269,7 +269,7 @@ class WindowMean:
         if len(rows_t) > 1:
             part = interval_integrals(rows_t, values, 0.0, hi).sum(0)
             self.sums = part if self.sums is None else self.sums + part
-        self.inside += int(np.count_nonzero((t[:n] >= 0.0) & (t[:n] <= hi)))
+        self.inside += n
         self._last = (float(rows_t[-1]), values[-1].copy())
         self.imu = [(rest_t, omega[n:], force[n:])] if len(rest_t) else []
         self._pending = len(rest_t)
@@ -305,8 +305,7 @@ def estimate_available(poses: list[PoseMean], warnings: list[str],
         except UnderdeterminedError as exc:
             reasons.append(str(exc))
     if not out:
-        raise UnderdeterminedError("no calibration from these poses: " + "; ".join(
-            reasons or ["no pose was averaged"]))
+        raise UnderdeterminedError("; ".join(reasons or ["no pose was averaged"]))
     warnings.extend(reasons)
     return out
 

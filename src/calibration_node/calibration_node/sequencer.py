@@ -92,6 +92,8 @@ class Event:
 
     kind: str
     message: str = ""
+    step_index: int = -1  # the step it belongs to
+    planned_end_ns: int | None = None  # 'window': Sequencer.planned_end_ns() at the opening
 
 
 @dataclass
@@ -301,7 +303,8 @@ class Sequencer:
             self.window.spin_start = self.window.spin_last = float(
                 history[-1][1][AXES.index(step.spin_axis)])
         self.phase = "window"
-        events.append(Event("window"))
+        events.append(Event("window", step_index=self.step_index,
+                            planned_end_ns=self.planned_end_ns()))
 
     # --- window -----------------------------------------------------------------------------
     def _window_step(self, events: list[Event]) -> bool:
@@ -461,10 +464,10 @@ def first_index_at(stamp_ns: float, rate_hz: float) -> int:
     return k if k * 1e9 / rate_hz >= stamp_ns - 0.5 else k + 1
 
 
-def lockstep_hold(seq: Sequencer, rate_hz: float) -> int:
-    """The first hold of the open window: the clock produces samples below it until the
-    node has the table's answer to the next command, which then acts at the hold."""
-    return first_index_at(seq.planned_end_ns(), rate_hz) + lockstep_slack(seq.step, rate_hz)
+def lockstep_hold(window: Event, step: Step, rate_hz: float) -> int:
+    """The first hold of a window (its 'window' event): the clock produces samples below it
+    until the node has the table's answer to the next command, which then acts at the hold."""
+    return first_index_at(window.planned_end_ns, rate_hz) + lockstep_slack(step, rate_hz)
 
 
 def lockstep_command_index(step: Step, hold: int, closing_index: int, rate_hz: float) -> int:

@@ -3,9 +3,11 @@ numpy, no rclpy).
 
 A real IMU samples on its own oscillator, so its samples are evenly spaced in DEVICE time, not
 on the twin's k / sample_rate_hz grid: sample k sits at device time (k + phase) / rate_hz,
-and the device clock reads t_dev = t_host (1 + drift) + offset (t_host: the twin's true time,
-the host clock at wall time). Each sample's value is the true motion linearly interpolated at
-its true time t_host = (t_dev - offset) / (1 + drift); the node then applies its error model.
+and the device clock reads t_dev = t_host + (t_host - epoch) drift + offset (t_host: the
+twin's true time, the host clock at wall time; epoch: the whole second the IMU started in, so
+that a drift of ppm does not put an epoch-stamped clock hours off, as a driver that maps the
+device clock to host time at start-up gives it). Each sample's value is the true motion linearly interpolated at
+its true time (the clock inverted); the node then applies its error model.
 
 Precision: wall-clock times are ~1.8e9 s, where float64 resolves only ~0.2 us. Times are held
 relative to a whole-second origin, and the one constant that links device sample indices to
@@ -16,7 +18,7 @@ to ~1e-12 s however long the run.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 
 import numpy as np
@@ -26,13 +28,14 @@ from labtwin.sampling import sample_stamp_ns
 
 @dataclass(frozen=True)
 class DeviceClock:
-    """The IMU's clock and sample grid: t_dev = t_host (1 + drift_ppm 1e-6) + offset_s,
-    samples at t_dev = (k + phase) / rate_hz."""
+    """The IMU's clock and sample grid: t_dev = t_host + (t_host - epoch_s) drift_ppm 1e-6
+    + offset_s, samples at t_dev = (k + phase) / rate_hz."""
 
     rate_hz: float
     offset_s: float = 0.0
     drift_ppm: float = 0.0
     phase: float = 0.0
+    epoch_s: int = 0
 
     @property
     def scale(self) -> float:
@@ -45,13 +48,16 @@ class DeviceClock:
 
     def first_sample(self, host_s: Fraction) -> int:
         """The first device sample at or after host time `host_s` (exact)."""
-        device = host_s * Fraction(self.scale) + Fraction(self.offset_s)
+        epoch = Fraction(self.epoch_s)
+        device = epoch + (host_s - epoch) * Fraction(self.scale) + Fraction(self.offset_s)
         return math.ceil(device * Fraction(self.rate_hz) - Fraction(self.phase))
 
     def host_time(self, k: int, origin_s: int) -> float:
         """True (host) time of device sample k minus origin_s (exact, then rounded)."""
         device = (Fraction(k) + Fraction(self.phase)) / Fraction(self.rate_hz)
-        return float((device - Fraction(self.offset_s)) / Fraction(self.scale) - origin_s)
+        epoch = Fraction(self.epoch_s)
+        host = epoch + (device - Fraction(self.offset_s) - epoch) / Fraction(self.scale)
+        return float(host - origin_s)
 
 
 class DeviceSampler:
@@ -72,6 +78,7 @@ class DeviceSampler:
         """Samples first_index + i of the true motion at host time (first_index + i) / rate_hz."""
         if self.origin_s is None:
             self.origin_s = math.floor(first_index / rate_hz)
+            self.clock = replace(self.clock, epoch_s=self.origin_s)
             self.k0 = self.next_k = self.clock.first_sample(Fraction(first_index)
                                                             / Fraction(rate_hz))
             self.t0 = self.clock.host_time(self.k0, self.origin_s)

@@ -165,6 +165,8 @@ class RecorderNode(Node):
                                            processed=self.processed()))
 
     def housekeeping(self) -> None:
+        if len(self.stream_subs) < len(SAMPLE_TOPICS):  # at wall time data may flow already
+            self.subscribe_streams(time.monotonic() - self.started >= self.p["discovery_timeout_s"])
         if self.granted >= 0 and not self.closing:
             self.update()  # the last samples after end of stream, fewer than UPDATE_EVERY
         if self.granted < 0:
@@ -183,7 +185,6 @@ class RecorderNode(Node):
         truth topics) the credit goes out anyway."""
         timeout = self.p["discovery_timeout_s"]
         timed_out = time.monotonic() - self.started >= timeout
-        self.subscribe_streams(timed_out)
         waiting = [t for t, _, kind in rc.RECORDED_TOPICS
                    if kind in ("sample", "batch") and self.count_publishers(t) == 0]
         unmatched = [t for t, sub in self.stream_subs.items()

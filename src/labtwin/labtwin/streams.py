@@ -13,7 +13,10 @@ Rules (one place for node, replay and results.yaml):
   jitter   |interval - period| of the intervals that are not gaps: the p99 in results.yaml
            (histogram of log-spaced bins, JITTER_BINS_PER_DECADE per decade from 1 ns).
   drift    the slope of (stamp - receive time) over receive time, in ppm: the stream's
-           clock rate relative to the receiving host (least squares; needs receive times).
+           clock rate relative to the receiving host. Fitted (least squares) to the least
+           delayed sample of every DRIFT_BIN_S of receive time: a driver that sends in
+           bursts delays most samples by a varying part of a burst, its quickest one by
+           about the same each time (needs receive times).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 PERIOD_INTERVALS = 400
+DRIFT_BIN_S = 1.0
 GAP_PERIODS = 1.5
 JITTER_BINS_PER_DECADE = 40
 _JITTER_EDGES = np.concatenate([[0.0], np.logspace(-9, 1, 10 * JITTER_BINS_PER_DECADE + 1)])
@@ -55,7 +59,7 @@ class StreamStats:
         self.samples = self.duplicates = self.late = self.lost = self.gaps = 0
         self._early: list[int] = []  # intervals (ns) until the period is known
         self._jitter = np.zeros(len(_JITTER_EDGES), dtype=np.int64)
-        self._clock = np.zeros(5)  # n, sum x, sum y, sum xx, sum xy (s) for the drift
+        self._clock_bins: dict[int, tuple[float, float]] = {}  # bin -> (x, max y) (s)
         self._clock_origin: tuple[int, int] | None = None
 
     # --- feeding ----------------------------------------------------------------------------
@@ -121,7 +125,12 @@ class StreamStats:
         r0, s0 = self._clock_origin
         x = (received - r0) * 1e-9
         y = (stamps - s0) * 1e-9 - x
-        self._clock += [len(x), x.sum(), y.sum(), (x * x).sum(), (x * y).sum()]
+        bins = np.floor(x / DRIFT_BIN_S).astype(np.int64)
+        for b in np.unique(bins).tolist():
+            k = int(np.flatnonzero(bins == b)[np.argmax(y[bins == b])])
+            best = self._clock_bins.get(b)
+            if best is None or y[k] > best[1]:
+                self._clock_bins[b] = (float(x[k]), float(y[k]))
 
     # --- what it found ----------------------------------------------------------------------
     def period_s(self) -> float | None:
@@ -149,11 +158,12 @@ class StreamStats:
 
     def clock_drift_ppm(self) -> float | None:
         """Rate of the stamps' clock relative to the receive clock (ppm), or None."""
-        n, sx, sy, sxx, sxy = self._clock
-        denominator = n * sxx - sx * sx
-        if n < 3 or denominator <= 0.0:
+        if len(self._clock_bins) < 3:
             return None
-        return float((n * sxy - sx * sy) / denominator * 1e6)
+        x, y = np.array(list(self._clock_bins.values())).T
+        if np.ptp(x) < 2 * DRIFT_BIN_S:
+            return None
+        return float(np.polyfit(x, y, 1)[0] * 1e6)
 
     def rate_hz(self) -> float | None:
         """Measured rate: accepted samples over their time span."""

@@ -4,7 +4,8 @@ The influence of a lab error on a calibration = the calibration from the motion 
 from the measured joint states (what the calibration node did) minus the calibration from
 the *true* motion (paper section 7). The twin knows both: the true-motion calibration here
 averages the recorded /imu/data and the recorded truth /uut/true_motion over exactly the
-windows the calibration node averaged (its `poses`: start time and sample count) and solves
+windows the calibration node averaged (its `poses`: start time and span) with its time
+weights (the trapezoid rule) and solves
 the same least squares (labtwin.estimation.estimate_triad). With the sensor's noise off, an
 ideal lab gives an influence of zero (to rounding).
 """
@@ -42,10 +43,17 @@ class InfluenceError(RuntimeError):
 
 
 def _windows(results: dict) -> list[tuple[str, int, int]]:
-    """(kind, first index, last index) of every averaged pose of a results document."""
+    """(kind, first index, last index) of every averaged pose of a results document (the
+    twin's grid: its start time and the span it averaged)."""
     rate = results["run"]["sample_rate_hz"]
-    return [(p["kind"], round(p["start_time_s"] * rate), round(p["start_time_s"] * rate)
-             + p["samples"] - 1) for p in results["poses"]]
+    return [(p["kind"], round(p["start_time_s"] * rate),
+             round((p["start_time_s"] + p["duration_s"]) * rate)) for p in results["poses"]]
+
+
+def _trapezoid_weights(index: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """The calibration's time weights on the twin's uniform grid (procedure.time_mean over
+    [lo, hi]): 1 per sample, 1/2 for the two end samples."""
+    return np.where((index == lo) | (index == hi), 0.5, 1.0)
 
 
 def _true_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]) -> list[np.ndarray]:
@@ -59,8 +67,9 @@ def _true_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]) ->
                 continue
             channel = "angular_rate" if kind == "rate" else "specific_force"
             part = channels[channel][max(lo, first) - first:min(hi, last) - first + 1]
-            sums[w] += part.sum(0)
-            counts[w] += len(part)
+            weights = _trapezoid_weights(np.arange(max(lo, first), min(hi, last) + 1), lo, hi)
+            sums[w] += (part * weights[:, None]).sum(0)
+            counts[w] += weights.sum()
     return [s / c if c else s * np.nan for s, c in zip(sums, counts)]
 
 
@@ -78,7 +87,9 @@ def _measured_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]
             raise InfluenceError(f"/imu/data has {len(window)} of {hi - lo + 1} samples in the "
                                  f"window [{lo}, {hi}]: the bag does not hold the run's poses")
         _, omega, force = parse_imu(window)
-        means.append((omega if kind == "rate" else force).mean(0))
+        weights = _trapezoid_weights(np.arange(lo, hi + 1), lo, hi)
+        means.append(((omega if kind == "rate" else force) * weights[:, None]).sum(0)
+                     / weights.sum())
     return means
 
 

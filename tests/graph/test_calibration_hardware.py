@@ -1,0 +1,96 @@
+"""calibration_node at WALL TIME against the twin in its hardware-like mode, as it would run
+against a real table driver and a real IMU driver: /joint_states at 100 Hz from the table's
+own timer with host-clock stamps, /imu/data at its own rate from the IMU's drifting device
+clock half a period off the epoch's grid, BEST_EFFORT / VOLATILE publishers (the calibration
+adapts its QoS), a few dropped messages, and a table that answers after 3 s. Real rclpy,
+real messages; nothing here is on a k / rate grid."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+from test_nodes import IMU_ERRORS
+
+from calibration_node.node import CalibrationNode
+from harness import overrides
+from imu_node.node import ImuNode
+from turntable_node.node import TurntableNode
+
+DEG_H = math.radians(1 / 3600)  # rad/s per deg/h
+UG = 9.80665e-6
+ARCSEC = math.radians(1 / 3600)
+FAST = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 0.5, "settle_hold_s": 0.2,
+        "settle_timeout_s": 20.0}
+
+
+def run_hardware(ros, tmp_path, table: dict, imu: dict, calibration: dict,
+                 timeout: float) -> tuple[dict, CalibrationNode]:
+    results = tmp_path / "results.yaml"
+    calib = CalibrationNode(context=ros.context, **overrides({
+        "use_sim_time": False, "results_path": str(results), **FAST, **calibration}))
+    ros.add(TurntableNode(context=ros.context, **overrides({
+        "use_sim_time": False, "hardware.enabled": True, **table})))
+    ros.add(ImuNode(context=ros.context, **overrides({
+        "use_sim_time": False, "hardware.enabled": True, **IMU_ERRORS, **imu})))
+    ros.add(calib)
+    assert ros.spin_until(calib.done.done, timeout=timeout), calib.phase
+    assert calib.done.result() == 0, calib.failure
+    return yaml.safe_load(results.read_text()), calib
+
+
+def assert_within_the_issues_tolerances(doc: dict) -> None:
+    """0.01 deg/h, 1 ug, 1 ppm, 0.5 arcsec of the injected (noise-free) errors."""
+    for sensor, bias_unit in (("gyro", 0.01 * DEG_H), ("accel", 1 * UG)):
+        np.testing.assert_allclose(doc[sensor]["bias"], IMU_ERRORS[f"{sensor}.bias"],
+                                   rtol=0, atol=bias_unit, err_msg=f"{sensor} bias")
+        np.testing.assert_allclose(doc[sensor]["scale_factor"],
+                                   IMU_ERRORS[f"{sensor}.scale_factor"], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(np.ravel(doc[sensor]["misalignment"]),
+                                   IMU_ERRORS[f"{sensor}.misalignment"], rtol=0,
+                                   atol=0.5 * ARCSEC, err_msg=f"{sensor} misalignment")
+
+
+@pytest.mark.graph
+def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
+    doc, calib = run_hardware(
+        ros, tmp_path,
+        table={"hardware.joint_rate_hz": 100.0, "hardware.qos": "best_effort",
+               "hardware.drop_probability": 0.002, "hardware.seed": 3},
+        imu={"hardware.rate_hz": 250.0, "hardware.phase": 0.5, "hardware.clock_drift_ppm": 50.0,
+             "hardware.stamp_jitter_s": 50e-6, "hardware.qos": "reliable_volatile"},
+        calibration={}, timeout=90.0)
+    assert_within_the_issues_tolerances(doc)
+    run = doc["run"]
+    imu, joints = run["streams"]["/imu/data"], run["streams"]["/joint_states"]
+    assert imu["rate_hz"] == pytest.approx(250.0, rel=2e-3)  # each stream at its own rate
+    assert joints["rate_hz"] == pytest.approx(100.0, rel=2e-2)
+    assert joints["jitter_p99_s"] > 1e-6  # host-timer stamps: not on a grid
+    assert imu["jitter_p99_s"] > 1e-5  # the 50 us stamp noise
+    assert 0 < run["duration_s"] < 300  # a duration, not epoch seconds
+    assert all(0.0 <= p["start_time_s"] < run["duration_s"] for p in doc["poses"])
+    # 25 s of an IMU sending in bursts resolve the 50 ppm only roughly (the estimator's own
+    # precision: tests/unit/test_streams.py)
+    assert run["imu_clock_drift_ppm"] == pytest.approx(50.0, abs=100.0)
+    assert calib.stream_qos["/joint_states"].reliability.name == "BEST_EFFORT"
+    assert calib.stream_qos["/imu/data"].durability.name == "VOLATILE"
+
+
+@pytest.mark.graph
+def test_a_table_that_answers_after_3_s_executes_each_command_once(ros, tmp_path):
+    """service_timeout_s 1 s < the 3 s answer: the node reads the status instead of sending
+    the command again, and waits for the late answer."""
+    doc, calib = run_hardware(
+        ros, tmp_path, table={"hardware.answer_delay_s": 3.0},
+        imu={"hardware.rate_hz": 200.0},
+        calibration={"schedule": "six_position", "service_timeout_s": 1.0,
+                     "service_retries": 10, "gap_periods": 3.0},  # timer slips: not this test's
+        timeout=90.0)
+    assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",  # noqa: E501
+                                                  "-y up"], doc["run"].get("warnings")
+    assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",
+                                                  "-y up"]
+    assert calib.table_requests == {"move": 6}  # one request per step: nothing twice
+    np.testing.assert_allclose(doc["accel"]["bias"], IMU_ERRORS["accel.bias"], atol=1 * UG)

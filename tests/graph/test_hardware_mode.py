@@ -1,0 +1,302 @@
+"""Hardware-like mode of turntable_node and imu_node (what real drivers send: own rates and
+clocks, host-clock stamps, drops, QoS, slow service answers) and the recorder's QoS
+adaptation and receive-time log. In-process, real rclpy, wall time."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+
+import numpy as np
+import pytest
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+
+from harness import overrides
+from imu_node import schema as imu_schema
+from imu_node.node import ImuNode
+from lab_interfaces.msg import SampleBatch
+from lab_interfaces.srv import SpinAxis
+from lab_recorder import schema as recorder_schema
+from lab_recorder.node import RecorderNode
+from labtwin import bag as bagio
+from labtwin import ros_common as rc
+from labtwin.cdr import header_stamp_ns
+from labtwin.params import ParameterError, validate
+from turntable_node import schema as table_schema
+from turntable_node.node import TurntableNode
+
+WALL = {"use_sim_time": False}
+TABLE_HW = {**WALL, "hardware.enabled": True, "wall_batch_size": 4}
+IMU_HW = {**WALL, "hardware.enabled": True}
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def listen(node, msg_type, topic: str, qos: str = "reliable_volatile", depth: int = 4000):
+    got: list = []
+    sub = node.create_subscription(msg_type, topic, got.append, rc.named_qos(qos, depth))
+    return got, sub
+
+
+def until_quiet(spinner, got: list, quiet_s: float = 0.5) -> None:
+    """Spin until `got` has not grown for quiet_s (a burst of reliable messages may need a
+    DDS repair round when it overflows the shared-memory queue)."""
+    seen, since = -1, time.monotonic()
+    while time.monotonic() - since < quiet_s:
+        if len(got) != seen:
+            seen, since = len(got), time.monotonic()
+        spinner.spin_until(lambda: False, 0.05)
+
+
+def drop(ros, *nodes) -> None:
+    """Remove nodes from the harness, so the next part of a test starts on an empty graph."""
+    for node in nodes:
+        ros.executor.remove_node(node)
+        ros.nodes.remove(node)
+        node.destroy_node()
+
+
+class EventsRunner:
+    """Nodes spun by an EventsExecutor (what labtwin.ros_common.run_node spins a node process
+    with; lighter than the harness' SingleThreadedExecutor, so timers keep their rate on a
+    busy machine), with the harness' interface; a context manager that destroys them."""
+
+    def __init__(self, context, *nodes) -> None:
+        self.executor = EventsExecutor(context=context)
+        self.nodes = nodes
+        for node in nodes:
+            self.executor.add_node(node)
+
+    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def __enter__(self) -> EventsRunner:
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+
+
+def test_hardware_parameters_are_refused_in_bad_combinations(ros):
+    with pytest.raises(ParameterError, match=r"turntable_node.hardware.enabled = true needs "
+                                             r"use_sim_time = false"):
+        TurntableNode(context=ros.context, **overrides({**TABLE_HW, "use_sim_time": True}))
+    with pytest.raises(ParameterError, match=r"imu_node.hardware.enabled = true needs "
+                                             r"use_sim_time = false"):
+        ImuNode(context=ros.context, **overrides({**IMU_HW, "use_sim_time": True}))
+    with pytest.raises(ParameterError, match=r"imu_node.hardware.qos = 'best_effort' has no "
+                                             r"effect without hardware.enabled = true"):
+        ImuNode(context=ros.context, **overrides({"hardware.qos": "best_effort"}))
+    with pytest.raises(ParameterError, match=r"hardware.answer_delay_s = 1.0 has no effect"):
+        table_schema.validate_extra(validate("turntable_node", table_schema.SCHEMA,
+                                             {"hardware.answer_delay_s": 1.0}))
+    with pytest.raises(ParameterError, match=r"hardware.drop_probability = 0.6 is out of range: "
+                                             r"expected float in \[0, 0.5\]"):
+        validate("imu_node", imu_schema.SCHEMA, {"hardware.drop_probability": 0.6})
+    # the QoS names are ros_common's (the schemas stay free of rclpy)
+    assert recorder_schema.SCHEMA["stream_qos"].choices == rc.QOS_PROFILES
+    for schema in (imu_schema, table_schema):
+        assert set(schema.PUBLISHER_QOS) == set(rc.QOS_PROFILES) - {"auto"}
+
+
+def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:
+    """An IMU in hardware mode fed 2 s of true motion at 400 Hz, host time 1000 s .. 1002 s,
+    with angular_rate.x = t_host - 1000: each sample's value tells its true time.
+    Returns (header stamps ns, true host times s, messages) of what it sent."""
+    imu = ros.add(ImuNode(context=ros.context, **overrides({**IMU_HW, **values})))
+    probe = ros.node("probe")
+    got, sub = listen(probe, Imu, rc.IMU_DATA)
+    feed = probe.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION, rc.stream_qos(200))
+    assert ros.spin_until(lambda: feed.get_subscription_count() and sub.get_publisher_count())
+    t = np.arange(801) / 400.0
+    ramp = np.column_stack([t, np.zeros_like(t), np.zeros_like(t)])
+    feed.publish(rc.pack_batch(SampleBatch(), 400_000, 400.0, {
+        "angular_rate": (ramp, "rad/s"), "specific_force": (np.zeros_like(ramp), "m/s^2")}))
+    assert ros.spin_until(lambda: got)
+    until_quiet(ros, got)  # one burst: every covered sample at the IMU's next 10 ms tick
+    drop(ros, imu, probe)
+    return (np.array([stamp_ns(m) for m in got]),
+            1000.0 + np.array([m.angular_velocity.x for m in got]), got)
+
+
+def test_imu_device_clock_rate_drift_offset_phase_and_drops(ros):
+    drift, offset, rate = 500e-6, 0.25, 250.0
+    clock = {"hardware.rate_hz": rate, "hardware.clock_drift_ppm": drift * 1e6,
+             "hardware.clock_offset_s": offset, "hardware.phase": 0.5}
+    stamps, host, _ = device_run(ros, clock)
+    # every device sample of the 2 s of true motion, on the device's grid (k + 0.5) / 250 s
+    assert abs(len(stamps) - 2.0 * (1 + drift) * rate) <= 1
+    assert set(np.diff(stamps)) == {4_000_000}
+    assert set(stamps % 4_000_000) == {2_000_000}  # half a period off the epoch's grid
+    # the device clock: t_dev = t_host (1 + drift) + offset, so device-stamp spacing is
+    # (1 + drift) x the true (host) spacing: host samples 1 / (rate (1 + drift)) apart
+    np.testing.assert_allclose(stamps * 1e-9, host * (1 + drift) + offset, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.diff(host), 1.0 / (rate * (1 + drift)), rtol=1e-9)
+
+    lossy, _, _ = device_run(ros, {**clock, "hardware.drop_probability": 0.3, "hardware.seed": 5})
+    assert set(lossy) < set(stamps)  # the survivors, unchanged
+    assert abs(len(lossy) / len(stamps) - 0.7) < 0.08  # 500 draws: 1 sigma 0.02
+    again, _, _ = device_run(ros, {**clock, "hardware.drop_probability": 0.3, "hardware.seed": 5})
+    np.testing.assert_array_equal(again, lossy)  # seeded
+
+
+def test_a_graded_imu_in_hardware_mode_is_noisy_at_its_own_rate(ros):
+    _, _, msgs = device_run(ros, {"grade": "tactical", "hardware.rate_hz": 250.0})
+    rate_x = np.array([m.angular_velocity.x for m in msgs])  # the true ramp + errors
+    k = np.arange(len(rate_x))
+    noise = rate_x - np.polyval(np.polyfit(k, rate_x, 1), k)
+    # tactical ARW 0.1 deg/sqrt(h): the white noise of one sample at 250 Hz, not 400 Hz
+    arw = 0.1 * math.pi / 180 / 60
+    assert len(msgs) == 501
+    assert np.std(noise) == pytest.approx(arw * math.sqrt(250.0), rel=0.12)  # 400 Hz: +26 %
+    assert msgs[0].angular_velocity_covariance[0] == pytest.approx(arw**2 * 250, rel=1e-12)
+
+
+def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
+    """Joint states at 100 Hz from the table's own timer, the IMU at 250 Hz on its own clock
+    and stamped by the 'driver' on the way out: both at wall time, neither on a k / rate
+    grid, both rates measured from the received stamps."""
+    probe = Node("probe", context=ros.context)
+    joints, _ = listen(probe, JointState, rc.JOINT_STATES)
+    imu, _ = listen(probe, Imu, rc.IMU_DATA)
+    with EventsRunner(ros.context, probe, TurntableNode(context=ros.context, **overrides(
+            TABLE_HW)), ImuNode(context=ros.context, **overrides(
+                {**IMU_HW, "hardware.rate_hz": 250.0, "hardware.stamp": "host"}))) as run:
+        assert run.spin_until(lambda: joints and imu)
+        start = time.time_ns()
+        run.spin_for(2.5)
+    js = np.array([stamp_ns(m) for m in joints])
+    im = np.array([stamp_ns(m) for m in imu])
+    js, im = js[js >= start], im[im >= start]
+    # the table's timer: spacing 10 ms (the median: a loaded machine skips a tick now and then)
+    assert 1e9 / np.median(np.diff(js)) == pytest.approx(100.0, rel=0.05)
+    # the IMU sends every device sample, in bursts as the true motion comes in
+    assert (len(im) - 1) / ((im[-1] - im[0]) * 1e-9) == pytest.approx(250.0, rel=0.08)
+    for stamps, period_ns in ((js, 10_000_000), (im, 4_000_000)):
+        assert np.all(np.diff(stamps) > 0)
+        assert np.ptp(np.diff(stamps)) > 10_000  # real timer jitter: spacing varies
+        assert len(set(stamps % period_ns)) > len(stamps) // 2  # not k / rate
+    assert stamps[-1] <= time.time_ns()  # host clock, never ahead
+    # the twin's values still: a table at rest, gravity up the UUT's z axis
+    assert imu[-1].linear_acceleration.z == pytest.approx(9.80745, abs=1e-6)
+    assert list(joints[-1].name) == list(rc.JOINT_NAMES)
+
+
+def test_best_effort_joint_states_reach_only_best_effort_subscribers_and_drop(ros):
+    table = TurntableNode(context=ros.context, **overrides(
+        {**TABLE_HW, "hardware.qos": "best_effort", "hardware.joint_rate_hz": 200.0,
+         "hardware.drop_probability": 0.3, "hardware.seed": 3}))
+    probe = Node("probe", context=ros.context)
+    best_effort, be_sub = listen(probe, JointState, rc.JOINT_STATES, "best_effort")
+    reliable, rel_sub = listen(probe, JointState, rc.JOINT_STATES, "reliable_volatile")
+    ticks = TickCounter(table)
+    with EventsRunner(ros.context, table, probe) as run:
+        assert run.spin_until(lambda: best_effort)
+        before, ticks.ticks = len(best_effort), 0
+        run.spin_for(1.5)
+        received, sent = len(best_effort) - before, ticks.ticks  # +-1 in flight
+        assert be_sub.get_publisher_count() == 1 and rel_sub.get_publisher_count() == 0
+        assert table.pub_js.get_subscription_count() == 1 and reliable == []
+    assert sent > 200 and abs(1 - received / sent - 0.3) < 0.1  # 1 sigma 0.027
+
+
+class TickCounter:
+    """Counts the table's joint-state timer ticks (its draws from the drop generator): on a
+    busy machine the timer skips ticks, which must not count as drops."""
+
+    def __init__(self, table) -> None:
+        self.rng, self.ticks = table.drops, 0
+        table.drops = self
+
+    def random(self) -> float:
+        self.ticks += 1
+        return self.rng.random()
+
+
+@pytest.mark.parametrize("executor", ["single_threaded", "events"])
+def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
+    """answer_delay_s: the reply comes 1 s late, without blocking the executor (joint states
+    keep coming) on both executors, and the command took effect when it arrived."""
+    values = {**TABLE_HW, "hardware.answer_delay_s": 1.0}
+    table = TurntableNode(context=ros.context, **overrides(values))
+    probe = Node("probe", context=ros.context)
+    joints, _ = listen(probe, JointState, rc.JOINT_STATES)
+    spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
+    if executor == "events":
+        run = EventsRunner(ros.context, table, probe)
+    else:
+        run = contextlib.nullcontext(ros)
+        ros.add(table)
+        ros.add(probe)
+    rate = math.radians(40.0)
+    with run as spinner:
+        assert spinner.spin_until(lambda: spin.service_is_ready() and joints)
+        asked = time.time_ns()
+        future = spin.call_async(SpinAxis.Request(axis="inner", rate=rate))
+        assert spinner.spin_until(future.done, 5.0) and future.result().success
+        answered = time.time_ns()
+    assert 1.0 <= (answered - asked) * 1e-9 < 1.5
+    waiting = [m for m in joints if asked < stamp_ns(m) < answered]
+    assert len(waiting) > 70  # 100 Hz all along
+    # ramp at 500 deg/s^2 from the request's arrival: at 40 deg/s after 0.08 s
+    assert all(m.velocity[2] == pytest.approx(rate, abs=1e-9)
+               for m in waiting if stamp_ns(m) > asked + 150_000_000)
+    assert table.servos["inner"].mode == "rate"
+
+
+def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_path):
+    recorder = RecorderNode(context=ros.context, **overrides(
+        {**WALL, "bag_path": str(tmp_path / "bag"), "discovery_timeout_s": 0.5}))
+    table = TurntableNode(context=ros.context, **overrides(
+        {**TABLE_HW, "hardware.qos": "best_effort"}))
+    imu = ImuNode(context=ros.context, **overrides(
+        {**IMU_HW, "hardware.qos": "best_effort", "hardware.clock_offset_s": 100.0}))
+    with EventsRunner(ros.context, recorder, table, imu) as run:
+        assert run.spin_until(lambda: len(recorder.stream_subs) == 2)
+        start = time.time_ns()
+        run.spin_for(1.5)
+        recorder.on_signal(2)
+        end = time.time_ns()
+        for sub in recorder.stream_subs.values():
+            assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    reader = bagio.open_bag(tmp_path / "bag")
+    logged: dict[str, list[tuple[int, int]]] = {}
+    for connection, log_ns, raw in reader.messages():
+        if connection.topic in (rc.IMU_DATA, rc.JOINT_STATES):
+            logged.setdefault(connection.topic, []).append((log_ns, header_stamp_ns(raw)))
+    reader.close()
+    imu, joints = (np.array(logged[t]) for t in (rc.IMU_DATA, rc.JOINT_STATES))
+    assert len(imu) > 300 and len(joints) > 100  # 1.5 s+ at 400 Hz and 100 Hz
+    late = [(log, stamp) for log, stamp in np.vstack([imu, joints]) if log >= start]
+    assert late and all(log <= end for log, _ in late)  # host clock at receipt
+    # the IMU stamps its device time (100 s ahead), the table the host time at sending
+    assert np.all(np.abs(imu[:, 1] - imu[:, 0] - 100e9) < 0.5e9)
+    assert np.all((joints[:, 0] >= joints[:, 1]) & (joints[:, 0] - joints[:, 1] < 0.5e9))
+
+
+def test_recorder_keeps_the_twins_stream_qos_for_the_twins_publishers(ros, tmp_path):
+    recorder = ros.add(RecorderNode(context=ros.context, **overrides(
+        {"bag_path": str(tmp_path / "bag"), "use_sim_time": True})))
+    probe = ros.node("probe")
+    for topic, msg_type in ((rc.IMU_DATA, Imu), (rc.JOINT_STATES, JointState)):
+        probe.create_publisher(msg_type, topic, rc.stream_qos(4000))
+    assert ros.spin_until(lambda: len(recorder.stream_subs) == 2)
+    for sub in recorder.stream_subs.values():
+        assert sub.qos_profile == rc.stream_qos(recorder.p["sample_topic_depth"])
