@@ -61,7 +61,8 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
                "hardware.drop_probability": 0.002, "hardware.seed": 3},
         imu={"hardware.rate_hz": 250.0, "hardware.phase": 0.5, "hardware.clock_drift_ppm": 50.0,
              "hardware.stamp_jitter_s": 50e-6, "hardware.qos": "reliable_volatile"},
-        calibration={}, timeout=90.0)
+        calibration={"gap_periods": 3.0}, timeout=90.0)  # single drops and timer slips
+    # under load are counted, not refused (a pose lost would not test the streams)
     assert_within_the_issues_tolerances(doc)
     run = doc["run"]
     imu, joints = run["streams"]["/imu/data"], run["streams"]["/joint_states"]

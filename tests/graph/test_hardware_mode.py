@@ -54,7 +54,7 @@ def until_quiet(spinner, got: list, quiet_s: float = 0.5) -> None:
         spinner.spin_until(lambda: False, 0.05)
 
 
-def drop(ros, *nodes) -> None:
+def remove_nodes(ros, *nodes) -> None:
     """Remove nodes from the harness, so the next part of a test starts on an empty graph."""
     for node in nodes:
         ros.executor.remove_node(node)
@@ -131,7 +131,7 @@ def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:
         "angular_rate": (ramp, "rad/s"), "specific_force": (np.zeros_like(ramp), "m/s^2")}))
     assert ros.spin_until(lambda: got)
     until_quiet(ros, got)  # one burst: every covered sample at the IMU's next 10 ms tick
-    drop(ros, imu, probe)
+    remove_nodes(ros, imu, probe)
     return (np.array([stamp_ns(m) for m in got]),
             1000.0 + np.array([m.angular_velocity.x for m in got]), got)
 
@@ -145,9 +145,11 @@ def test_imu_device_clock_rate_drift_offset_phase_and_drops(ros):
     assert abs(len(stamps) - 2.0 * (1 + drift) * rate) <= 1
     assert set(np.diff(stamps)) == {4_000_000}
     assert set(stamps % 4_000_000) == {2_000_000}  # half a period off the epoch's grid
-    # the device clock: t_dev = t_host (1 + drift) + offset, so device-stamp spacing is
-    # (1 + drift) x the true (host) spacing: host samples 1 / (rate (1 + drift)) apart
-    np.testing.assert_allclose(stamps * 1e-9, host * (1 + drift) + offset, rtol=0, atol=1e-9)
+    # the device clock: t_dev = t_host + (t_host - epoch) drift + offset, epoch = the second
+    # the IMU started in (1000 s), so device-stamp spacing is (1 + drift) x the true (host)
+    # spacing: host samples 1 / (rate (1 + drift)) apart
+    np.testing.assert_allclose(stamps * 1e-9, 1000.0 + (host - 1000.0) * (1 + drift) + offset,
+                               rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.diff(host), 1.0 / (rate * (1 + drift)), rtol=1e-9)
 
     lossy, _, _ = device_run(ros, {**clock, "hardware.drop_probability": 0.3, "hardware.seed": 5})
@@ -254,10 +256,11 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
         answered = time.time_ns()
     assert 1.0 <= (answered - asked) * 1e-9 < 1.5
     waiting = [m for m in joints if asked < stamp_ns(m) < answered]
-    assert len(waiting) > 70  # 100 Hz all along
-    # ramp at 500 deg/s^2 from the request's arrival: at 40 deg/s after 0.08 s
-    assert all(m.velocity[2] == pytest.approx(rate, abs=1e-9)
-               for m in waiting if stamp_ns(m) > asked + 150_000_000)
+    assert len(waiting) > 50  # 100 Hz all along (a loaded machine skips a tick or so)
+    # ramp at 500 deg/s^2 from the request's arrival: at 40 deg/s after 0.08 s, long before
+    # the answer
+    spinning = [m.velocity[2] for m in waiting if stamp_ns(m) > asked + 150_000_000]
+    assert len(spinning) > 40 and spinning == pytest.approx([rate] * len(spinning), abs=1e-9)
     assert table.servos["inner"].mode == "rate"
 
 

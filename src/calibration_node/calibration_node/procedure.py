@@ -130,10 +130,13 @@ def pose_mean(step: Step, imu: tuple[np.ndarray, np.ndarray, np.ndarray],
     t = (stamps - start_ns) * 1e-9
     hi = (end_ns - start_ns) * 1e-9
     means = [time_mean(t, v, 0.0, hi) for v in (omega, force, ref_omega, ref_force)]
-    return PoseMean(step.label, step.kind, len(stamps), int(start_ns), *means,
+    inside = int(np.count_nonzero((t >= -EDGE_S) & (t <= hi + EDGE_S)))
+    return PoseMean(step.label, step.kind, inside, int(start_ns), *means,
                     duration_s=min(hi, t[-1]) - max(0.0, t[0]))
 
 
+EDGE_S = 1e-6  # a sample this close to a window's end counts as in it (the end of a rate
+# window is interpolated: rounding must not decide whether the twin's end sample is counted)
 BLOCK = 4096  # IMU intervals folded at a time: memory per window is O(BLOCK), not O(N)
 
 
@@ -167,8 +170,7 @@ class WindowMean:
         self.sums: np.ndarray | None = None  # (4, 3): omega, force, ref omega, ref force
         self.first_t: float | None = None
         self.last_t: float | None = None
-        self.inside = 0  # IMU samples averaged: the last at or before the start to the
-        # first at or after the end (each carries weight)
+        self.inside = 0  # IMU samples in the window (EDGE_S either side)
 
     def add_joints(self, stamps_ns: np.ndarray, position: np.ndarray, velocity: np.ndarray
                    ) -> None:
@@ -269,7 +271,7 @@ class WindowMean:
         if len(rows_t) > 1:
             part = interval_integrals(rows_t, values, 0.0, hi).sum(0)
             self.sums = part if self.sums is None else self.sums + part
-        self.inside += n
+        self.inside += int(np.count_nonzero((t[:n] >= -EDGE_S) & (t[:n] <= hi + EDGE_S)))
         self._last = (float(rows_t[-1]), values[-1].copy())
         self.imu = [(rest_t, omega[n:], force[n:])] if len(rest_t) else []
         self._pending = len(rest_t)

@@ -6,8 +6,9 @@ on the twin's k / sample_rate_hz grid: sample k sits at device time (k + phase) 
 and the device clock reads t_dev = t_host + (t_host - epoch) drift + offset (t_host: the
 twin's true time, the host clock at wall time; epoch: the whole second the IMU started in, so
 that a drift of ppm does not put an epoch-stamped clock hours off, as a driver that maps the
-device clock to host time at start-up gives it). Each sample's value is the true motion linearly interpolated at
-its true time (the clock inverted); the node then applies its error model.
+device clock to host time at start-up gives it). Each sample's value is the true motion
+linearly interpolated at its true time (the clock inverted); the node then applies its
+error model.
 
 Precision: wall-clock times are ~1.8e9 s, where float64 resolves only ~0.2 us. Times are held
 relative to a whole-second origin, and the one constant that links device sample indices to

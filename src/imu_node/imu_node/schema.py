@@ -51,8 +51,9 @@ HARDWARE = {
                               "only): own rate, device clock, stamps, drops, QoS"),
     "hardware.rate_hz": Param("float", 400.0, "the IMU's output rate (Hz), independent of "
                               "sample_rate_hz", 1.0, 5000.0),
-    "hardware.clock_offset_s": Param("float", 0.0, "device clock offset: t_dev = t_host (1 + "
-                                     "drift) + offset (s)", -1e5, 1e5),
+    "hardware.clock_offset_s": Param("float", 0.0, "device clock offset: t_dev = t_host + "
+                                     "(t_host - epoch) drift + offset, epoch = the second the "
+                                     "IMU started in (s)", -1e5, 1e5),
     "hardware.clock_drift_ppm": Param("float", 0.0, "device clock drift (ppm; > 0: the IMU's "
                                       "clock runs fast)", -1000.0, 1000.0),
     "hardware.phase": Param("float", 0.0, "samples at device times (k + phase) / rate_hz "

@@ -61,8 +61,7 @@ class RecorderNode(Node):
         self.received: dict[str, list[int]] = {t: [] for t in SAMPLE_TOPICS}  # wall: ns
         self.stream_subs: dict[str, Subscription] = {}
         self.update_every = max(1, min(UPDATE_EVERY, self.window // 8))
-        qos = {"sample": rc.stream_qos(self.p["sample_topic_depth"]),
-               "batch": rc.stream_qos(self.p["batch_topic_depth"]),
+        qos = {"batch": rc.stream_qos(self.p["batch_topic_depth"]),
                "latched": rc.latched_qos(), "control": rc.control_qos(), "clock": 10,
                "credit": rc.credit_qos()}
         for topic, msgtype, kind in rc.RECORDED_TOPICS:
