@@ -20,9 +20,9 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 class Harness:
-    def __init__(self, context: rclpy.Context) -> None:
+    def __init__(self, context: rclpy.Context, executor=None) -> None:
         self.context = context
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = executor or SingleThreadedExecutor(context=context)
         self.nodes: list[Node] = []
 
     def add(self, node: Node) -> Node:

@@ -58,6 +58,7 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     doc, calib = run_hardware(
         ros, tmp_path,
         table={"hardware.joint_rate_hz": 100.0, "hardware.qos": "best_effort",
+               "wall_batch_size": 4,  # the true motion every 10 ms: the IMU sends promptly
                "hardware.drop_probability": 0.002, "hardware.seed": 3},
         imu={"hardware.rate_hz": 250.0, "hardware.phase": 0.5, "hardware.clock_drift_ppm": 50.0,
              "hardware.stamp_jitter_s": 50e-6, "hardware.qos": "reliable_volatile"},

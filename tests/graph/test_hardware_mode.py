@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
-from harness import overrides
+from harness import Harness, overrides
 from imu_node import schema as imu_schema
 from imu_node.node import ImuNode
 from lab_interfaces.msg import SampleBatch
@@ -62,27 +62,15 @@ def remove_nodes(ros, *nodes) -> None:
         node.destroy_node()
 
 
-class EventsRunner:
+class EventsRunner(Harness):
     """Nodes spun by an EventsExecutor (what labtwin.ros_common.run_node spins a node process
     with; lighter than the harness' SingleThreadedExecutor, so timers keep their rate on a
-    busy machine), with the harness' interface; a context manager that destroys them."""
+    busy machine); a context manager that destroys them."""
 
     def __init__(self, context, *nodes) -> None:
-        self.executor = EventsExecutor(context=context)
-        self.nodes = nodes
+        super().__init__(context, EventsExecutor(context=context))
         for node in nodes:
-            self.executor.add_node(node)
-
-    def spin_until(self, predicate, timeout: float = 10.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.02)
-        return True
-
-    def spin_for(self, seconds: float) -> None:
-        self.spin_until(lambda: False, seconds)
+            self.add(node)
 
     def __enter__(self) -> EventsRunner:
         return self
@@ -113,7 +101,7 @@ def test_hardware_parameters_are_refused_in_bad_combinations(ros):
     # the QoS names are ros_common's (the schemas stay free of rclpy)
     assert recorder_schema.SCHEMA["stream_qos"].choices == rc.QOS_PROFILES
     for schema in (imu_schema, table_schema):
-        assert set(schema.PUBLISHER_QOS) == set(rc.QOS_PROFILES) - {"auto"}
+        assert set(schema.PUBLISHER_QOS) == set(rc.QOS_PROFILES) - {"auto"}  # one list
 
 
 def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:

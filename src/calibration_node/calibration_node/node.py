@@ -41,7 +41,7 @@ from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
 from labtwin.estimation import UnderdeterminedError
-from labtwin.sampling import sample_stamp_ns
+from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import AXES, Step
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
@@ -316,7 +316,7 @@ class CalibrationNode(Node):
         self.arrived[topic] += 1
         if self.lockstep:
             self.seq.add(topic, stamp, raw)
-            index = round(stamp * self.rate_hz / 1e9)
+            index = sample_index(stamp, self.rate_hz)
             if index > self.newest[topic]:
                 self.newest[topic] = index
                 if self.processed() >= self.next_check:

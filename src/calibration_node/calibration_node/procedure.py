@@ -50,7 +50,6 @@ class SettleDetector:
         last_bad = np.maximum.accumulate(np.where(~ok, np.arange(n), -1))
         carried = self.run_start_ns if self.run_start_ns is not None else int(stamps_ns[0])
         starts = np.where(last_bad >= 0, stamps_ns[np.minimum(last_bad + 1, n - 1)], carried)
-        starts = np.where(last_bad == np.arange(n), 0, starts)
         held = ok & ((stamps_ns - starts) * 1e-9 >= self.hold_s)
         hits = np.flatnonzero(held)
         if len(hits):
@@ -138,10 +137,6 @@ def pose_mean(step: Step, imu: tuple[np.ndarray, np.ndarray, np.ndarray],
 EDGE_S = 1e-6  # a sample this close to a window's end counts as in it (the end of a rate
 # window is interpolated: rounding must not decide whether the twin's end sample is counted)
 BLOCK = 4096  # IMU intervals folded at a time: memory per window is O(BLOCK), not O(N)
-
-
-def _add(total: np.ndarray | None, rows: np.ndarray) -> np.ndarray:
-    return rows.sum(0) if total is None else total + rows.sum(0)
 
 
 class WindowMean:

@@ -6,7 +6,7 @@ The `survey.*` and `uut.*` values are the lab and the mount AS THE CALIBRATION A
 
 from typing import Any
 
-from labtwin.params import Param
+from labtwin.params import SUBSCRIPTION_QOS, Param
 from labtwin.schedule import BUILTIN_SCHEDULES
 
 SCHEMA = {
@@ -39,8 +39,7 @@ SCHEMA = {
                          "is a gap (refuses a window it lies in)", 1.01, 1000.0),
     "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
                         "auto (match the discovered publishers, as rosbag2 does) or a profile",
-                        choices=("auto", "reliable_transient_local", "reliable_volatile",
-                                 "best_effort")),
+                        choices=SUBSCRIPTION_QOS),
     "service_timeout_s": Param("float", 5.0, "wall time to wait for the table's answer before "
                                "its status is read", 0.05, 3600.0),
     "service_retries": Param("int", 5, "status reads (and, where the command did not take "

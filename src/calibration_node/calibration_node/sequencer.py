@@ -52,7 +52,7 @@ from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.kinematics import Lab, Mount
 from labtwin.schedule import AXES, Step
-from labtwin.streams import GAP_PERIODS, Gap, StreamStats
+from labtwin.streams import GAP_PERIODS, Gap, StreamStats, gaps_in
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
@@ -139,7 +139,6 @@ class _Window:
     start_ns: int
     end_ns: float | None  # None: a rate window whose turns are not yet covered
     mean: WindowMean
-    spin_start: float | None = None
     spin_unwrapped: float = 0.0
     spin_last: float | None = None
     imu_end_ns: int | None = None  # the IMU's first sample at or after the end
@@ -166,7 +165,6 @@ class Sequencer:
         self.phase = "command"  # command, settle, window, done, failed
         self.poses: list[PoseMean] = []
         self.origin_ns: int | None = None  # first stamp of the run (durations count from it)
-        self.finished_ns: int | None = None  # when the last window closed
         self.closed_ns: int | None = None  # stamp of the sample that closed the last window
         self.command_ns: int | None = None
         self.window: _Window | None = None
@@ -300,7 +298,7 @@ class Sequencer:
                         np.array([h[2] for h in history]))
         self.window = _Window(start_ns, end, mean, js_last_ns=start_ns)
         if step.kind == "rate":
-            self.window.spin_start = self.window.spin_last = float(
+            self.window.spin_last = float(
                 history[-1][1][AXES.index(step.spin_axis)])
         self.phase = "window"
         events.append(Event("window", step_index=self.step_index,
@@ -398,11 +396,7 @@ class Sequencer:
         if period is None or not len(stamps):
             return
         joined = stamps if before is None else np.concatenate([[before], stamps])
-        dt = np.diff(joined)
-        limit = stats.gap_periods * period * 1e9
-        for k in np.flatnonzero(dt > limit):
-            w.gaps[topic].append(Gap(int(joined[k]), int(joined[k + 1]),
-                                     max(1, round(dt[k] / (period * 1e9)) - 1)))
+        w.gaps[topic].extend(gaps_in(joined, period, stats.gap_periods))
 
     def window_problem(self) -> list[str]:
         """Why the current window cannot be averaged: one line per gap (stream, time span as
@@ -427,7 +421,6 @@ class Sequencer:
             self.poses.append(w.mean.result())
             events.append(Event("pose", self.step.label))
         self.closed_ns = max(w.imu_end_ns, w.js_last_ns)
-        self.finished_ns = self.closed_ns
         self.window = None
         # the joint samples after the end wait for the next step (its command decides)
         if self.step_index + 1 < len(self.steps):
@@ -483,7 +476,7 @@ def lockstep_command_index(step: Step, hold: int, closing_index: int, rate_hz: f
 def run_block(p: Mapping, seq: Sequencer) -> dict:
     """results.yaml `run` block of a finished calibration (online and offline alike):
     durations from the run's first stamp, per-stream rates, jitter, losses and drift."""
-    duration = seq.seconds(seq.finished_ns)
+    duration = seq.seconds(seq.closed_ns)
     block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": p["sample_rate_hz"],
              "sim_time_s": duration, "duration_s": duration, "status": "ok",
              "streams": seq.stream_report(), "imu_clock_drift_ppm": seq.imu_clock_drift_ppm()}

@@ -20,7 +20,7 @@ from typing import Any
 
 from imu_node.grades import PRESET_NAMES, preset
 from imu_node.ieee647 import ImuModelParams
-from labtwin.params import Param, ParameterError
+from labtwin.params import PUBLISHER_QOS, Param, ParameterError, check_mode_block
 
 ZERO9 = [0.0] * 9
 MODEL_PREFIX = "model."
@@ -45,7 +45,6 @@ SCHEMA = {
                                 -0.5, 0.5, length=9),
 }
 
-PUBLISHER_QOS = ("reliable_volatile", "best_effort", "reliable_transient_local")  # ros_common
 HARDWARE = {
     "hardware.enabled": Param("bool", False, "behave like a real IMU and its driver (wall time "
                               "only): own rate, device clock, stamps, drops, QoS"),
@@ -75,17 +74,9 @@ SCHEMA.update(HARDWARE)
 
 
 def check_hardware(values: dict[str, Any]) -> None:
-    """Hardware mode runs on the host clock, so it needs use_sim_time false; hardware.* values
-    without hardware.enabled would be silently ignored, so they are refused."""
-    if values["hardware.enabled"]:
-        if values["use_sim_time"]:
-            raise ParameterError("imu_node.hardware.enabled = true needs use_sim_time = false "
-                                 "(a real IMU runs at wall time), got use_sim_time = true")
-        return
-    changed = [n for n, spec in HARDWARE.items() if values[n] != spec.default]
-    if changed:
-        raise ParameterError(f"imu_node.{changed[0]} = {values[changed[0]]!r} has no effect "
-                             "without hardware.enabled = true")
+    """Hardware mode at wall time only; hardware.* values without it refused
+    (labtwin.params.check_mode_block)."""
+    check_mode_block("imu_node", values, HARDWARE, "hardware.enabled", "IMU")
 
 
 def model_params(values: dict[str, Any]) -> ImuModelParams | None:

@@ -1,6 +1,6 @@
 """Parameters of recorder_node (pure)."""
 
-from labtwin.params import Param
+from labtwin.params import SUBSCRIPTION_QOS, Param
 
 SCHEMA = {
     "bag_path": Param("str", "bag", "rosbag2 directory to create (MCAP storage)"),
@@ -17,6 +17,5 @@ SCHEMA = {
                             "killed recorder can lose at most", 0.001, 60.0),
     "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
                         "auto adapts to the publishers discovered (as rosbag2 does), else a "
-                        "fixed profile", choices=("auto", "reliable_transient_local",
-                                                  "reliable_volatile", "best_effort")),
+                        "fixed profile", choices=SUBSCRIPTION_QOS),
 }

@@ -48,6 +48,28 @@ class Param:
         return " ".join(parts)
 
 
+# Publisher QoS profiles by name (labtwin.ros_common.named_qos builds them); a subscription
+# may also say "auto" (adapt to the publishers discovered: ros_common.adapted_qos).
+PUBLISHER_QOS = ("reliable_transient_local", "reliable_volatile", "best_effort")
+SUBSCRIPTION_QOS = ("auto", *PUBLISHER_QOS)
+
+
+def check_mode_block(node: str, values: dict[str, Any], block: dict[str, Param],
+                     enabled: str, device: str) -> None:
+    """A mode that runs on the host clock (`enabled`, e.g. hardware.enabled) needs
+    use_sim_time false; the block's other values without it would be silently ignored, so
+    they are refused (ParameterError naming the value)."""
+    if values[enabled]:
+        if values["use_sim_time"]:
+            raise ParameterError(f"{node}.{enabled} = true needs use_sim_time = false (a real "
+                                 f"{device} runs at wall time), got use_sim_time = true")
+        return
+    changed = [n for n, spec in block.items() if values[n] != spec.default]
+    if changed:
+        raise ParameterError(f"{node}.{changed[0]} = {values[changed[0]]!r} has no effect "
+                             f"without {enabled} = true")
+
+
 # Parameters every node accepts (the `/**` block of a scenario, or rclpy's own).
 COMMON: dict[str, Param] = {
     "use_sim_time": Param("bool", False, "run on /clock from lab_env_node (scenarios: true)"),

@@ -27,7 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
-from labtwin.params import Param, ParameterError, validate  # noqa: E402
+from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError, validate  # noqa: E402
 from labtwin.sampling import sample_stamp_ns  # noqa: E402, F401  (re-exported for nodes)
 from labtwin.topics import *  # noqa: E402, F403  (names of the graph, re-exported)
 
@@ -202,7 +202,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     return int(done.result() or 0) if done.done() else 1
 
 
-QOS_PROFILES = ("auto", "reliable_transient_local", "reliable_volatile", "best_effort")
+QOS_PROFILES = SUBSCRIPTION_QOS  # labtwin.params: the names schemas accept
 
 
 def named_qos(name: str, depth: int) -> QoSProfile:

@@ -110,11 +110,10 @@ class StreamStats:
         self.period_ns = float(np.median(self._early))
 
     def _count(self, intervals: np.ndarray) -> None:
-        limit = self.gap_periods * self.period_ns
-        gap = intervals > limit
+        gap = intervals > self.gap_periods * self.period_ns
         if gap.any():
             self.gaps += int(np.count_nonzero(gap))
-            self.lost += int(np.maximum(np.rint(intervals[gap] / self.period_ns) - 1, 1).sum())
+            self.lost += int(_missing(intervals[gap], self.period_ns).sum())
         deviation = np.abs(intervals[~gap] - self.period_ns) * 1e-9
         self._jitter += np.bincount(np.searchsorted(_JITTER_EDGES, deviation, side="left"),
                                     minlength=len(_JITTER_EDGES))[:len(_JITTER_EDGES)]
@@ -185,6 +184,11 @@ def _rounded(value: float | None) -> float | None:
     return None if value is None or not math.isfinite(value) else float(f"{value:.9g}")
 
 
+def _missing(intervals_ns: np.ndarray, period_ns: float) -> np.ndarray:
+    """Samples a gap of each interval lost: round(dt / period) - 1, at least 1."""
+    return np.maximum(np.rint(intervals_ns / period_ns) - 1, 1).astype(np.int64)
+
+
 def gaps_in(stamps_ns: np.ndarray, period_s: float, gap_periods: float = GAP_PERIODS
             ) -> list[Gap]:
     """The gaps between consecutive stamps (the rule of StreamStats)."""
@@ -194,5 +198,5 @@ def gaps_in(stamps_ns: np.ndarray, period_s: float, gap_periods: float = GAP_PER
     dt = np.diff(stamps)
     period_ns = period_s * 1e9
     where = np.flatnonzero(dt > gap_periods * period_ns)
-    return [Gap(int(stamps[k]), int(stamps[k + 1]), max(1, round(dt[k] / period_ns) - 1))
-            for k in where]
+    missing = _missing(dt[where], period_ns).tolist()
+    return [Gap(int(stamps[k]), int(stamps[k + 1]), m) for k, m in zip(where, missing)]

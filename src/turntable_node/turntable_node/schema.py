@@ -13,7 +13,7 @@ like a real table driver's: see turntable_node.hardware.
 
 from typing import Any
 
-from labtwin.params import Param, ParameterError
+from labtwin.params import PUBLISHER_QOS, Param, check_mode_block
 from turntable_node.config import build
 
 SCHEMA = {
@@ -100,7 +100,6 @@ def _axis_params(axis: str) -> dict[str, Param]:
 
 SCHEMA.update({name: spec for axis in AXES for name, spec in _axis_params(axis).items()})
 
-PUBLISHER_QOS = ("reliable_volatile", "best_effort", "reliable_transient_local")  # ros_common
 HARDWARE = {
     "hardware.enabled": Param("bool", False, "behave like a real table driver (wall time only): "
                               "/joint_states on their own timer, host-clock stamps"),
@@ -119,18 +118,9 @@ SCHEMA.update(HARDWARE)
 
 
 def check_hardware(values: dict[str, Any]) -> None:
-    """Hardware mode runs on the host clock, so it needs use_sim_time false; hardware.* values
-    without hardware.enabled would be silently ignored, so they are refused."""
-    if values["hardware.enabled"]:
-        if values["use_sim_time"]:
-            raise ParameterError("turntable_node.hardware.enabled = true needs use_sim_time = "
-                                 "false (a real table runs at wall time), got use_sim_time = "
-                                 "true")
-        return
-    changed = [n for n, spec in HARDWARE.items() if values[n] != spec.default]
-    if changed:
-        raise ParameterError(f"turntable_node.{changed[0]} = {values[changed[0]]!r} has no "
-                             "effect without hardware.enabled = true")
+    """Hardware mode at wall time only; hardware.* values without it refused
+    (labtwin.params.check_mode_block)."""
+    check_mode_block("turntable_node", values, HARDWARE, "hardware.enabled", "table")
 
 
 def validate_extra(values: dict[str, Any]) -> None:
