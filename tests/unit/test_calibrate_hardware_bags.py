@@ -15,6 +15,7 @@ averaged over.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +130,7 @@ CLEAN = set(CASES) - {"duplicates and out of order"}  # nothing to warn about
 
 
 def emulate(path: Path, **overrides) -> BagRecord:
-    cfg = HardwareConfig(gyro=GYRO, accel=ACCEL, **overrides)
+    cfg = HardwareConfig(**{"gyro": GYRO, "accel": ACCEL, **overrides})
     rec = write_hardware_bag(path, STEPS, cfg, TABLE)
     assert rec.duration_s < 80.0
     return rec
@@ -224,3 +225,29 @@ def test_labtwin_calibrate_on_a_realistic_bag(tmp_path, capsys):
     check_windows(doc, rec)
     assert doc["run"]["status"] == "ok"
     assert doc["run"]["lost_samples"] == lost(rec)
+
+
+def test_with_white_noise_the_errors_follow_the_reported_sigma(tmp_path):
+    """Hardware-like streams (IMU 200 Hz with 50 us stamp jitter, joints 100 Hz) with white
+    noise on every sample, 16 seeds: (estimate - truth) / sigma over every estimated
+    coefficient is Student t with the pooled 3 (n - 4) = 6 dof (estimation.py), so its
+    standard deviation is sqrt(6 / 4) = 1.22 and 68.3% of it lies within t_0.84,6 = 1.09."""
+    from scipy import stats
+
+    z = []
+    for seed in range(16):
+        rec = emulate(tmp_path / f"bag{seed}", seed=seed, imu_jitter_s=50e-6,
+                      gyro=replace(GYRO, noise_std=2e-5), accel=replace(ACCEL, noise_std=2e-4))
+        doc, warnings, _ = offline.calibrate_bag(tmp_path / f"bag{seed}", params())
+        assert warnings == []
+        for name, truth in (("gyro", rec.gyro), ("accel", rec.accel)):
+            for key in ("bias", "scale_factor", "misalignment"):
+                err = np.ravel(doc[name][key]) - np.ravel(getattr(truth, key))
+                sigma = np.ravel(doc["sigma"][name][key])
+                estimated = sigma > 0  # the misalignment diagonal is not estimated
+                z.extend((err[estimated] / sigma[estimated]).tolist())
+    z = np.array(z)
+    assert len(z) == 16 * 2 * 12
+    assert 0.85 < z.std() / math.sqrt(6 / 4) < 1.2, z.std()
+    inside = np.mean(np.abs(z) < stats.t.ppf(0.5 + 0.6827 / 2, 6))
+    assert 0.58 < inside < 0.78, inside
