@@ -262,7 +262,7 @@ class CalibrationNode(Node):
         expected_qos = self.expected_qos(topic)
         expected = STREAM_TYPES[topic] + (f" with QoS {qos_text(expected_qos)}"
                                           if expected_qos is not None else " (any QoS)")
-        infos = self.get_publishers_info_by_topic(topic)
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))  # remaps
         bad = []
         for info in infos:
             why = (None if expected_qos is None
@@ -441,6 +441,7 @@ class CalibrationNode(Node):
             self.get_logger().error(line)
         doc = procedure.results_document(estimates, self.seq.poses, self.seq.origin_ns or 0)
         doc["run"] = run_block(self.p, self.seq)
+        doc["run"]["table_requests"] = dict(self.table_requests)  # sent, resends counted
         if warnings or len(self.seq.poses) < len(self.steps):
             doc["run"]["status"] = "partial"
             doc["run"]["warnings"] = warnings

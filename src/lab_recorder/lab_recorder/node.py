@@ -114,7 +114,7 @@ class RecorderNode(Node):
         for topic, msgtype, kind in rc.RECORDED_TOPICS:
             if kind != "sample" or topic in self.stream_subs:
                 continue
-            if all_topics or self.count_publishers(topic):
+            if all_topics or self.publishers(topic):
                 qos = rc.subscription_qos(self, topic, self.p["stream_qos"],
                                           self.p["sample_topic_depth"])
                 self.stream_subs[topic] = self.create_subscription(
@@ -185,9 +185,9 @@ class RecorderNode(Node):
         timeout = self.p["discovery_timeout_s"]
         timed_out = time.monotonic() - self.started >= timeout
         waiting = [t for t, _, kind in rc.RECORDED_TOPICS
-                   if kind in ("sample", "batch") and self.count_publishers(t) == 0]
+                   if kind in ("sample", "batch") and self.publishers(t) == 0]
         unmatched = [t for t, sub in self.stream_subs.items()
-                     if self.count_publishers(t) and not sub.get_publisher_count()]
+                     if self.publishers(t) and not sub.get_publisher_count()]
         if (waiting or unmatched) and not timed_out:
             return
         if waiting:
@@ -211,6 +211,10 @@ class RecorderNode(Node):
         self.writer.close()
         self.get_logger().info(f"bag closed: {self.writer.counts}")
         self.done.set_result(code)
+
+    def publishers(self, topic: str) -> int:
+        """Publishers of `topic` as this node sees it (graph queries do not apply remaps)."""
+        return self.count_publishers(self.resolve_topic_name(topic))
 
     def on_signal(self, _signum: int) -> None:
         self.close(0)

@@ -24,8 +24,9 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: its type ('float', 'int', 'bool', 'str', 'float[]', 'str[]'), default,
-    closed range [low, high] for numbers (None = unbounded), allowed choices, fixed length."""
+    """One parameter: its type ('float', 'int', 'bool', 'str', 'float[]', 'int[]', 'str[]'),
+    default, closed range [low, high] for numbers (None = unbounded), allowed choices, fixed
+    length."""
 
     kind: str
     default: Any
@@ -111,7 +112,8 @@ def check_value(node: str, name: str, spec: Param, value: Any) -> Any:
     if spec.kind == "str[]":
         item = Param("str", "", spec.description, choices=spec.choices)
         return [check_value(node, f"{name}[{i}]", item, v) for i, v in enumerate(value)]
-    item = Param("float", 0.0, spec.description, spec.low, spec.high)
+    item = Param("int" if spec.kind == "int[]" else "float", 0.0, spec.description, spec.low,
+                 spec.high)
     return [_check_number(node, f"{name}[{i}]", item, v) for i, v in enumerate(value)]
 
 

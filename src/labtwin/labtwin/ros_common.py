@@ -236,7 +236,7 @@ def adapted_qos(offered: Sequence[QoSProfile], depth: int) -> QoSProfile:
 def subscription_qos(node: Node, topic: str, setting: str, depth: int) -> QoSProfile:
     """QoS of a subscription to `topic`: `setting` 'auto' adapts to the publishers
     discovered now (adapted_qos), else the named profile (named_qos)."""
-    if setting == "auto":
-        return adapted_qos([i.qos_profile for i in node.get_publishers_info_by_topic(topic)],
-                           depth)
+    if setting == "auto":  # graph queries do not apply remaps (-r /imu/data:=...): resolve
+        offered = node.get_publishers_info_by_topic(node.resolve_topic_name(topic))
+        return adapted_qos([i.qos_profile for i in offered], depth)
     return named_qos(setting, depth)

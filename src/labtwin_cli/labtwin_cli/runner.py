@@ -22,17 +22,33 @@ from typing import IO
 import yaml
 
 from calibration_node.plan import resolve_schedule_file
-from labtwin.params import ParameterError, load_scenario, validate
+from labtwin.params import Param, ParameterError, load_scenario, validate
+from labtwin.topics import IMU_DATA
 from labtwin_cli import report, results, shm
 
 # (package, executable, node name): consumers first so they are up before data flows.
-GRAPH = (
-    ("lab_recorder", "recorder_node", "recorder_node"),
-    ("calibration_node", "calibration_node", "calibration_node"),
-    ("imu_node", "imu_node", "imu_node"),
-    ("turntable_node", "turntable_node", "turntable_node"),
-    ("lab_env_node", "lab_env_node", "lab_env_node"),
-)
+RECORDER = ("lab_recorder", "recorder_node", "recorder_node")
+CALIBRATION = ("calibration_node", "calibration_node", "calibration_node")
+IMU = ("imu_node", "imu_node", "imu_node")
+TABLE = ("turntable_node", "turntable_node", "turntable_node")
+LAB_ENV = ("lab_env_node", "lab_env_node", "lab_env_node")
+DRIVER = ("acutrol_driver", "acutrol_driver", "acutrol_driver")
+GRAPH = (RECORDER, CALIBRATION, IMU, TABLE, LAB_ENV)  # the twin
+# The twin behind its controller (turntable_node.acl_server.enabled, wall time): the driver
+# talks ACL to the twin's table and publishes /joint_states and the services in its place.
+ACL_TWIN_GRAPH = (RECORDER, CALIBRATION, IMU, TABLE, DRIVER)
+# The real lab: the real table through the driver, the user's own IMU driver on `imu_topic`.
+REAL_LAB_GRAPH = (RECORDER, CALIBRATION, DRIVER)
+# The runner's own section of a scenario: a block no node is named after, so rcl ignores it.
+RUN_SECTION = "labtwin_run"
+RUN_SCHEMA = {
+    "graph": Param("str", "twin", "which nodes to start: twin (the digital twin; with "
+                   "turntable_node.acl_server.enabled also the ACL driver) or real_lab (driver, "
+                   "calibration and recorder only, on the environment's ROS domain)",
+                   choices=("twin", "real_lab")),
+    "imu_topic": Param("str", IMU_DATA, "the IMU driver's sensor_msgs/Imu topic (real_lab): "
+                       "calibration and recorder are remapped to it"),
+}
 PROGRESS = re.compile(r"PROGRESS step=(\d+) steps=(\d+) sim_time=([\d.]+) phase=(\w+) label=(.*)")
 DOMAIN_LOCK_DIR = Path(os.environ.get("LABTWIN_LOCK_DIR", "/tmp"))
 # In the pip venv the venv itself is the ROS prefix; a sourced apt install sets its own.
@@ -51,21 +67,44 @@ def schema_modules() -> dict:
     """node name -> its schema module (SCHEMA, optional OPEN_PREFIXES and validate_extra)."""
     import importlib
 
-    packages = {"lab_env_node": "lab_env_node", "turntable_node": "turntable_node",
-                "imu_node": "imu_node", "calibration_node": "calibration_node",
-                "recorder_node": "lab_recorder"}
-    return {node: importlib.import_module(f"{pkg}.schema") for node, pkg in packages.items()}
+    return {node: importlib.import_module(f"{pkg}.schema")
+            for pkg, _, node in (*GRAPH, DRIVER)}
+
+
+def graph_of(scenario: dict[str, dict]) -> tuple[tuple[str, str, str], ...]:
+    """The processes a scenario runs (RUN_SECTION.graph, turntable_node.acl_server.enabled)."""
+    if scenario[RUN_SECTION]["graph"] == "real_lab":
+        return REAL_LAB_GRAPH
+    if scenario.get("turntable_node", {}).get("acl_server.enabled") is True:
+        return ACL_TWIN_GRAPH
+    return GRAPH
 
 
 def validate_scenario(path: Path) -> dict[str, dict]:
-    """Every node's block checked before any process starts; unknown node names refused."""
+    """Every started node's block checked before any process starts; unknown node names
+    refused, and blocks of nodes this graph does not start (a real lab has no imu_node)."""
     scenario = load_scenario(path)
     known = schema_modules()
-    unknown = sorted(set(scenario) - set(known) - {"/**"})
+    unknown = sorted(set(scenario) - set(known) - {"/**", RUN_SECTION})
     if unknown:
-        raise ParameterError(f"{path}: unknown node section(s) {unknown}; known: {sorted(known)}")
-    checked = {}
-    for node, module in known.items():
+        raise ParameterError(f"{path}: unknown node section(s) {unknown}; known: "
+                             f"{sorted([*known, RUN_SECTION])}")
+    own = {k: v for k, v in scenario.get(RUN_SECTION, {}).items()
+           if k in RUN_SCHEMA or k not in scenario["/**"]}  # without the merged `/**` values
+    run_values = validate(RUN_SECTION, RUN_SCHEMA, own)
+    checked = {RUN_SECTION: run_values}
+    graph = graph_of({**scenario, RUN_SECTION: run_values})
+    nodes = [node for _, _, node in graph]
+    idle = sorted(set(scenario) & set(known) - set(nodes))
+    if idle:
+        raise ParameterError(f"{path}: section(s) {idle} name nodes that graph "
+                             f"'{run_values['graph']}' does not start (it starts {nodes})")
+    if run_values["imu_topic"] != IMU_DATA and graph != REAL_LAB_GRAPH:
+        raise ParameterError(f"{path}: {RUN_SECTION}.imu_topic = {run_values['imu_topic']!r} "
+                             "applies to graph 'real_lab' only (the twin's IMU is on "
+                             f"{IMU_DATA})")
+    for node in nodes:
+        module = known[node]
         values = validate(node, module.SCHEMA, scenario.get(node, scenario["/**"]),
                           getattr(module, "OPEN_PREFIXES", ()))
         if node == "calibration_node":
@@ -109,12 +148,15 @@ def executable(package: str, name: str) -> Path:
     return path
 
 
-def graph_env(domain: int, log_dir: Path) -> dict[str, str]:
+def graph_env(domain: int | None, log_dir: Path) -> dict[str, str]:
+    """The nodes' environment: a leased domain seen on this machine only, or (domain None,
+    a real lab) the user's own ROS_DOMAIN_ID and discovery settings, where the IMU driver is."""
     env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(log_dir / "ros"), RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
+    env.update(ROS_LOG_DIR=str(log_dir / "ros"), RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
                PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; it would override the range
+    if domain is not None:
+        env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; it would override the range
     if "FASTRTPS_DEFAULT_PROFILES_FILE" not in env:
         env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(fastdds_profile())
     return env
@@ -156,6 +198,8 @@ def _child_setup(batch: bool) -> Callable[[], None]:
 
 def flat_out(checked: dict[str, dict], overrides: dict[str, dict[str, str]]) -> bool:
     """The graph runs as fast as it can: sim time, clock master not paced."""
+    if "lab_env_node" not in checked:  # a wall-time graph without the clock master
+        return False
     pace = overrides.get("lab_env_node", {}).get("pace_rtf")
     pace = checked["lab_env_node"]["pace_rtf"] if pace is None else float(yaml.safe_load(pace))
     return bool(checked["lab_env_node"]["use_sim_time"]) and pace == 0.0
@@ -193,6 +237,8 @@ class Run:
     on_progress: Callable[[dict], None] | None = None
     batch: bool = False  # flat out: every node under SCHED_BATCH (batch_scheduling)
     timeout_s: float = 3600.0
+    graph: tuple[tuple[str, str, str], ...] = GRAPH
+    remaps: dict[str, list[str]] = field(default_factory=dict)  # node -> ROS remap rules
     procs: list[Proc] = field(default_factory=list)
 
     def overrides_file(self) -> Path:
@@ -200,7 +246,7 @@ class Run:
         node blocks: it comes after the scenario, so it wins even over the scenario's own node
         block (a `-p name:=value` would not: rcl applies it as `/**`, below a node block)."""
         doc = {}
-        for _, _, node in GRAPH:
+        for _, _, node in self.graph:
             values = {name: yaml.safe_load(value)  # typed as `-p name:=value` would be
                       for name, value in self.overrides.get(node, {}).items()}
             if self.seed is not None:
@@ -214,9 +260,11 @@ class Run:
     def start(self, env: dict[str, str]) -> None:
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         extra = self.overrides_file()
-        for package, exe, node in GRAPH:
+        for package, exe, node in self.graph:
             args = [str(executable(package, exe)), "--ros-args", "--params-file",
                     str(self.scenario.resolve()), "--params-file", str(extra.resolve())]
+            for rule in self.remaps.get(node, []):
+                args += ["--remap", rule]
             log_path = self.out / "logs" / f"{node}.log"
             log = open(log_path, "w")  # noqa: SIM115
             popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
@@ -239,7 +287,8 @@ class Run:
                 self._read_progress(calibration.log_path, offset)
                 if code != 0:
                     raise RunError(f"calibration_node failed (exit {code}): "
-                                   f"{self._last_error(calibration.log_path)}")
+                                   f"{self._last_error(calibration.log_path)}"
+                                   + self._driver_report())
                 return
             for p in self.procs:
                 if p is not calibration and p.popen.poll() is not None:
@@ -262,6 +311,16 @@ class Run:
                                   "sim_time": float(sim_time), "phase": phase, "label": label})
         return offset + len(text[:end].encode())
 
+    def _driver_report(self) -> str:
+        """The table driver's last error, if it logged one: a calibration that fails for
+        want of data often fails because the controller went away."""
+        driver = [p for p in self.procs if p.node == "acutrol_driver"]
+        if not driver:
+            return ""
+        lines = driver[0].log_path.read_text(errors="replace").splitlines()
+        errors = [ln.strip() for ln in lines if "[ERROR]" in ln or "Traceback" in ln]
+        return f"; acutrol_driver: {errors[-1]}" if errors else ""
+
     @staticmethod
     def _last_error(path: Path) -> str:
         lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
@@ -269,15 +328,30 @@ class Run:
         return (errors or lines or ["(no output)"])[-1].strip()
 
     def stop(self, graceful: bool) -> None:
-        """Graceful: end of stream from the clock master, each node drains and exits.
-        Otherwise SIGINT to all. Whatever is still alive after the timeout is killed."""
-        order = ["lab_env_node"] if graceful else [p.node for p in self.procs]
-        for node in order:
-            p = self.proc(node)
+        """Graceful: the sources end first and each node drains and exits: in sim time
+        through the clock master's end of stream, at wall time (no clock master) by a SIGINT
+        to each source, the recorder last. Otherwise SIGINT to all. Whatever is still alive
+        after the timeout is killed."""
+        recorder = [p for p in self.procs if p.node == "recorder_node"]
+        if not graceful:
+            self._end(self.procs, self.procs)
+        elif any(p.node == "lab_env_node" for p in self.procs):
+            self._end([self.proc("lab_env_node")], self.procs)
+        else:
+            sources = [p for p in self.procs if p not in recorder]
+            self._end(sources, sources)
+            self._end(recorder, recorder)
+        for p in self.procs:
+            p.log.close()
+
+    @staticmethod
+    def _end(signalled: list[Proc], waited: list[Proc], timeout_s: float = 20.0) -> None:
+        """SIGINT to `signalled`, then wait for `waited` (SIGINT again, then SIGKILL)."""
+        for p in signalled:
             if p.popen.poll() is None:
                 p.popen.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 20.0
-        for p in self.procs:
+        deadline = time.monotonic() + timeout_s
+        for p in waited:
             try:
                 p.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -287,7 +361,6 @@ class Run:
                 except subprocess.TimeoutExpired:
                     p.popen.kill()
                     p.popen.wait()
-            p.log.close()
 
 
 def write_status(out: Path, status: str, reason: str = "") -> None:
@@ -317,7 +390,8 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     write_status(out, "running")
     try:
         doc = _run_graph(Run(scenario, out, seed, node_overrides, on_progress,
-                             batch=flat_out(checked, node_overrides)))
+                             batch=flat_out(checked, node_overrides),
+                             graph=graph_of(checked), remaps=remaps(checked)))
     except KeyboardInterrupt:
         write_status(out, "interrupted", "Ctrl-C: every node stopped, the bag closed")
         raise RunInterrupted("interrupted (Ctrl-C): every node stopped, the bag closed") from None
@@ -328,6 +402,15 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     report.write(out, doc, scenario)
     write_status(out, "completed")
     return doc
+
+
+def remaps(checked: dict[str, dict]) -> dict[str, list[str]]:
+    """A real lab's IMU topic: calibration and recorder read it as /imu/data (the bag keeps
+    the calibration's names, so `labtwin calibrate` reads it as any other)."""
+    topic = checked[RUN_SECTION]["imu_topic"]
+    if topic == IMU_DATA:
+        return {}
+    return {node: [f"{IMU_DATA}:={topic}"] for node in ("calibration_node", "recorder_node")}
 
 
 def keep_schedule_file(scenario: Path, checked: dict[str, dict], out: Path) -> dict[str, str]:
@@ -350,9 +433,10 @@ def keep_schedule_file(scenario: Path, checked: dict[str, dict], out: Path) -> d
 
 def _run_graph(the_run: Run) -> dict:
     """Start, watch and stop the processes; the results document of a clean run."""
-    lease = DomainLease()
+    # a real lab runs on the user's ROS domain, where the IMU driver publishes
+    lease = None if the_run.graph == REAL_LAB_GRAPH else DomainLease()
     try:
-        the_run.start(graph_env(lease.domain, the_run.out / "logs"))
+        the_run.start(graph_env(lease and lease.domain, the_run.out / "logs"))
         the_run.watch()
     except BaseException as exc:  # a dead node, a timeout or Ctrl-C: stop every process first
         write_status(the_run.out, "stopping", str(exc) or type(exc).__name__)
@@ -361,7 +445,8 @@ def _run_graph(the_run: Run) -> dict:
     else:
         the_run.stop(graceful=True)
     finally:
-        lease.release()
+        if lease is not None:
+            lease.release()
         shm.clean()  # a killed node leaves its shared-memory segments behind
     out = the_run.out
     failed = [p for p in the_run.procs if p.popen.returncode != 0]

@@ -11,12 +11,16 @@ with the TRUE lab (section 4), the gimbals' non-orthogonality and wobble (Figure
 foundation's motion; /joint_states carry the MEASURED (resolver) view of it.
 
 With `hardware.enabled` (wall time only) /joint_states and the services behave like a real
-driver's instead (turntable_node.hardware).
+driver's instead (turntable_node.hardware). With `acl_server.enabled` (wall time only) the
+table is served over ACL like its ACUTROL3000 (turntable_node.acl_server): no services, no
+/joint_states (an ACL driver provides both), the twin's truth streams as ever.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import threading
 import time
 
 import numpy as np
@@ -31,10 +35,10 @@ from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.kinematics import BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
-from turntable_node import config
+from turntable_node import acl_server, config
 from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
-from turntable_node.schema import SCHEMA, check_hardware
+from turntable_node.schema import SCHEMA, check_acl_server, check_hardware
 from turntable_node.servo import AxisLimits, AxisServo
 
 
@@ -58,7 +62,11 @@ class TurntableNode(Node):
         self.p = rc.read_parameters(self, SCHEMA)
         self._check_payload()
         check_hardware(self.p)
+        check_acl_server(self.p)
         self.hardware = self.p["hardware.enabled"]
+        acl_mode = self.p["acl_server.enabled"]
+        self.acl: acl_server.AclServer | None = None
+        self.servo_lock = threading.Lock()  # ACL mode: the server's thread commands the servos
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         rates = np.radians(self.p["max_rate_deg_s"])
@@ -72,17 +80,18 @@ class TurntableNode(Node):
         self.js_serializer = joint_state_serializer()
         depth = self.p["batch_topic_depth"]
         js_depth = self.p["sample_topic_depth"]
-        self.pub_js = self.create_publisher(JointState, rc.JOINT_STATES, (
+        self.pub_js = None if acl_mode else self.create_publisher(JointState, rc.JOINT_STATES, (
             rc.named_qos(self.p["hardware.qos"], js_depth) if self.hardware
             else rc.stream_qos(js_depth)))
         self.pub_true_js = self.create_publisher(SampleBatch, rc.TRUE_JOINT_STATES,
                                                  rc.stream_qos(depth))
         self.pub_motion = self.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION,
                                                 rc.stream_qos(depth))
-        services = [self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move),
-                    self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin),
-                    self.create_service(StopAxes, rc.SRV_STOP, self.on_stop),
-                    self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)]
+        services = [] if acl_mode else [
+            self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move),
+            self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin),
+            self.create_service(StopAxes, rc.SRV_STOP, self.on_stop),
+            self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)]
         if self.p["use_sim_time"]:
             self.create_subscription(SampleBatch, rc.FOUNDATION_STATE, self.on_foundation,
                                      rc.stream_qos(depth))
@@ -95,6 +104,34 @@ class TurntableNode(Node):
             rc.steady_timer(self, 1.0 / self.p["hardware.joint_rate_hz"], self.on_joint_timer)
             if self.p["hardware.answer_delay_s"] > 0.0:
                 defer_responses(self, services, self.p["hardware.answer_delay_s"])
+        if acl_mode:
+            self.acl = self._serve_acl()
+
+    def _serve_acl(self) -> acl_server.AclServer:
+        """ACL mode: the emulator commands these servos (under servo_lock) at wall time."""
+        server = acl_server.server_from_params(self.p, self.servos, self.imperfections,
+                                               lock=self.servo_lock)
+        try:
+            port = server.start()
+        except acl_server.AclServerError as exc:
+            raise rc.ParameterError(f"turntable_node.acl_server.port = "
+                                    f"{self.p['acl_server.port']}: {exc}") from None
+        print(f"ACL_SERVER listening on {acl_server.HOST}:{port}", flush=True)
+        return server
+
+    def on_signal(self, signum: int) -> None:
+        """In ACL mode the table ends on request (exit 0, a controller at wall time);
+        otherwise a signal interrupts the run (128 + signum, rc.run_node's default)."""
+        if not self.done.done():
+            self.done.set_result(0 if self.acl is not None else 128 + signum)
+
+    def destroy_node(self) -> None:
+        """ACL mode: stop serving, then one line ACL_STATS <json of the command counts>."""
+        if self.acl is not None:
+            server, self.acl = self.acl, None
+            server.stop()
+            print(f"ACL_STATS {json.dumps(server.command_counts, sort_keys=True)}", flush=True)
+        super().destroy_node()
 
     def _check_payload(self) -> None:
         mass, limit = self.p["uut.mass_kg"], self.p["max_payload_kg"]
@@ -144,7 +181,8 @@ class TurntableNode(Node):
 
     def joints(self, times: np.ndarray, first: int) -> tuple[JointMotion, JointMotion]:
         """(true, measured) joint motion at `times` (s); `first` = index of the first sample."""
-        pva = [servo.evaluate(times) for servo in self.servos.values()]
+        with self.servo_lock:
+            pva = [servo.evaluate(times) for servo in self.servos.values()]
         ideal = JointMotion(*(np.stack([axis[i] for axis in pva], -1) for i in range(3)))
         return apply(times, ideal, self.imperfections, first)
 
@@ -164,7 +202,7 @@ class TurntableNode(Node):
         times = index / self.rate_hz
         true, measured = self.joints(times, first)
         motion = self.motion(true, base)
-        if not self.hardware:  # else on_joint_timer publishes them
+        if self.pub_js is not None and not self.hardware:  # else the timer or a driver does
             stamps = rc.sample_stamp_ns(index, self.rate_hz)
             rc.publish_serialized(self.pub_js, self.js_serializer.build(
                 stamps, {"position": wrap_angle(measured.position),
@@ -199,7 +237,8 @@ class TurntableNode(Node):
 
     def _finish(self) -> None:
         for pub in (self.pub_js, self.pub_true_js, self.pub_motion):
-            pub.wait_for_all_acked(rc.ACK_TIMEOUT)
+            if pub is not None:
+                pub.wait_for_all_acked(rc.ACK_TIMEOUT)
         if not self.done.done():
             self.done.set_result(0)
 

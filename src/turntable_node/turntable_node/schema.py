@@ -8,12 +8,14 @@ scenario is bit-identical to the ideal table; angles in arcsec or deg, rates in 
 boundary (turntable_node.config converts them to SI).
 
 `hardware.*` (off by default, wall time only) makes /joint_states and the services behave
-like a real table driver's: see turntable_node.hardware.
+like a real table driver's: see turntable_node.hardware. `acl_server.*` (off by default, wall
+time only, not with hardware.*) serves the table over ACL like its ACUTROL3000 controller
+instead: see turntable_node.acl_server.
 """
 
 from typing import Any
 
-from labtwin.params import PUBLISHER_QOS, Param, check_mode_block
+from labtwin.params import PUBLISHER_QOS, Param, ParameterError, check_mode_block
 from turntable_node.config import build
 
 SCHEMA = {
@@ -123,8 +125,41 @@ def check_hardware(values: dict[str, Any]) -> None:
     check_mode_block("turntable_node", values, HARDWARE, "hardware.enabled", "table")
 
 
+ACL_SERVER = {
+    "acl_server.enabled": Param("bool", False, "serve the table over ACL on TCP 127.0.0.1 as "
+                                "its ACUTROL3000 would (wall time only): no /turntable/* "
+                                "services and no /joint_states, an ACL driver provides them"),
+    "acl_server.port": Param("int", 9878, "TCP port of the ACL server (0 = ephemeral; "
+                             "reference: 9878)", 0, 65535),
+    "acl_server.axis_map": Param("int[]", [1, 2, 3], "ACL axis numbers of the outer, middle "
+                                 "and inner gimbal (ASSUMED numbering)", 1, 3, length=3),
+    "acl_server.mode_reply": Param("str", "letter", ":MODE? answers a letter P/R/O (the "
+                                   "manual) or a word Position/Rate/Off (the public driver's "
+                                   "firmware)", choices=("letter", "word")),
+    "acl_server.reply_delay_s": Param("float", 0.0, "wall time before each ACL reply (a slow "
+                                      "controller); commands act on arrival (s)", 0.0, 30.0),
+}
+SCHEMA.update(ACL_SERVER)
+
+
+def check_acl_server(values: dict[str, Any]) -> None:
+    """ACL mode at wall time only, never with hardware.enabled (both would stand in for the
+    driver), acl_server.* values without it refused, the axis numbers a permutation."""
+    if values["acl_server.enabled"] and values["hardware.enabled"]:
+        raise ParameterError("turntable_node.acl_server.enabled = true and hardware.enabled = "
+                             "true exclude each other (in ACL mode the ACL driver publishes "
+                             "/joint_states and serves /turntable/*): enable one of them")
+    check_mode_block("turntable_node", values, ACL_SERVER, "acl_server.enabled",
+                     "table controller")
+    axis_map = list(values["acl_server.axis_map"])
+    if sorted(axis_map) != [1, 2, 3]:
+        raise ParameterError(f"turntable_node.acl_server.axis_map = {axis_map}: expected the "
+                             "axis numbers 1, 2, 3 once each (outer, middle, inner)")
+
+
 def validate_extra(values: dict[str, Any]) -> None:
     """Cross-parameter checks (list lengths, integer orders, model limits): builds the models
     once so the runner refuses what the node would refuse."""
     build(values)
     check_hardware(values)
+    check_acl_server(values)

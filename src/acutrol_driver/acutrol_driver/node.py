@@ -1,0 +1,413 @@
+"""acutrol_driver: the ROS 2 driver of the real AC3350's ACUTROL3000 controller (managed node).
+
+It offers what turntable_node offers the calibration (the four /turntable/* services, same
+types and semantics, and /joint_states in rad, rad/s), so a calibration runs unchanged on
+the real table. The node is thin: every ACL detail lives in acutrol_driver.controller/acl.
+
+Lifecycle: configure = connect, identify, check the axes, read the limits; activate = reset
+the interlocks and servo every axis; deactivate = controlled stop of every axis and wait
+for rest; cleanup / shutdown = open the interlocks and close the link. With `autostart` it
+walks to active by itself. A lost link is logged once; services refuse naming it while it
+lasts and the driver reconnects with back-off, re-servoing if it was active.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import traceback
+from collections.abc import Callable
+from functools import wraps
+from typing import Any
+
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+
+from acutrol_driver.controller import (
+    Acutrol3000,
+    CommandRefused,
+    ControllerError,
+    TableState,
+    targets_from_request,
+)
+from acutrol_driver.schema import SCHEMA, validate_extra
+from acutrol_driver.transport import Transport, TransportError
+from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from labtwin import ros_common as rc
+from labtwin.params import ParameterError
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+INACTIVE_WATCH_S = 1.0  # while inactive the link is still checked, this often
+
+
+def transition(method: Callable[..., TransitionCallbackReturn]) -> Callable[..., Any]:
+    """A transition callback that logs an unexpected exception (rclpy would turn it into a
+    silent ERROR transition) and fails the transition."""
+    @wraps(method)
+    def wrapper(self: AcutrolDriver, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            return method(self, state)
+        except Exception:  # noqa: BLE001 (a bug, not a fault: show where)
+            self.get_logger().error(f"{method.__name__} failed:\n{traceback.format_exc()}")
+            return FAILURE
+    return wrapper
+
+
+class AcutrolDriver(LifecycleNode):
+    def __init__(self, **node_options: object) -> None:
+        """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
+        super().__init__("acutrol_driver", automatically_declare_parameters_from_overrides=True,
+                         **node_options)
+        try:
+            self.p = rc.read_parameters(self, SCHEMA)
+            validate_extra(self.p)
+        except ParameterError:
+            LifecycleNode.destroy_node(self)  # frees the name for a corrected retry in-process
+            raise
+        self.done: Future = Future()
+        self.resource = self.p["resource"]
+        self.ctl = Acutrol3000(
+            Transport(self.resource, self.p["reply_timeout_s"]),
+            dict(zip(rc.JOINT_NAMES, (int(a) for a in self.p["axis_map"]))),
+            math.radians(self.p["settle_position_tol_deg"]),
+            math.radians(self.p["settle_rate_tol_deg_s"]),
+            dict(zip(rc.JOINT_NAMES, (math.radians(r) for r in self.p["max_rate_deg_s"]))))
+        self.pub_js: Any = None  # created on the first activation (see on_activate)
+        self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move)
+        self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin)
+        self.create_service(StopAxes, rc.SRV_STOP, self.on_stop)
+        self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)
+        self.lost: str | None = None  # the cause, while the link is down (configured only)
+        self.autostart = self.p["autostart"]
+        self.backoff_first, self.backoff_max = self.p["reconnect_backoff_s"]
+        self.backoff = self.backoff_first
+        self.next_attempt = 0.0  # monotonic time of the next (re)connection attempt
+        self.next_watch = 0.0
+        self.logged_fault: str | None = None  # a repeated fault is logged once
+        self.failed_starts = 0  # autostart attempts that failed in a row
+        self.interlocks_seen: dict[str, str] = {}  # as last polled: a trip is logged at once
+        self.signal: int | None = None
+        self.poll_s = 1.0 / self.p["poll_rate_hz"]
+        rc.steady_timer(self, self.poll_s, self.on_tick)
+
+    @property
+    def state_label(self) -> str:
+        """The lifecycle state ('unconfigured', 'inactive', 'active', ...): rclpy keeps it in
+        the state machine and has no public getter."""
+        return self._state_machine.current_state[1]
+
+    # --- faults ---------------------------------------------------------------------------
+    def fault(self, text: str) -> None:
+        """Log a fault as an error once (until something succeeds), then at debug level."""
+        if text != self.logged_fault:
+            self.get_logger().error(text)
+            self.logged_fault = text
+        else:
+            self.get_logger().debug(text)
+
+    def link_lost(self, exc: TransportError) -> None:
+        if self.lost is None:
+            self.fault(f"lost the connection to the controller at {exc.resource}: {exc.cause}; "
+                       "services refuse until it is back, reconnecting with back-off")
+        self.lost = exc.cause
+        self.ctl.close()
+        self.backoff = self.backoff_first
+        self.schedule_retry()
+
+    def schedule_retry(self) -> None:
+        """The next attempt after the current back-off, which then doubles up to its max."""
+        self.next_attempt = time.monotonic() + self.backoff
+        self.backoff = min(2.0 * self.backoff, self.backoff_max)
+
+    # --- the tick: autostart, reconnection, polling, shutdown -----------------------------
+    def on_tick(self) -> None:
+        if self.signal is not None:
+            self.finish()
+            return
+        now = time.monotonic()
+        state = self.state_label
+        if self.lost is not None:
+            if state in ("inactive", "active") and now >= self.next_attempt:
+                self.reconnect()
+        elif self.autostart:
+            if now >= self.next_attempt:
+                self.autostart_step()
+        elif state == "active":
+            self.poll()
+        elif state == "inactive" and now >= self.next_watch:
+            self.next_watch = now + INACTIVE_WATCH_S
+            self.poll()
+
+    def autostart_step(self) -> None:
+        if self.state_label == "unconfigured":
+            self.trigger_configure()
+        if self.state_label == "inactive" and self.lost is None:
+            self.trigger_activate()
+        if self.state_label == "active":
+            self.autostart, self.failed_starts = False, 0
+            self.backoff = self.backoff_first
+        elif self.lost is None:
+            self.failed_starts += 1
+            self.schedule_retry()
+
+    def reconnect(self) -> None:
+        """Connect again and re-read the state (identify, limits, interlocks); if active,
+        reset and re-servo."""
+        try:
+            identity = self.ctl.connect()
+            interlocks = self.ctl.interlocks()
+        except (TransportError, ControllerError) as exc:
+            self.ctl.close()
+            self.get_logger().debug(f"reconnection to {self.resource} failed: {exc}")
+            self.schedule_retry()
+            return
+        self.lost, self.logged_fault, self.backoff = None, None, self.backoff_first
+        self.get_logger().info(f"reconnected to {identity.idn} at {self.resource}; "
+                               f"interlocks {interlocks}")
+        if self.state_label == "active":
+            try:
+                for error in self.ctl.reset_interlocks():
+                    self.get_logger().warning(f"interlock reset cleared: {error}")
+                self.ctl.servo()
+                self.get_logger().info("interlocks reset, every axis servoing again")
+            except TransportError as exc:
+                self.link_lost(exc)
+            except ControllerError as exc:
+                self.fault(f"after reconnecting: {exc}")
+
+    def poll(self) -> None:
+        try:
+            state = self.ctl.read_state(modes=False, interlocks=True)
+        except TransportError as exc:
+            self.link_lost(exc)
+            return
+        self.publish(state)
+        self.watch_interlocks(state.interlocks or {})
+
+    def watch_interlocks(self, interlocks: dict[str, str]) -> None:
+        """Log an interlock change when the poll sees it (the error queue is left for the
+        next command's refusal to report)."""
+        for joint, now in interlocks.items():
+            before = self.interlocks_seen.get(joint)
+            if before is None or now == before:
+                continue
+            if now == "fault":
+                self.get_logger().error(
+                    f"the {joint} axis' interlock tripped (Fault): commands to it are refused "
+                    "with the controller's report; deactivate and activate to reset it")
+            else:
+                self.get_logger().info(f"the {joint} axis' interlock is {now} (was {before})")
+        self.interlocks_seen = dict(interlocks)
+
+    def publish(self, state: TableState) -> None:
+        """One JointState, stamped with the host clock at the reply (publishes when active)."""
+        if self.pub_js is None:
+            return
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(state.stamp_ns, 1_000_000_000)
+        msg.header.frame_id = self.p["frame_id"]
+        msg.name = list(rc.JOINT_NAMES)
+        msg.position = [state.position[j] for j in rc.JOINT_NAMES]
+        msg.velocity = [state.velocity[j] for j in rc.JOINT_NAMES]
+        self.pub_js.publish(msg)
+
+    # --- lifecycle --------------------------------------------------------------------------
+    @transition
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            identity = self.ctl.connect()
+            interlocks = self.ctl.interlocks()
+        except (TransportError, ControllerError) as exc:
+            self.ctl.close()
+            text = f"configure failed: {exc}"
+            if self.autostart and isinstance(exc, TransportError) and self.failed_starts < 3:
+                # a controller (or the twin's emulator) still starting: an error only if
+                # it stays unreachable for a few back-off rounds
+                self.get_logger().warning(f"{text}; retrying with back-off")
+            else:
+                self.fault(text)
+            return FAILURE
+        self.lost, self.logged_fault = None, None
+        limits = ", ".join(f"{j} {math.degrees(lim.rate_rate):g} deg/s "
+                           f"{math.degrees(lim.accel_rate):g} deg/s^2"
+                           for j, lim in identity.limits.items())
+        self.get_logger().info(f"configured: {identity.idn} at {self.resource}; axes "
+                               f"{self.ctl.axis_map} of {identity.system}; rate-mode limits "
+                               f"{limits}; interlocks {interlocks}")
+        for error in identity.stale_errors:
+            self.get_logger().warning(f"cleared at connect: {error}")
+        return SUCCESS
+
+    @transition
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.lost is not None:
+            self.fault(f"cannot activate: the connection to {self.resource} is lost "
+                       f"({self.lost})")
+            return FAILURE
+        try:
+            for error in self.ctl.reset_interlocks():
+                self.get_logger().warning(f"interlock reset cleared: {error}")
+            self.ctl.servo()
+        except TransportError as exc:
+            self.link_lost(exc)
+            return FAILURE
+        except ControllerError as exc:
+            self.fault(f"activate failed: {exc}")
+            return FAILURE
+        if self.pub_js is None:
+            # Only now: a client that waits for /joint_states and the services (the
+            # calibration) must not start commanding a driver that has never been active.
+            self.pub_js = self.create_lifecycle_publisher(
+                JointState, rc.JOINT_STATES,
+                rc.named_qos(self.p["joint_states_qos"], self.p["joint_states_depth"]))
+        self.get_logger().info("active: interlocks reset, every axis servoing")
+        return super().on_activate(state)  # enables the lifecycle publisher
+
+    def stop_and_wait(self) -> None:
+        """Controlled stop of every axis, publishing the joint states until all rest."""
+        if self.lost is not None:
+            self.fault(f"cannot stop the axes: the connection to {self.resource} is lost "
+                       f"({self.lost})")
+            return
+        try:
+            self.ctl.stop_all_and_wait_for_rest(self.p["stop_timeout_s"], self.poll_s,
+                                                self.publish, abort=self.done.done)
+            self.get_logger().info("every axis at rest")
+        except TransportError as exc:
+            self.link_lost(exc)
+        except CommandRefused as exc:  # raised once every axis is at rest
+            self.fault(f"stop: {exc}; every axis at rest nonetheless")
+        except ControllerError as exc:
+            self.fault(f"stop: {exc}")
+
+    @transition
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.stop_and_wait()
+        return super().on_deactivate(state)
+
+    def release(self) -> None:
+        """Open the interlocks (if the link is up) and close the link."""
+        if self.lost is None and self.ctl.transport.is_open:
+            try:
+                self.ctl.open_interlocks()
+                self.get_logger().info("interlocks open")
+            except (TransportError, ControllerError) as exc:
+                self.get_logger().warning(f"opening the interlocks: {exc}")
+        self.ctl.close()
+        self.lost, self.interlocks_seen = None, {}
+
+    @transition
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.release()
+        return SUCCESS
+
+    @transition
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if state.label == "active":
+            self.stop_and_wait()
+            super().on_deactivate(state)
+        self.release()
+        return SUCCESS
+
+    @transition
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.ctl.close()
+        self.lost = None
+        return SUCCESS
+
+    # --- process end ----------------------------------------------------------------------
+    def on_signal(self, signum: int) -> None:
+        """SIGINT/SIGTERM: the next tick deactivates (controlled stop), cleans up and ends
+        (exit 0); a second signal ends at once."""
+        if self.signal is not None and not self.done.done():
+            self.done.set_result(128 + signum)
+        self.signal = signum
+
+    def finish(self) -> None:
+        if self.done.done():
+            return
+        if self.state_label == "active":
+            self.trigger_deactivate()
+        if self.state_label == "inactive":
+            self.trigger_cleanup()
+        if self.state_label not in ("unconfigured", "finalized"):
+            self.trigger_shutdown()
+        self.ctl.close()
+        if not self.done.done():
+            self.done.set_result(0)
+
+    def destroy_node(self) -> None:
+        self.ctl.close()
+        super().destroy_node()
+
+    # --- services ---------------------------------------------------------------------------
+    def refusal(self) -> str | None:
+        """Why no command can be served now: not active, or the link is lost."""
+        state = self.state_label
+        if state != "active":
+            return f"acutrol_driver is {state} (not active): no table commands"
+        if self.lost is not None:
+            return (f"the connection to the controller at {self.resource} is lost "
+                    f"({self.lost}); reconnecting")
+        return None
+
+    def serve(self, response: Any, what: str, command: Callable[[], None]) -> Any:
+        reason = self.refusal()
+        if reason is None:
+            try:
+                command()
+            except TransportError as exc:
+                self.link_lost(exc)
+                reason = (f"the connection to the controller at {exc.resource} is lost "
+                          f"({exc.cause}); reconnecting")
+            except ControllerError as exc:
+                reason = str(exc)
+        response.success = reason is None
+        response.reason = reason or ""
+        if reason:
+            self.get_logger().warning(f"refused {what}: {reason}")
+        return response
+
+    def on_move(self, request: MoveAxes.Request, response: MoveAxes.Response
+                ) -> MoveAxes.Response:
+        axes, positions = list(request.axes), list(request.positions)
+        return self.serve(response, f"move {axes or 'all'} to {positions} rad", lambda: (
+            self.ctl.move(targets_from_request(rc.JOINT_NAMES, axes, positions))))
+
+    def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response
+                ) -> SpinAxis.Response:
+        return self.serve(response, f"spin {request.axis} at {request.rate} rad/s",
+                          lambda: self.ctl.spin(request.axis, request.rate))
+
+    def on_stop(self, request: StopAxes.Request, response: StopAxes.Response
+                ) -> StopAxes.Response:
+        axes = list(request.axes)
+        return self.serve(response, f"stop {axes or 'all'}", lambda: self.ctl.stop(axes))
+
+    def on_status(self, _request: GetAxesStatus.Request, response: GetAxesStatus.Response
+                  ) -> GetAxesStatus.Response:
+        """The controller's state now; empty (all_settled false) when refused."""
+        reason = self.refusal()
+        if reason is None:
+            try:
+                state = self.ctl.read_state(modes=True, interlocks=True)
+            except TransportError as exc:
+                self.link_lost(exc)
+                reason = f"the connection to the controller at {self.resource} is lost"
+        if reason is not None:
+            self.get_logger().warning(f"status refused: {reason}")
+            response.all_settled = False
+            return response
+        settled = self.ctl.settled(state)
+        response.axes = list(rc.JOINT_NAMES)
+        response.modes = [state.modes[j] for j in rc.JOINT_NAMES]
+        response.settled = [settled[j] for j in rc.JOINT_NAMES]
+        response.position = [state.position[j] for j in rc.JOINT_NAMES]
+        response.velocity = [state.velocity[j] for j in rc.JOINT_NAMES]
+        response.all_settled = all(response.settled)
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    raise SystemExit(rc.run_node(AcutrolDriver, args))
