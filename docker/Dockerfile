@@ -15,6 +15,8 @@ RUN pip3 install --break-system-packages --no-deps \
         allantools==2024.6 rich==15.0.0 markdown-it-py==4.3.0 mdurl==0.1.2 Pygments==2.21.0
 # labtwin study montecarlo: dask.distributed with its own dependencies (pure Python wheels)
 RUN pip3 install --break-system-packages dask==2026.11.0 distributed==2026.11.0
+# acutrol_driver: ACL through pyvisa's pure-Python backend
+RUN pip3 install --break-system-packages pyvisa==1.16.2 pyvisa-py==0.8.1
 
 WORKDIR /labtwin
 COPY src ros2_ws/src

@@ -1,7 +1,7 @@
 """The ACUTROL3000 emulator (turntable_node.acl_server) over real TCP sockets, driven by hand
 written ACL strings (not the driver): the parsing rules, status registers and error queue of
-the dialect contract, interlocks, trips, and servo motion against hand-computed profiles.
-Also `labtwin acutrol-emulator` as a process of its own."""
+the dialect (docs/acl-dialect.md), interlocks, trips, and servo motion against
+hand-computed profiles. Also `labtwin acutrol-emulator` as a process of its own."""
 
 from __future__ import annotations
 

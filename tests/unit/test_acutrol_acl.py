@@ -1,5 +1,5 @@
 """acutrol_driver.acl: the strings the driver sends and the parsing of every reply, against
-hand-written expectations (the dialect of /tmp/acl/contract.md, the reference's syntax)."""
+hand-written expectations (the dialect of docs/acl-dialect.md, the reference's syntax)."""
 
 from __future__ import annotations
 

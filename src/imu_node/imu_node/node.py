@@ -132,10 +132,7 @@ class ImuNode(Node):
         return self.model.apply(omega, force)
 
     def on_signal(self, signum: int) -> None:
-        """At wall time a driver ends on request (exit 0, as the runner's graceful stop of a
-        graph without a clock master expects); in sim time a signal interrupts the run."""
-        if not self.done.done():
-            self.done.set_result(128 + signum if self.p["use_sim_time"] else 0)
+        rc.end_on_signal(self.done, self.p["use_sim_time"], signum)
 
     def on_motion(self, msg: SampleBatch) -> None:
         if msg.count == 0:

@@ -157,6 +157,14 @@ def scheduling_policy() -> str:
     return names.get(os.sched_getscheduler(0), "unknown")
 
 
+def end_on_signal(done: Future, use_sim_time: bool, signum: int) -> None:
+    """A source node's SIGINT / SIGTERM: at wall time it ends on request (exit 0, the runner's
+    graceful stop of a graph without a clock master); in sim time the end of stream comes
+    from the clock master, so a signal interrupts the run (128 + signum)."""
+    if not done.done():
+        done.set_result(128 + signum if use_sim_time else 0)
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Process main: create the node (a ParameterError exits 2 with one clear line), spin it
     on an EventsExecutor until it completes its `done` future (its exit code).

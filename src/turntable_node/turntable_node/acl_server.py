@@ -15,8 +15,8 @@ ACL driver can be tested against the twin exactly as it would talk to the real c
   delay (a slow controller) and `freeze(seconds)` (a stuck reply) hold replies, never the
   commands.
 
-Facts: /work/shared/reference/acutrol3000-acl.md. Everything that reference does not state is
-the dialect contract's (/tmp/acl/contract.md) and marked `# ASSUMED` in the constants below:
+Facts: the ACL reference (shared/reference/acutrol3000-acl.md). Everything it does not state is
+the dialect's (docs/acl-dialect.md) and marked `# ASSUMED` in the constants below:
 the one place to change for a real controller's manual.
 """
 
@@ -57,7 +57,7 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-# --- the dialect: every ASSUMED item of the contract, in one place ------------------------
+# --- the dialect: every ASSUMED item of docs/acl-dialect.md, in one place ----------
 HOST = "127.0.0.1"  # the emulator's only address: it has no access control
 DEFAULT_PORT = 9878  # reference: the controller's real-time computer listens on 9878
 TERMINATOR = "\n"  # ASSUMED framing: one program message per line ("\r\n" accepted)

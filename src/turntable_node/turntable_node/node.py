@@ -120,10 +120,7 @@ class TurntableNode(Node):
         return server
 
     def on_signal(self, signum: int) -> None:
-        """In ACL mode the table ends on request (exit 0, a controller at wall time);
-        otherwise a signal interrupts the run (128 + signum, rc.run_node's default)."""
-        if not self.done.done():
-            self.done.set_result(0 if self.acl is not None else 128 + signum)
+        rc.end_on_signal(self.done, self.p["use_sim_time"], signum)
 
     def destroy_node(self) -> None:
         """ACL mode: stop serving, then one line ACL_STATS <json of the command counts>."""

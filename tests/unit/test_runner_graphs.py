@@ -1,0 +1,81 @@
+"""Which processes `labtwin run` starts for a scenario, checked before any starts: the twin,
+the twin behind its controller's ACL (adds the driver), the real lab (driver, calibration,
+recorder only, the IMU topic remapped)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from labtwin.params import ParameterError
+from labtwin_cli.runner import (
+    ACL_TWIN_GRAPH,
+    GRAPH,
+    REAL_LAB_GRAPH,
+    graph_of,
+    remaps,
+    validate_scenario,
+)
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+
+
+def nodes(graph) -> list[str]:
+    return [node for _, _, node in graph]
+
+
+def write(tmp_path: Path, doc: dict) -> Path:
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_each_scenario_names_its_graph():
+    cases = {"ideal.yaml": GRAPH, "hardware/twin_acl.yaml": ACL_TWIN_GRAPH,
+             "hardware/ac3350.yaml": REAL_LAB_GRAPH}
+    for name, graph in cases.items():
+        checked = validate_scenario(SCENARIOS / name)
+        assert graph_of(checked) == graph, name
+        assert set(checked) - {"labtwin_run"} == set(nodes(graph)), name
+    assert nodes(REAL_LAB_GRAPH) == ["recorder_node", "calibration_node", "acutrol_driver"]
+    assert "lab_env_node" not in nodes(ACL_TWIN_GRAPH)  # no clock master at wall time
+
+
+def test_a_real_lab_remaps_the_imu_topic_for_calibration_and_recorder(tmp_path):
+    doc = yaml.safe_load((SCENARIOS / "hardware" / "ac3350.yaml").read_text())
+    assert remaps(validate_scenario(SCENARIOS / "hardware" / "ac3350.yaml")) == {}
+    doc["labtwin_run"]["ros__parameters"]["imu_topic"] = "/xsens/imu/data"
+    assert remaps(validate_scenario(write(tmp_path, doc))) == {
+        "calibration_node": ["/imu/data:=/xsens/imu/data"],
+        "recorder_node": ["/imu/data:=/xsens/imu/data"]}
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d.update(imu_node={"ros__parameters": {"grade": "tactical"}}),
+     r"\['imu_node'\] name nodes that graph 'real_lab' does not start"),
+    (lambda d: d["labtwin_run"]["ros__parameters"].update(graph="lab"),
+     r"labtwin_run.graph = 'lab'"),
+    (lambda d: d["acutrol_driver"]["ros__parameters"].update(poll_rate_hz=0.0),
+     r"acutrol_driver.poll_rate_hz = 0.0"),
+    (lambda d: d["/**"]["ros__parameters"].update(use_sim_time=True),
+     r"acutrol_driver: use_sim_time = true is refused"),
+])
+def test_a_real_lab_scenario_is_refused_before_anything_starts(tmp_path, change, message):
+    doc = yaml.safe_load((SCENARIOS / "hardware" / "ac3350.yaml").read_text())
+    change(doc)
+    with pytest.raises(ParameterError, match=message):
+        validate_scenario(write(tmp_path, doc))
+
+
+def test_the_twin_takes_no_driver_block_and_no_imu_topic(tmp_path):
+    doc = yaml.safe_load((SCENARIOS / "ideal_short.yaml").read_text())
+    doc["acutrol_driver"] = {"ros__parameters": {"poll_rate_hz": 50.0}}
+    with pytest.raises(ParameterError, match=r"\['acutrol_driver'\] name nodes that graph "
+                                             "'twin' does not start"):
+        validate_scenario(write(tmp_path, doc))
+    del doc["acutrol_driver"]
+    doc["labtwin_run"] = {"ros__parameters": {"imu_topic": "/other"}}
+    with pytest.raises(ParameterError, match="applies to graph 'real_lab' only"):
+        validate_scenario(write(tmp_path, doc))
