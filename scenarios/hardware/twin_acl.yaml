@@ -37,14 +37,22 @@ acutrol_driver:
     poll_rate_hz: 100.0
 calibration_node:
   ros__parameters:
-    rate_deg_s: 360.0
+    # One turn per rate pose: a joint-state stamp that lags the controller's sample by a
+    # varying latency (the driver stamps at the reply) shifts the window's end by a fraction
+    # of a turn, and the Earth rate no longer cancels over it: 15 deg/h x 1/1000 turn =
+    # 0.015 deg/h of gyro bias for a 1 ms lag at 360 deg/s (seen on a loaded host). At
+    # 120 deg/s it is 1/3000 turn (0.005 deg/h); a real schedule's 10 turns at 40 deg/s
+    # make it 1/90000.
+    rate_deg_s: 120.0
     rate_turns: 1
     static_window_s: 0.5
     settle_hold_s: 0.2
     settle_timeout_s: 20.0
-    # The driver's polls on a loaded host pause now and then (one of ~70 ms in a 27 s run
-    # on 2 cores): a joint-state gap inside a window refuses the pose, yet the reference
-    # motion of a static or constant-rate pose interpolates exactly across it. The IMU's
-    # device stamps have no gaps unless samples are lost.
-    gap_periods: 10.0
+    # The driver's polls on a loaded host pause now and then (70 ms in a 27 s run on 2
+    # cores, 140 ms under a load of 10): a joint-state gap inside a window would refuse the
+    # pose, yet the reference motion of a static or constant-rate pose interpolates exactly
+    # across it (up to half a turn). The IMU keeps a tight rule: its device stamps have no
+    # gaps unless samples are lost, and lost IMU samples do bias a mean.
+    gap_periods: 3.0
+    joint_states_gap_periods: 50.0
     stall_timeout_s: 5.0  # a silent driver fails the run in seconds, not minutes

@@ -204,6 +204,22 @@ def test_a_hole_inside_a_window_is_named_and_not_averaged_over(tmp_path):
     assert errors_of(doc, rec) == []  # five static poses still determine the accelerometer
 
 
+def test_a_table_drivers_pause_is_tolerated_only_under_its_own_gap_rule(tmp_path):
+    """70 ms without /joint_states inside a rate and a static window (a driver's poll that
+    stalled): the default rule (1.5 periods) refuses both poses; joint_states_gap_periods =
+    10 accepts them, the IMU's rule unchanged, and the estimate stays within tolerance
+    (the reference motion of a constant-rate or static pose interpolates across it)."""
+    pauses = tuple(Drop(JOINT_TOPIC, mid_window(label) - 0.035, mid_window(label) + 0.035)
+                   for label in ("+y rate", "-z up"))
+    rec = emulate(tmp_path / "bag", drops=pauses)
+    _, warnings, _ = offline.calibrate_bag(rec.path, params())
+    assert sum(JOINT_TOPIC in w for w in warnings) == 2, warnings
+    loose = {**params(), "joint_states_gap_periods": 10.0}
+    doc, warnings, _ = offline.calibrate_bag(rec.path, loose)
+    assert [p["label"] for p in doc["poses"]] == LABELS, warnings
+    assert errors_of(doc, rec) == []
+
+
 def test_labtwin_calibrate_on_a_realistic_bag(tmp_path, capsys):
     """The CLI with the run's scenario next to the bag: every imperfection at once."""
     run = tmp_path / "run"

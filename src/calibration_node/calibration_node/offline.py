@@ -31,6 +31,7 @@ from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import (
     STREAMS,
     Event,
+    ImuTransform,
     Sequencer,
     lockstep_command_index,
     lockstep_hold,
@@ -99,11 +100,15 @@ def calibration_params(scenario: str | Path | None = None, schedule: str | None 
     return values
 
 
-def calibrate_bag(bag_dir: str | Path, params: Mapping) -> tuple[dict, list[str], BagSource]:
+def calibrate_bag(bag_dir: str | Path, params: Mapping, correct: ImuTransform | None = None
+                  ) -> tuple[dict, list[str], BagSource]:
     """Replay a bag: (results document with `truth` if recorded, warnings, the bag source
-    with its recovery counts). OfflineError / BagError for a bag that gives no result."""
+    with its recovery counts). OfflineError / BagError for a bag that gives no result.
+    `correct`: applied to the IMU samples before averaging (Sequencer.imu_correction), so
+    the calibration is that of the corrected data (`labtwin verify`)."""
     source = BagSource(bag_dir)
     replay = Replay(sequencer_from_params(params), params)
+    replay.seq.imu_correction = correct
     try:
         check_topics(source)
         run_replay(source, replay)

@@ -6,7 +6,7 @@ The `survey.*` and `uut.*` values are the lab and the mount AS THE CALIBRATION A
 
 from typing import Any
 
-from labtwin.params import SUBSCRIPTION_QOS, Param
+from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError
 from labtwin.schedule import BUILTIN_SCHEDULES
 
 SCHEMA = {
@@ -19,17 +19,17 @@ SCHEMA = {
     "rate_turns": Param("int", 10, "whole turns averaged per rate pose (10 at 40 deg/s = 90 s)",
                         1, 100000),
     "static_window_s": Param("float", 10.0, "averaging window of a static pose (s)", 1e-3, 1e5),
-    "settle_hold_s": Param("float", 0.5, "time the table must hold the command before averaging",
-                           0.0, 600.0),
-    "settle_timeout_s": Param("float", 120.0, "sim time a pose may take to settle", 0.1, 1e5),
+    "settle_hold_s": Param("float", 0.5, "time the table must hold the command before "
+                           "averaging (s)", 0.0, 600.0),
+    "settle_timeout_s": Param("float", 120.0, "sim time a pose may take to settle (s)", 0.1, 1e5),
     "settle_rate_tol_deg_s": Param("float", 1e-3, "rate tolerance of 'settled' (deg/s)", 0.0, 10.0),
     "settle_position_tol_deg": Param("float", 1e-3, "position tolerance of 'settled' (deg)",
                                      0.0, 10.0),
-    "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of this node",
+    "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of this node (s)",
                              0.01, 3600.0),
-    "startup_timeout_s": Param("float", 30.0, "wall time to wait for the table and the IMU",
+    "startup_timeout_s": Param("float", 30.0, "wall time to wait for the table and the IMU (s)",
                                0.1, 3600.0),
-    "stall_timeout_s": Param("float", 30.0, "wall time without new samples before giving up",
+    "stall_timeout_s": Param("float", 30.0, "wall time without new samples before giving up (s)",
                              0.1, 86400.0),
     "imu_rate_hz": Param("float", 0.0, "nominal /imu/data rate (Hz; 0 = estimate it from the "
                          "stamps)", 0.0, 100000.0),
@@ -37,11 +37,16 @@ SCHEMA = {
                                   "it from the stamps)", 0.0, 100000.0),
     "gap_periods": Param("float", 1.5, "an interval over this many nominal periods of a stream "
                          "is a gap (refuses a window it lies in)", 1.01, 1000.0),
+    "joint_states_gap_periods": Param("float", 0.0, "the gap rule of /joint_states alone "
+                                      "(periods; 0 = gap_periods): a table driver's polls pause "
+                                      "now and then, and the reference motion of a static or "
+                                      "constant-rate pose interpolates exactly across them",
+                                      0.0, 1000.0),
     "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
                         "auto (match the discovered publishers, as rosbag2 does) or a profile",
                         choices=SUBSCRIPTION_QOS),
     "service_timeout_s": Param("float", 5.0, "wall time to wait for the table's answer before "
-                               "its status is read", 0.05, 3600.0),
+                               "its status is read (s)", 0.05, 3600.0),
     "service_retries": Param("int", 5, "status reads (and, where the command did not take "
                              "effect, resends) before giving up on a table command", 0, 1000),
     "sample_topic_depth": Param("int", 4000, "queue depth of /imu/data and /joint_states", 10,
@@ -65,3 +70,7 @@ def validate_extra(values: dict[str, Any]) -> None:
     from calibration_node.plan import checked_steps
 
     checked_steps(values)
+    gap = values["joint_states_gap_periods"]
+    if 0.0 < gap < SCHEMA["gap_periods"].low:
+        raise ParameterError(f"calibration_node.joint_states_gap_periods = {gap}: expected 0 "
+                             f"(= gap_periods) or at least {SCHEMA['gap_periods'].low}")

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -58,6 +58,7 @@ from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 STREAMS = (IMU_DATA, JOINT_STATES)
 HISTORY = 16  # joint samples kept from before a window (the IMU's first interval needs them)
 PARSE = 4096  # samples parsed at a time
+ImuTransform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -154,12 +155,16 @@ class Sequencer:
 
     def __init__(self, steps: Sequence[Step], rule: SettleRule, lab: Lab, mount: Mount,
                  periods: Mapping[str, float] | None = None,
-                 gap_periods: float = GAP_PERIODS) -> None:
+                 gap_periods: float | Mapping[str, float] = GAP_PERIODS) -> None:
+        """gap_periods: the gap rule of every stream, or per stream (default GAP_PERIODS)."""
         if not steps:
             raise ValueError("empty schedule: expected at least one step")
         self.steps, self.rule, self.lab, self.mount = list(steps), rule, lab, mount
         periods = periods or {}
-        self.streams = {t: _Stream(StreamStats(t, periods.get(t, 0.0), gap_periods))
+        gaps = (gap_periods if isinstance(gap_periods, Mapping)
+                else dict.fromkeys(STREAMS, gap_periods))
+        self.streams = {t: _Stream(StreamStats(t, periods.get(t, 0.0),
+                                               gaps.get(t, GAP_PERIODS)))
                         for t in STREAMS}
         self.step_index = 0
         self.phase = "command"  # command, settle, window, done, failed
@@ -172,6 +177,9 @@ class Sequencer:
         self._detector: SettleDetector | None = None
         self._settle_from: int | None = None  # first joint stamp of this step's settling
         self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY)
+        # every averaged IMU sample's (omega, force) passes through it (None: as measured):
+        # `labtwin verify` calibrates corrected data (labtwin.correction.ImuCorrection.apply)
+        self.imu_correction: ImuTransform | None = None
 
     @property
     def step(self) -> Step:
@@ -380,6 +388,8 @@ class Sequencer:
         if stop <= imu.pos:
             return False
         t, omega, force = parse_imu(imu.raws[imu.pos:stop])
+        if self.imu_correction is not None:
+            omega, force = self.imu_correction(omega, force)
         self._check_gaps(w, IMU_DATA, t, w.imu_last_ns)
         w.mean.add_imu(t, omega, force)
         w.imu_last_ns = int(t[-1])
@@ -495,5 +505,6 @@ def sequencer_from_params(p: Mapping) -> Sequencer:
     periods = {IMU_DATA: 1.0 / p["imu_rate_hz"] if p["imu_rate_hz"] > 0 else 0.0,
                JOINT_STATES: (1.0 / p["joint_states_rate_hz"] if p["joint_states_rate_hz"] > 0
                               else 0.0)}
-    return Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods,
-                     p["gap_periods"])
+    gaps = {IMU_DATA: p["gap_periods"],
+            JOINT_STATES: p.get("joint_states_gap_periods") or p["gap_periods"]}
+    return Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods, gaps)

@@ -1,0 +1,1 @@
+"""Applies a labtwin calibration (results.yaml) to raw sensor_msgs/Imu."""
