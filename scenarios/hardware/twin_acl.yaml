@@ -3,7 +3,7 @@
 # /joint_states, acutrol_driver talks to it exactly as it talks to a real ACUTROL3000 and
 # publishes the joint states it polls, imu_node sends like a real IMU driver (its own rate,
 # a drifting clock, host-timer bursts). No clock master: no environment at wall time.
-# A short schedule: about 40 s of wall time.
+# A short schedule: about 45 s of wall time.
 /**:
   ros__parameters:
     use_sim_time: false
