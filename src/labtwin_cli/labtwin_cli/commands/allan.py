@@ -8,6 +8,27 @@ eq 11) on a grid of ten taus per decade up to a quarter of the record (Stable32'
 for oadev); the model curves are the closed-form ADEV of each noise term (IEEE Std 952-1997
 Annex C, imu_node.noise.expected_adev). Output: DIR/allan_gyro.png, DIR/allan_accel.png and
 DIR/allan.json (taus, measured ADEV per axis and model curves, in the units named there).
+
+What of a bag is analysed (a table move inside the record would dominate every tau):
+  default   the static segments found in /joint_states: every joint's |velocity| within
+            --rest-rate (the run's calibration_node settle_rate_tol_deg_s, default 1e-3
+            deg/s), from --settle seconds (2 s) after the table came to rest to its last rest
+            sample; the longest one, or with `--segment all` all of them pooled (each tau's
+            second differences from every segment long enough, none across a move). A bag
+            without /joint_states is taken whole (a warning if the gyro shows motion).
+  --pose    the averaging window(s) of a pose of the run's results.yaml (start_time_s,
+            duration_s: durations from the run's first stamp of /imu/data or /joint_states).
+  --range   START:END seconds from that same first stamp.
+The model (curves and check) is the run's scenario (BAG_DIR/../scenario.yaml or --scenario:
+imu_node.grade with its model.* overrides), else --grade, else the tactical preset, said so;
+an explicit --grade wins over the scenario (a note names the scenario's grade).
+
+Noise coefficients (stdout, allan.json "noise", `--kalibr FILE`): the white-noise density N
+is the -1/2 slope line's sigma at tau = 1 s, the random walk K the +1/2 line's at tau = 3 s
+(IEEE Std 952-1997 Annex C; kalibr wiki "IMU Noise Model"), each line fitted over the region
+where its term dominates (imu_node.allan.noise_coefficients); where no such region lies in
+the record the value is an upper bound. Each is printed beside the model's coefficient and
+their ratio, with a warning when the model lies outside the estimate's 3-sigma band.
 """
 
 from __future__ import annotations
@@ -17,6 +38,7 @@ import json
 import math
 import sys
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +49,14 @@ HELP = "Allan deviation of a bag's /imu/data or of synthetic static data (Figure
 DEFAULT_GRADE = "tactical"
 DEFAULT_RATE_HZ = 400.0
 DEFAULT_DURATION_S = 7200.0
+DEFAULT_SETTLE_S = 2.0  # s cut after the table comes to rest (foundation, servo ringing)
+DEFAULT_REST_RATE_DEG_S = 1e-3  # calibration_node settle_rate_tol_deg_s default
 MIN_SAMPLES = 16
 MAX_SAMPLES = 10_000_000  # ~240 MB per (N, 3) float64 stream
 CHUNK = 1 << 18  # samples per ImuModel.apply call (the model streams its noise state)
-PARSE_BLOCK = 1 << 16  # /imu/data messages parsed at a time
+PARSE_BLOCK = 1 << 16  # messages parsed at a time
 IMU_TOPIC, IMU_TYPE = "/imu/data", "sensor_msgs/msg/Imu"
+JOINT_TOPIC, JOINT_TYPE = "/joint_states", "sensor_msgs/msg/JointState"
 STOP_RATIO = 4  # largest tau = record / 4 (Stable32, oadev)
 TAUS_PER_DECADE = 10
 DEG_PER_H = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
@@ -44,6 +69,11 @@ TERM_LABELS = {
     "common": {"quantisation": "quantisation Q", "bias_instability": "bias instability B",
                "rate_ramp": "rate ramp R", "markov": "Gauss-Markov"},
 }
+QUANTITY = {"noise_density": ("noise density", "N"), "random_walk": ("random walk", "K")}
+KALIBR_UNITS = {("gyro", "noise_density"): "rad/s/sqrt(Hz)",
+                ("gyro", "random_walk"): "rad/s^2/sqrt(Hz)",
+                ("accel", "noise_density"): "m/s^2/sqrt(Hz)",
+                ("accel", "random_walk"): "m/s^3/sqrt(Hz)"}
 
 
 class AllanError(ValueError):
@@ -51,7 +81,8 @@ class AllanError(ValueError):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """SCENARIO|BAG (optional), --out DIR, --duration, --rate, --grade."""
+    """SCENARIO|BAG (optional), --out DIR, --duration, --rate, --grade; for a bag --pose,
+    --range, --segment, --settle, --rest-rate, --scenario, --results; --kalibr FILE."""
     parser.add_argument("source", nargs="?", metavar="SCENARIO|BAG",
                         help="a rosbag2 directory (with metadata.yaml) or a scenario .yaml "
                              "(its imu_node grade / sample_rate_hz); default: synthetic")
@@ -61,8 +92,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, metavar="HZ",
                         help=f"synthetic sample rate (Hz, default {DEFAULT_RATE_HZ:g})")
     parser.add_argument("--grade", metavar="NAME",
-                        help=f"IEEE 647 grade preset (default {DEFAULT_GRADE}); for a bag "
-                             "it gives the model curves")
+                        help="IEEE 647 grade preset of the model (for a bag: default the "
+                             f"run's scenario.yaml, else {DEFAULT_GRADE})")
+    parser.add_argument("--kalibr", metavar="FILE",
+                        help="also write kalibr's imu.yaml (noise densities, random walks)")
+    bag = parser.add_argument_group("bag")
+    bag.add_argument("--pose", metavar="LABEL",
+                     help="analyse the window(s) of this pose of the run's results.yaml")
+    bag.add_argument("--range", metavar="START:END",
+                     help="analyse this span (s from the bag's first IMU/joint stamp)")
+    bag.add_argument("--segment", choices=("longest", "all"),
+                     help="static segments from /joint_states: the longest (default) or "
+                          "all of them pooled")
+    bag.add_argument("--settle", type=float, metavar="S",
+                     help=f"margin after the table comes to rest (s, default "
+                          f"{DEFAULT_SETTLE_S:g})")
+    bag.add_argument("--rest-rate", type=float, metavar="DEG_S",
+                     help="joint rate tolerance of 'at rest' (deg/s; default the scenario's "
+                          "calibration_node settle_rate_tol_deg_s, else "
+                          f"{DEFAULT_REST_RATE_DEG_S:g})")
+    bag.add_argument("--scenario", metavar="FILE",
+                     help="the run's scenario (default BAG_DIR/../scenario.yaml if it exists)")
+    bag.add_argument("--results", metavar="FILE",
+                     help="results.yaml for --pose (default BAG_DIR/../results.yaml)")
 
 
 def classify(path: str | None) -> str:
@@ -76,16 +128,36 @@ def classify(path: str | None) -> str:
     return "bag"
 
 
+def imu_model(block: dict[str, Any]) -> tuple[str, Any]:
+    """(grade, ImuModelParams or None for grade ideal) of a scenario's imu_node block, its
+    model.* overrides applied (imu_node.schema.model_params); ParameterError names a bad one."""
+    from imu_node.schema import OPEN_PREFIXES, SCHEMA, model_params
+    from labtwin.params import validate
+
+    values = validate("imu_node", SCHEMA, block, OPEN_PREFIXES)
+    return values["grade"], model_params(values)
+
+
 def settings(args: argparse.Namespace, kind: str) -> dict[str, Any]:
-    """grade, rate_hz, duration_s, seed: command line > scenario imu_node block > defaults."""
+    """grade, params, rate_hz, duration_s, seed: command line > scenario imu_node block >
+    defaults."""
+    from imu_node.grades import preset
+
     block: dict[str, Any] = {}
+    grade, params = args.grade or DEFAULT_GRADE, None
     if kind == "scenario":
         from labtwin.params import load_scenario
 
         scenario = load_scenario(args.source)
         block = scenario.get("imu_node", scenario["/**"])
+        if not args.grade:
+            grade, params = imu_model(block)
+            if params is None:
+                raise AllanError(f"scenario {args.source}: imu_node grade 'ideal' has no noise "
+                                 "model to synthesise: give --grade NAME")
     chosen = {
-        "grade": args.grade or block.get("grade", DEFAULT_GRADE),
+        "grade": grade,
+        "params": params if params is not None else preset(grade),
         "rate_hz": args.rate if args.rate is not None
         else block.get("sample_rate_hz", DEFAULT_RATE_HZ),
         "duration_s": DEFAULT_DURATION_S if args.duration is None else args.duration,
@@ -129,10 +201,32 @@ def synthesise(params: Any, rate_hz: float, samples: int, seed: int
     return gyro, accel
 
 
-def read_bag(path: str) -> tuple[float, np.ndarray, np.ndarray, str | None]:
-    """(rate Hz from the median stamp step, gyro rad/s, accel m/s^2, a note on a truncated
-    recording or None) of a bag's /imu/data; a bag killed before its index is streamed
-    (labtwin.bag.BagSource). AllanError/BagError, one line, for anything not such a bag."""
+# --- reading a bag ----------------------------------------------------------------------------
+
+
+@dataclass
+class Recording:
+    """A bag's /imu/data and /joint_states, each in stamp order without repeated stamps."""
+
+    rate_hz: float  # IMU rate from the median stamp step
+    stamps: np.ndarray  # IMU header stamps, ns
+    gyro: np.ndarray  # rad/s, (N, 3)
+    accel: np.ndarray  # m/s^2, (N, 3)
+    joint_stamps: np.ndarray | None  # ns; None: no usable /joint_states
+    joint_velocity: np.ndarray | None  # rad/s, (M, 3)
+    notes: list[str]
+
+    @property
+    def origin_ns(self) -> int:
+        """The first stamp of either stream: where results.yaml's durations count from."""
+        first = int(self.stamps[0])
+        return first if self.joint_stamps is None else min(first, int(self.joint_stamps[0]))
+
+
+def read_bag(path: str) -> Recording:
+    """The IMU samples and joint velocities of a bag; a bag killed before its index is
+    streamed (labtwin.bag.BagSource). AllanError/BagError, one line, for anything not such
+    a bag."""
     from labtwin.bag import BagError, BagSource
 
     try:
@@ -146,14 +240,18 @@ def read_bag(path: str) -> tuple[float, np.ndarray, np.ndarray, str | None]:
         types = source.topic_types()  # None: truncated, the topics are known once read
         if types is not None and types.get(IMU_TOPIC) != IMU_TYPE:
             raise AllanError(_not_imu_bag(path, types))
+        topics = [IMU_TOPIC]
+        if types is None or types.get(JOINT_TOPIC) == JOINT_TYPE:
+            topics.append(JOINT_TOPIC)
         try:
-            stamps, gyro, accel = _parse_imu_stream(source.messages([IMU_TOPIC]))
+            imu, joints, joint_note = _parse_streams(source.batches(topics))
         except (AllanError, BagError):
             raise
         except Exception as exc:  # rosbags/mcap errors of a damaged file
             raise AllanError(f"bag {path} cannot be read: {type(exc).__name__}: {exc}") from exc
     finally:
         source.close()
+    stamps, gyro, accel = _in_stamp_order(*imu)
     if len(stamps) < MIN_SAMPLES:
         what = "no" if len(stamps) == 0 else f"only {len(stamps)}"
         raise AllanError(f"bag {path} has {what} {IMU_TOPIC} messages: need at least "
@@ -161,12 +259,23 @@ def read_bag(path: str) -> tuple[float, np.ndarray, np.ndarray, str | None]:
     step = float(np.median(np.diff(stamps)))
     if not step > 0:
         raise AllanError(f"bag {path}: {IMU_TOPIC} stamps do not increase")
-    note = None
+    notes = [joint_note] if joint_note else []
     if not source.complete:
-        note = (f"note: bag {path} was not closed ({source.problem}); read "
-                f"{source.recovered} messages from its .mcap"
-                + (f", {source.truncation}" if source.truncation else ""))
-    return 1e9 / step, gyro, accel, note
+        notes.append(f"note: bag {path} was not closed ({source.problem}); read "
+                     f"{source.recovered} messages from its .mcap"
+                     + (f", {source.truncation}" if source.truncation else ""))
+    js_stamps = js_velocity = None
+    if joints is not None and len(joints[0]):
+        js_stamps, _, js_velocity = _in_stamp_order(*joints)
+    return Recording(1e9 / step, stamps, gyro, accel, js_stamps, js_velocity, notes)
+
+
+def _in_stamp_order(stamps: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Sorted by stamp, a repeated stamp kept once (a recorder's duplicates, reordering)."""
+    order = np.argsort(stamps, kind="stable")
+    stamps = stamps[order]
+    keep = np.concatenate([[True], np.diff(stamps) > 0]) if len(stamps) else np.array([], bool)
+    return (stamps[keep], *(c[order][keep] for c in columns))
 
 
 def _not_imu_bag(path: str, types: dict[str, str]) -> str:
@@ -179,21 +288,212 @@ def _not_imu_bag(path: str, types: dict[str, str]) -> str:
             f"({IMU_TYPE}); its topics: {listed or 'none'}")
 
 
-def _parse_imu_stream(messages: Iterable[tuple[str, int, bytes]]
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """labtwin.cdr.parse_imu in blocks of PARSE_BLOCK messages: a 2 h recording (2.9 M
-    messages) never sits in memory as Python bytes objects."""
-    from labtwin.cdr import parse_imu
+def _parse_streams(batches: Iterable[Any]) -> tuple[
+        tuple[np.ndarray, ...], tuple[np.ndarray, ...] | None, str | None]:
+    """(IMU stamps, gyro, accel), (joint stamps, positions, velocities) or None, and a note
+    when the joint states cannot be used, from labtwin.bag.MessageBatch es (read by MCAP
+    chunks); labtwin.cdr parsers in blocks of about PARSE_BLOCK messages, so a 2 h recording
+    never sits in memory as Python bytes objects."""
+    from labtwin.cdr import CdrError, parse_imu, parse_joint_states
+    from labtwin.topics import JOINT_NAMES
 
-    parts, block = [], []
-    for _, _, raw in messages:
-        block.append(raw)
-        if len(block) == PARSE_BLOCK:
-            parts.append(parse_imu(block))
-            block = []
-    if block or not parts:
-        parts.append(parse_imu(block))
-    return tuple(np.concatenate(column) for column in zip(*parts))  # type: ignore[return-value]
+    parsers = {IMU_TOPIC: parse_imu, JOINT_TOPIC: lambda b: parse_joint_states(b, JOINT_NAMES)}
+    parts: dict[str, list] = {IMU_TOPIC: [], JOINT_TOPIC: []}
+    blocks: dict[str, list[bytes]] = {IMU_TOPIC: [], JOINT_TOPIC: []}
+    note = None
+
+    def flush(topic: str) -> None:
+        nonlocal note
+        try:
+            parts[topic].append(parsers[topic](blocks[topic]))
+        except CdrError as exc:
+            if topic == IMU_TOPIC:
+                raise
+            note = (f"note: {JOINT_TOPIC} cannot be used ({exc}): the static segments are "
+                    "not known, the whole record is analysed")
+            parsers[JOINT_TOPIC] = lambda b: None
+        blocks[topic] = []
+
+    for batch in batches:
+        blocks[batch.topic] += batch.raws()
+        if len(blocks[batch.topic]) >= PARSE_BLOCK:
+            flush(batch.topic)
+    for topic in blocks:
+        if blocks[topic] or not parts[topic]:
+            flush(topic)
+    imu = tuple(np.concatenate(c) for c in zip(*parts[IMU_TOPIC]))
+    joint_parts = [p for p in parts[JOINT_TOPIC] if p is not None]
+    joints = (None if note or not joint_parts
+              else tuple(np.concatenate(c) for c in zip(*joint_parts)))
+    return imu, joints, note  # type: ignore[return-value]
+
+
+# --- what of a bag: static segments, a pose, a range ------------------------------------------
+
+
+def run_file(args: argparse.Namespace, option: str, name: str) -> Path | None:
+    """The run's copy of `name` beside the bag (BAG_DIR/../name), or the option's file."""
+    given = getattr(args, option)
+    if given:
+        return Path(given)
+    copy = Path(args.source).resolve().parent / name
+    return copy if copy.is_file() else None
+
+
+def _rest_rate(args: argparse.Namespace, scenario: dict[str, dict[str, Any]] | None) -> float:
+    """Joint rate tolerance of 'at rest' (rad/s): --rest-rate > the scenario's
+    calibration_node settle_rate_tol_deg_s > DEFAULT_REST_RATE_DEG_S."""
+    from imu_node.noise import check_range
+
+    value = args.rest_rate
+    if value is None:
+        block = (scenario or {}).get("calibration_node", {})
+        value = block.get("settle_rate_tol_deg_s", DEFAULT_REST_RATE_DEG_S)
+    check_range("--rest-rate (deg/s)", value, 0.0)
+    return math.radians(float(value))
+
+
+def _slices(rec: Recording, spans_ns: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """IMU index ranges [lo, hi) of stamp spans [start, end]."""
+    lo = np.searchsorted(rec.stamps, [a for a, _ in spans_ns], side="left")
+    hi = np.searchsorted(rec.stamps, [b for _, b in spans_ns], side="right")
+    return [(int(a), int(b)) for a, b in zip(lo, hi)]
+
+
+def _joint_motion(rec: Recording, start_ns: int, end_ns: int) -> float:
+    """Largest |joint velocity| (rad/s) inside a span, 0 without joint states."""
+    if rec.joint_stamps is None:
+        return 0.0
+    inside = (rec.joint_stamps >= start_ns) & (rec.joint_stamps <= end_ns)
+    return float(np.max(np.abs(rec.joint_velocity[inside]), initial=0.0))
+
+
+def _parse_range(text: str) -> tuple[float, float]:
+    try:
+        start, end = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise AllanError(f"--range {text!r}: expected START:END in seconds, e.g. 60:1800"
+                         ) from None
+    if not (math.isfinite(start) and math.isfinite(end) and 0.0 <= start < end):
+        raise AllanError(f"--range {text!r}: expected finite 0 <= START < END (s)")
+    return start, end
+
+
+def _pose_spans(args: argparse.Namespace, origin_ns: int) -> tuple[list[tuple[int, int]], str]:
+    """Stamp spans of every pose labelled --pose in the run's results.yaml."""
+    import yaml
+
+    path = run_file(args, "results", "results.yaml")
+    if path is None or not path.is_file():
+        where = path or Path(args.source).resolve().parent / "results.yaml"
+        raise AllanError(f"--pose {args.pose}: {where} does not exist: expected the run's "
+                         "results.yaml (or give --results FILE)")
+    try:
+        poses = (yaml.safe_load(path.read_text()) or {}).get("poses") or []
+        found = [p for p in poses if p.get("label") == args.pose]
+        spans = [(origin_ns + int(round(float(p["start_time_s"]) * 1e9)),
+                  origin_ns + int(round((float(p["start_time_s"]) + float(p["duration_s"]))
+                                        * 1e9))) for p in found]
+    except (yaml.YAMLError, AttributeError, KeyError, TypeError, ValueError) as exc:
+        raise AllanError(f"{path}: cannot read its poses (label, start_time_s, duration_s): "
+                         f"{type(exc).__name__}: {exc}") from None
+    if not found:
+        labels = ", ".join(dict.fromkeys(str(p.get("label")) for p in poses)) or "none"
+        raise AllanError(f"--pose {args.pose!r} is not a pose of {path}; its poses: {labels}")
+    kinds = sorted({str(p.get("kind")) for p in found})
+    return spans, f"pose '{args.pose}' of {path} ({len(found)} window(s), kind {'/'.join(kinds)})"
+
+
+def select(args: argparse.Namespace, rec: Recording,
+           scenario: dict[str, dict[str, Any]] | None) -> tuple[list[tuple[int, int]], dict]:
+    """IMU index ranges to analyse and a description (allan.json source.selection); notes
+    and warnings go to rec.notes."""
+    from imu_node.allan import static_segments
+
+    chosen = [o for o in ("pose", "range", "segment") if getattr(args, o) is not None]
+    if len(chosen) > 1:
+        raise AllanError(f"--{chosen[0]} and --{chosen[1]} exclude each other: give one")
+    settle = DEFAULT_SETTLE_S if args.settle is None else args.settle
+    if not (math.isfinite(settle) and settle >= 0.0):
+        raise AllanError(f"--settle {settle!r}: expected a finite duration >= 0 s")
+    origin = rec.origin_ns
+    if args.pose is not None or args.range is not None:
+        if args.pose is not None:
+            spans, what = _pose_spans(args, origin)
+        else:
+            start, end = _parse_range(args.range)
+            spans = [(origin + int(round(start * 1e9)), origin + int(round(end * 1e9)))]
+            what = f"--range {start:g}:{end:g} s"
+        moving = max(_joint_motion(rec, a, b) for a, b in spans)
+        if moving > _rest_rate(args, scenario):
+            rec.notes.append(f"warning: the table moves inside {what} (joint rates up to "
+                             f"{math.degrees(moving):.3g} deg/s): the Allan deviation includes "
+                             "the motion")
+        return _checked_slices(rec, spans, what), {"mode": "pose" if args.pose else "range",
+                                                   "what": what}
+    if rec.joint_stamps is None:
+        if not any("cannot be used" in n for n in rec.notes):
+            rec.notes.append(f"note: no {JOINT_TOPIC} in the bag: the whole record is analysed")
+        return [(0, len(rec.stamps))], {"mode": "whole", "what": "the whole record"}
+    rate_tol = _rest_rate(args, scenario)
+    spans = static_segments(rec.joint_stamps, rec.joint_velocity, rate_tol, settle)
+    slices = [s for s in _slices(rec, spans) if s[1] - s[0] >= MIN_SAMPLES]
+    rule = (f"joints at rest within {math.degrees(rate_tol):.3g} deg/s, {settle:g} s settle "
+            "margin")
+    if not slices:
+        raise AllanError(f"bag {args.source}: no static segment in {JOINT_TOPIC} ({rule}) "
+                         f"holds {MIN_SAMPLES} IMU samples: give --range START:END or "
+                         "--pose LABEL")
+    found = [_span_info(rec, s) for s in slices]
+    if args.segment == "all":
+        what = f"all {len(slices)} static segments pooled ({rule})"
+    else:
+        slices = [max(slices, key=lambda s: s[1] - s[0])]
+        what = f"the longest of {len(found)} static segment(s) ({rule})"
+    return slices, {"mode": args.segment or "longest", "what": what, "static_segments": found}
+
+
+def _checked_slices(rec: Recording, spans: list[tuple[int, int]], what: str
+                    ) -> list[tuple[int, int]]:
+    slices = [s for s in _slices(rec, spans) if s[1] - s[0] >= MIN_SAMPLES]
+    if not slices:
+        length = (rec.stamps[-1] - rec.origin_ns) * 1e-9
+        raise AllanError(f"{what} holds fewer than {MIN_SAMPLES} {IMU_TOPIC} samples (the "
+                         f"bag spans 0-{length:.6g} s from its first stamp)")
+    return slices
+
+
+def _span_info(rec: Recording, piece: tuple[int, int]) -> dict[str, float]:
+    lo, hi = piece
+    return {"start_s": (int(rec.stamps[lo]) - rec.origin_ns) * 1e-9,
+            "end_s": (int(rec.stamps[hi - 1]) - rec.origin_ns) * 1e-9, "samples": hi - lo}
+
+
+def bag_model(args: argparse.Namespace) -> tuple[str, Any, str, dict | None, list[str]]:
+    """(grade, ImuModelParams or None, where it came from, the scenario's blocks, notes) of
+    a bag: --grade > the run's scenario (imu_node.grade + model.*) > DEFAULT_GRADE."""
+    from imu_node.grades import preset
+    from labtwin.params import load_scenario
+
+    path = run_file(args, "scenario", "scenario.yaml")
+    scenario = load_scenario(path) if path is not None else None
+    notes = []
+    if args.grade:
+        if scenario is not None:
+            grade = scenario.get("imu_node", {}).get("grade", "ideal")
+            if grade != args.grade:
+                notes.append(f"note: --grade {args.grade} overrides the run's scenario {path} "
+                             f"(grade {grade})")
+        return args.grade, preset(args.grade), "--grade", scenario, notes
+    if scenario is not None:
+        grade, params = imu_model(scenario.get("imu_node", scenario["/**"]))
+        return grade, params, f"scenario {path}", scenario, notes
+    notes.append(f"note: no scenario.yaml beside the bag and no --grade: the model is the "
+                 f"{DEFAULT_GRADE} preset (assumed)")
+    return DEFAULT_GRADE, preset(DEFAULT_GRADE), "assumed", None, notes
+
+
+# --- the deviation, the coefficients, the outputs ---------------------------------------------
 
 
 def tau_grid(rate_hz: float, samples: int) -> np.ndarray:
@@ -213,22 +513,26 @@ def accel_unit(adev_si: np.ndarray) -> tuple[str, float]:
     return ("ug", UG) if float(np.nanmax(adev_si)) < 1e4 * UG else ("m/s^2", 1.0)
 
 
-def sensor_block(sensor: str, data: np.ndarray, rate_hz: float, taus: np.ndarray,
-                 noise: Any) -> dict[str, Any]:
-    """Measured ADEV per axis and the model's expected ADEV per term (+ RSS total), in the
-    display unit of the sensor (deg/h for the gyro, accel_unit for the accelerometer)."""
-    from imu_node.allan import AXIS_LABELS, overlapping_adev
+def sensor_block(sensor: str, data: np.ndarray | list[np.ndarray], rate_hz: float,
+                 taus: np.ndarray, noise: Any) -> dict[str, Any]:
+    """Measured ADEV per axis (pooled over segments when data is a list of (N_s, 3)), its
+    relative 1-sigma, the model's expected ADEV per term (+ RSS total; none without a model)
+    in the display unit of the sensor (deg/h for the gyro, accel_unit for the accelerometer),
+    and the noise coefficients in SI (imu_node.allan.noise_coefficients)."""
+    from imu_node.allan import AXIS_LABELS, noise_coefficients, pooled_adev
     from imu_node.noise import expected_adev
 
-    used, adev = overlapping_adev(data, rate_hz, taus)
+    segments = data if isinstance(data, list) else [data]
+    used, adev, rel = pooled_adev(segments, rate_hz, taus)
     unit, scale = ("deg/h", 1.0 / DEG_PER_H) if sensor == "gyro" else accel_unit(adev)
-    terms = expected_adev(noise, used)
+    terms = expected_adev(noise, used) if noise is not None else {}
     expected = {t: (c / scale).tolist() for t, c in terms.items()}
     if terms:
         expected["total"] = (np.sqrt(sum(c**2 for c in terms.values())) / scale).tolist()
+    fits = noise_coefficients(used, adev, rel, rate_hz)
     return {"unit": unit, "taus_s": used.tolist(),
             "adev": {a: (adev[:, i] / scale).tolist() for i, a in enumerate(AXIS_LABELS)},
-            "expected": expected}
+            "rel_error": rel.tolist(), "expected": expected, "fits": fits}
 
 
 def plot(sensor: str, block: dict[str, Any], path: Path, source: str) -> Path:
@@ -257,71 +561,181 @@ def _static_warning(gyro: np.ndarray, rate_hz: float) -> str | None:
             " deg/s); the Allan deviation includes the motion")
 
 
-def _load(args: argparse.Namespace, kind: str) -> tuple[dict[str, Any], Any, np.ndarray,
-                                                       np.ndarray]:
-    """(description, model params, gyro, accel) of the chosen source."""
-    from imu_node.grades import preset
+def model_coefficients(params: Any, sensor: str, rate_hz: float) -> dict[str, float] | None:
+    """The model's N (white density, LSB rounding included) and K, SI; None without one."""
+    from imu_node.allan import model_white_density
 
+    if params is None:
+        return None
+    block = getattr(params, sensor)
+    return {"noise_density": model_white_density(block.noise.random_walk, block.resolution,
+                                                 rate_hz),
+            "random_walk": block.noise.rate_random_walk}
+
+
+def noise_report(doc: dict[str, Any], params: Any, rate_hz: float, model_name: str
+                 ) -> tuple[list[str], list[str]]:
+    """(table lines for stdout, warnings for stderr): every coefficient per axis beside the
+    model's and their ratio (imu_node.allan.consistency); fills doc[sensor]['noise']."""
+    from imu_node.allan import AXIS_LABELS, consistency
+
+    lines = [f"noise coefficients (kalibr units) vs model {model_name}:",
+             f"  {'':24} {'axis':4} {'measured':>11} {'1-sigma':>8} {'model':>11} "
+             f"{'ratio':>7}  fitted over"]
+    warnings = []
+    for sensor in ("gyro", "accel"):
+        model = model_coefficients(params, sensor, rate_hz)
+        out: dict[str, Any] = {}
+        for quantity, fits in doc[sensor].pop("fits").items():
+            name, symbol = QUANTITY[quantity]
+            unit = KALIBR_UNITS[(sensor, quantity)]
+            out[quantity] = {"unit": unit, "model": None if model is None else model[quantity]}
+            for axis, fit in zip(AXIS_LABELS, fits):
+                entry = {"value": fit.value, "rel_sigma": fit.rel_sigma,
+                         "resolved": fit.resolved, "region_s": list(fit.region)}
+                where = (f"{fit.region[0]:.3g}-{fit.region[1]:.3g} s" if fit.resolved
+                         else f"upper bound (lowest point, tau {fit.region[0]:.3g} s)")
+                ratio_text, model_text = "-", "-"
+                if model is not None:
+                    m = model[quantity]
+                    ok, low, high = consistency(fit, m)
+                    entry.update(ratio=fit.value / m if m > 0 else None, consistent=ok,
+                                 allowed_ratio=[low, high if math.isfinite(high) else None])
+                    model_text = f"{m:.3e}"
+                    ratio_text = f"{fit.value / m:.3g}" if m > 0 else "-"
+                    if not ok:
+                        warnings.append(_inconsistent(sensor, name, symbol, axis, fit, m,
+                                                      low, high, unit, model_name))
+                prefix = "<" if not fit.resolved else " "
+                lines.append(f"  {sensor + ' ' + name + ' ' + symbol:24} {axis:4} "
+                             f"{prefix}{fit.value:10.3e} {fit.rel_sigma:8.1%} {model_text:>11} "
+                             f"{ratio_text:>7}  {where}")
+                out[quantity][axis] = entry
+        doc[sensor]["noise"] = out
+    return lines, warnings
+
+
+def _inconsistent(sensor: str, name: str, symbol: str, axis: str, fit: Any, model: float,
+                  low: float, high: float, unit: str, model_name: str) -> str:
+    if model <= 0.0:
+        return (f"warning: {sensor} {name} {symbol} {axis}: the data show {fit.value:.3e} {unit} "
+                f"(fitted over {fit.region[0]:.3g}-{fit.region[1]:.3g} s) but the model "
+                f"{model_name} has no such term")
+    bound = "" if fit.resolved else " (an upper bound: the model must lie below it)"
+    band = f"[{low:.3g}, {high:.3g}]" if math.isfinite(high) else f">= {low:.3g}"
+    return (f"warning: {sensor} {name} {symbol} {axis} = {fit.value:.3e} {unit}{bound} is "
+            f"{fit.value / model:.3g} x the model's {model:.3e} of {model_name}: outside the "
+            f"3-sigma ratio band {band} of the Allan estimate")
+
+
+def write_kalibr(path: Path, doc: dict[str, Any], fits: dict, rate_hz: float) -> Path:
+    """kalibr's imu.yaml (imu_node.allan.kalibr_yaml) with a header naming the data."""
+    from imu_node.allan import kalibr_yaml
+
+    header = ["kalibr IMU noise model (github.com/ethz-asl/kalibr/wiki/IMU-Noise-Model), "
+              "written by labtwin allan",
+              f"data: {_describe(doc['source'])}",
+              "noise density: the -1/2 slope line of the overlapping Allan deviation at "
+              "tau = 1 s; random walk: the +1/2 line at tau = 3 s (IEEE Std 952-1997 Annex C),",
+              "each fitted where its term dominates; per sensor the largest of the three "
+              "axes. Inflate them for a calibration as the kalibr wiki advises."]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(kalibr_yaml(fits, IMU_TOPIC, rate_hz, header))
+    return path
+
+
+def _load(args: argparse.Namespace, kind: str) -> tuple[dict[str, Any], Any, list[np.ndarray],
+                                                       list[np.ndarray]]:
+    """(description, model params or None, gyro segments, accel segments) of the source."""
     if kind == "bag":
-        grade = args.grade or DEFAULT_GRADE
-        params = preset(grade)
-        rate, gyro, accel, note = read_bag(args.source)
-        info = {"kind": "bag", "path": str(args.source), "grade": grade, "rate_hz": rate,
-                "samples": len(gyro), "duration_s": len(gyro) / rate, "note": note}
-        return info, params, gyro, accel
+        grade, params, origin, scenario, notes = bag_model(args)
+        rec = read_bag(args.source)
+        slices, selection = select(args, rec, scenario)
+        if selection["mode"] in ("whole", "range", "pose") and rec.joint_stamps is None:
+            rec.notes.append(_static_warning(
+                np.concatenate([rec.gyro[a:b] for a, b in slices]), rec.rate_hz))
+        used = sum(b - a for a, b in slices)
+        info = {"kind": "bag", "path": str(args.source), "grade": grade, "model_from": origin,
+                "rate_hz": rec.rate_hz, "samples": used, "duration_s": used / rec.rate_hz,
+                "recorded_samples": len(rec.stamps), "selection": selection,
+                "segments": [_span_info(rec, s) for s in slices],
+                "notes": notes + rec.notes}
+        return (info, params, [rec.gyro[a:b] for a, b in slices],
+                [rec.accel[a:b] for a, b in slices])
     s = settings(args, kind)
-    params = preset(s["grade"])
+    params = s.pop("params")
     gyro, accel = synthesise(params, s["rate_hz"], s["samples"], s["seed"])
-    info = {"kind": kind, "path": args.source, **s}
-    return info, params, gyro, accel
+    info = {"kind": kind, "path": args.source, "model_from": "synthetic", "notes": [], **s}
+    return info, params, [gyro], [accel]
 
 
 def _describe(info: dict[str, Any]) -> str:
     """One-line description of the data for the plot titles."""
-    model = f"model: {info['grade']} preset"
+    source = str(info.get("model_from", ""))
+    model = f"model: {info['grade']} ({'scenario' if source.startswith('scenario') else source})"
     length = f"{info['duration_s']:g} s at {info['rate_hz']:.6g} Hz"
     if info["kind"] == "bag":
-        return f"bag {Path(info['path']).name}, {length}; {model}"
+        bag = Path(info["path"]).resolve()
+        name = f"{bag.parent.name}/{bag.name}" if bag.name == "bag" else bag.name
+        return f"bag {name}, {info['selection']['what']}, {length}; {model}"
     origin = f" ({Path(info['path']).name})" if info["path"] else ""
     return f"synthetic static {info['grade']} IMU{origin}, {length}, seed {info['seed']}"
 
 
-def run(args: argparse.Namespace) -> list[Path]:
-    """Compute and write DIR/allan_gyro.png, DIR/allan_accel.png, DIR/allan.json. Every input
-    is checked before DIR is created or anything is printed."""
+def _ignored(args: argparse.Namespace, kind: str) -> list[str]:
+    if kind == "bag":
+        given = [o for o in ("rate", "duration") if getattr(args, o) is not None]
+        return [f"note: --{'/--'.join(given)} ignored for a bag"] if given else []
+    given = [o.replace("_", "-") for o in ("pose", "range", "segment", "settle", "rest_rate",
+                                           "scenario", "results") if getattr(args, o)]
+    return [f"note: --{'/--'.join(given)} ignored: for a bag only"] if given else []
+
+
+def run(args: argparse.Namespace) -> tuple[list[Path], list[str]]:
+    """Compute and write DIR/allan_gyro.png, DIR/allan_accel.png, DIR/allan.json (and the
+    kalibr file); returns the paths and the noise table. Every input is checked before DIR
+    is created or anything is printed."""
     kind = classify(args.source)
     info, params, gyro, accel = _load(args, kind)
-    taus = tau_grid(info["rate_hz"], len(gyro))
-    notes = [info.pop("note", None)]  # a truncated bag
-    if kind == "bag":
-        if args.rate is not None or args.duration is not None:
-            notes.append("note: --rate/--duration are ignored for a bag")
-        notes.append(_static_warning(gyro, info["rate_hz"]))
-    for note in filter(None, notes):
+    rate = info["rate_hz"]
+    taus = tau_grid(rate, max(len(g) for g in gyro))
+    notes = [n for n in [*info.pop("notes"), *_ignored(args, kind)] if n]
+    doc: dict[str, Any] = {"source": info, "estimator": "overlapping ADEV (allantools.oadev, "
+                           "NIST SP 1065 eq 11) pooled over the segments; model: IEEE Std "
+                           "952-1997 Annex C"}
+    for sensor, data in (("gyro", gyro), ("accel", accel)):
+        doc[sensor] = sensor_block(sensor, data, rate, taus,
+                                   None if params is None else getattr(params, sensor).noise)
+    model_name = (f"{info['grade']} ({info['model_from']})" if params is not None
+                  else f"none (grade {info['grade']}: no noise model)")
+    fits = {sensor: doc[sensor]["fits"] for sensor in ("gyro", "accel")}
+    table, warnings = noise_report(doc, params, rate, model_name)
+    for note in [*notes, *warnings]:
         print(f"labtwin allan: {note}", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    doc: dict[str, Any] = {"source": info, "estimator": "overlapping ADEV (allantools.oadev, "
-                           "NIST SP 1065 eq 11); model: IEEE Std 952-1997 Annex C"}
-    paths = []
-    for sensor, data in (("gyro", gyro), ("accel", accel)):
-        doc[sensor] = sensor_block(sensor, data, info["rate_hz"], taus,
-                                   getattr(params, sensor).noise)
-        paths.append(plot(sensor, doc[sensor], out / f"allan_{sensor}.png", _describe(info)))
+    paths = [plot(sensor, doc[sensor], out / f"allan_{sensor}.png", _describe(info))
+             for sensor in ("gyro", "accel")]
+    if args.kalibr:
+        paths.append(write_kalibr(Path(args.kalibr), doc, fits, rate))
+        doc["kalibr"] = str(args.kalibr)
     paths.append(out / "allan.json")
     paths[-1].write_text(json.dumps(doc, indent=2))
-    return paths
+    return paths, table
 
 
 def main(args: argparse.Namespace) -> int:
-    """Write the plots and the JSON and print their paths; 2 with one line on stderr."""
+    """Write the plots and the JSON, print the noise table and the paths; 2 with one line on
+    stderr."""
     from labtwin.params import ParameterError
 
     try:
-        paths = run(args)
+        paths, table = run(args)
     except (AllanError, ParameterError, ValueError, OSError) as exc:
         print(f"labtwin allan: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    for line in table:
+        print(line)
     for path in paths:
         print(path)
     return 0
