@@ -71,3 +71,20 @@ if [[ "$(cat "$src_stamp" 2>/dev/null)" != "$src_hash" ]]; then
     || { tail -40 "$WS/log/labtwin-build.txt" >&2; echo "labtwin install: colcon build failed" >&2; exit 1; }
   echo "$src_hash" > "$src_stamp"
 fi
+
+# Foxglove's readers for tests/graph/test_bag_decoders.py (every topic of a bag decodes as
+# Foxglove decodes it): pinned by tests/foxglove/package-lock.json, `npm ci`. Only where
+# Node.js and npm exist (the test skips without them); a failure here warns, the test fails.
+fox="$ROOT/tests/foxglove"
+if command -v node >/dev/null 2>&1 && command -v npm >/dev/null 2>&1; then
+  fox_stamp="$fox/node_modules/.labtwin-lock"
+  fox_hash="$(sha256sum "$fox/package-lock.json" | cut -d' ' -f1)"
+  if [[ "$(cat "$fox_stamp" 2>/dev/null)" != "$fox_hash" ]]; then
+    echo "labtwin install: npm ci in tests/foxglove (Foxglove's readers, pinned)"
+    if (cd "$fox" && npm ci --ignore-scripts --no-audit --no-fund --loglevel=error >/dev/null); then
+      echo "$fox_hash" > "$fox_stamp"
+    else
+      echo "labtwin install: npm ci in tests/foxglove failed: the Foxglove bag test will fail" >&2
+    fi
+  fi
+fi

@@ -12,6 +12,8 @@
   <exec_depend>lab_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>turntable_node</exec_depend>  <!-- share/turntable_node/urdf/ac3350.urdf -->
 
   <export>
     <build_type>ament_python</build_type>

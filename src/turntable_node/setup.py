@@ -9,6 +9,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/urdf", ["urdf/ac3350.urdf"]),  # recorder_node's /robot_description
     ],
     install_requires=["setuptools"],
     zip_safe=True,

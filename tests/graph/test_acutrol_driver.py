@@ -140,7 +140,8 @@ def test_autostart_serves_the_services_and_joint_states_at_the_poll_rate(ros, em
     assert np.ptp(np.diff(stamps)) > 10_000  # real jitter, not a k / rate grid
     assert len(set(stamps % 10_000_000)) > len(stamps) // 2
     last = msgs[-1]
-    assert list(last.name) == JOINTS and list(last.effort) == []
+    assert list(last.name) == JOINTS
+    assert len(last.effort) == 3 and all(math.isnan(e) for e in last.effort)  # not measured
     assert list(last.position) == pytest.approx([1.0, -2.0, 3.0 + last.position[2] - 3.0])
     assert list(last.position[:2]) == pytest.approx([1.0, -2.0], abs=1e-6)
     assert list(last.velocity) == [0.0, 0.0, 0.0] and last.header.frame_id == "turntable_base"

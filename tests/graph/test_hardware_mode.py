@@ -156,7 +156,9 @@ def test_a_graded_imu_in_hardware_mode_is_noisy_at_its_own_rate(ros):
     arw = 0.1 * math.pi / 180 / 60
     assert len(msgs) == 501
     assert np.std(noise) == pytest.approx(arw * math.sqrt(250.0), rel=0.12)  # 400 Hz: +26 %
-    assert msgs[0].angular_velocity_covariance[0] == pytest.approx(arw**2 * 250, rel=1e-12)
+    lsb = 1e-4 * math.pi / 180  # tactical output LSB 1e-4 deg/s: rounding var lsb^2 / 12
+    assert msgs[0].angular_velocity_covariance[0] == pytest.approx(
+        arw**2 * 250 + lsb**2 / 12, rel=1e-12)
 
 
 def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):

@@ -356,7 +356,9 @@ def test_a_graded_imu_is_noisy_reproducible_and_states_its_noise(ros):
     assert np.std(first[:, 0]) > 0.0  # noise on
     # tactical ARW 0.1 deg/sqrt(h) = 0.1 * pi/180 / 60 rad/sqrt(s); one sample at 400 Hz:
     arw = 0.1 * math.pi / 180 / 60
-    assert msgs[0].angular_velocity_covariance[0] == pytest.approx(arw**2 * 400, rel=1e-12)
+    lsb = 1e-4 * math.pi / 180  # tactical output LSB 1e-4 deg/s: rounding var lsb^2 / 12
+    assert msgs[0].angular_velocity_covariance[0] == pytest.approx(
+        arw**2 * 400 + lsb**2 / 12, rel=1e-12)
     assert msgs[0].angular_velocity_covariance[1] == 0.0
     # truth = the preset's fixed bias plus a turn-on draw, and the preset's scale factor
     fixed = np.asarray(preset("tactical").gyro.bias)

@@ -35,22 +35,38 @@ from acutrol_driver.schema import SCHEMA, validate_extra
 from acutrol_driver.transport import Transport, TransportError
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
+from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.params import ParameterError
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 INACTIVE_WATCH_S = 1.0  # while inactive the link is still checked, this often
+# Changeable at runtime (the rest are read-only): name -> when a change takes effect.
+MUTABLE = {"poll_rate_hz": "at once (the poll timer restarts)",
+           "stop_timeout_s": "at the next controlled stop"}
+
+
+# The lifecycle state a transition callback leads to: (on SUCCESS, on FAILURE; None = stay),
+# as the ROS 2 managed-node design defines them (design.ros2.org/articles/node_lifecycle).
+RESULT_STATE = {"on_configure": ("inactive", None), "on_activate": ("active", None),
+                "on_deactivate": ("inactive", None), "on_cleanup": ("unconfigured", None),
+                "on_shutdown": ("finalized", None), "on_error": ("unconfigured", "finalized")}
 
 
 def transition(method: Callable[..., TransitionCallbackReturn]) -> Callable[..., Any]:
     """A transition callback that logs an unexpected exception (rclpy would turn it into a
-    silent ERROR transition) and fails the transition."""
+    silent ERROR transition) and fails the transition, and that keeps the node's own record
+    of its lifecycle state (rclpy 7.1.6 has no public getter of it)."""
     @wraps(method)
     def wrapper(self: AcutrolDriver, state: LifecycleState) -> TransitionCallbackReturn:
         try:
-            return method(self, state)
+            result = method(self, state)
         except Exception:  # noqa: BLE001 (a bug, not a fault: show where)
             self.get_logger().error(f"{method.__name__} failed:\n{traceback.format_exc()}")
-            return FAILURE
+            result = FAILURE
+        after = RESULT_STATE[method.__name__][0 if result == SUCCESS else 1]
+        if after is not None:
+            self.lifecycle_state = after
+        return result
     return wrapper
 
 
@@ -59,8 +75,10 @@ class AcutrolDriver(LifecycleNode):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("acutrol_driver", automatically_declare_parameters_from_overrides=True,
                          **node_options)
+        self.lifecycle_state = "unconfigured"  # kept by the transition callbacks
         try:
-            self.p = rc.read_parameters(self, SCHEMA)
+            self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE,
+                                        on_change=self.on_parameter)
             validate_extra(self.p)
         except ParameterError:
             LifecycleNode.destroy_node(self)  # frees the name for a corrected retry in-process
@@ -89,13 +107,44 @@ class AcutrolDriver(LifecycleNode):
         self.interlocks_seen: dict[str, str] = {}  # as last polled: a trip is logged at once
         self.signal: int | None = None
         self.poll_s = 1.0 / self.p["poll_rate_hz"]
-        rc.steady_timer(self, self.poll_s, self.on_tick)
+        self.tick_timer = rc.steady_timer(self, self.poll_s, self.on_tick)
+        self.published = 0  # /joint_states messages (diagnostics)
+        Diagnostics(self, self.diagnostics, task="ACUTROL3000 link", hardware_id=self.resource)
 
     @property
     def state_label(self) -> str:
-        """The lifecycle state ('unconfigured', 'inactive', 'active', ...): rclpy keeps it in
-        the state machine and has no public getter."""
-        return self._state_machine.current_state[1]
+        """The lifecycle state ('unconfigured', 'inactive', 'active', 'finalized'), as the
+        transition callbacks recorded it (`transition`): rclpy 7.1.6 has no public getter
+        (rclcpp has get_current_state()), and the node's own ~/get_state service answers
+        only through the executor, too late for the tick that has just triggered a
+        transition."""
+        return self.lifecycle_state
+
+    def on_parameter(self, name: str, value: object) -> None:
+        """A runtime set of poll_rate_hz restarts the tick timer at the new period."""
+        if name == "poll_rate_hz":
+            self.poll_s = 1.0 / float(value)
+            self.destroy_timer(self.tick_timer)
+            self.tick_timer = rc.steady_timer(self, self.poll_s, self.on_tick)
+
+    def diagnostics(self) -> Report:
+        """Lifecycle state, the link (connected, or lost and why), interlocks, polls."""
+        state = self.state_label
+        connected = self.lost is None and self.ctl.transport.is_open
+        values = {"lifecycle_state": state, "resource": self.resource,
+                  "connection": "connected" if connected else
+                  f"lost: {self.lost}" if self.lost is not None else "closed",
+                  "interlocks": dict(self.interlocks_seen) or None,
+                  "poll_rate_hz": self.p["poll_rate_hz"], "last_fault": self.logged_fault}
+        counts = {rc.JOINT_STATES: self.published}
+        if self.lost is not None:
+            return Report(ERROR, f"lost the connection to {self.resource}: {self.lost}",
+                          values, counts)
+        if "fault" in self.interlocks_seen.values():
+            return Report(ERROR, "an interlock tripped", values, counts)
+        if state != "active":
+            return Report(WARN, f"{state} (not active): no table commands", values, counts)
+        return Report(OK, f"active, connected to {self.resource}", values, counts)
 
     # --- faults ---------------------------------------------------------------------------
     def fault(self, text: str) -> None:
@@ -210,7 +259,11 @@ class AcutrolDriver(LifecycleNode):
         msg.name = list(rc.JOINT_NAMES)
         msg.position = [state.position[j] for j in rc.JOINT_NAMES]
         msg.velocity = [state.velocity[j] for j in rc.JOINT_NAMES]
+        # NaN = not measured: the ACL subset reads no drive torque. Filled, not empty, so the
+        # message ends without CDR padding whichever serializer writes it.
+        msg.effort = [math.nan] * len(rc.JOINT_NAMES)
         self.pub_js.publish(msg)
+        self.published += 1
 
     # --- lifecycle --------------------------------------------------------------------------
     @transition

@@ -40,12 +40,18 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
+from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import AXES, Step
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
 WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait
+# Changeable at runtime (the rest are read-only): name -> when a change takes effect.
+MUTABLE = {"stall_timeout_s": "at the next watchdog check (1 s)",
+           "startup_timeout_s": "at once, while waiting for the table and the IMU",
+           "service_timeout_s": "from the next table command on",
+           "service_retries": "at the next service timeout"}
 STREAM_TYPES = {rc.IMU_DATA: "sensor_msgs/msg/Imu", rc.JOINT_STATES: "sensor_msgs/msg/JointState"}
 
 
@@ -169,7 +175,7 @@ class CalibrationNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("calibration_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]  # the twin's clock (lockstep credit only)
         self.lockstep = bool(self.p["use_sim_time"])
@@ -211,6 +217,33 @@ class CalibrationNode(Node):
         rc.steady_timer(self, 1.0, self.check_stall)
         if not self.lockstep:
             rc.steady_timer(self, WALL_ADVANCE_S, self.advance)
+        Diagnostics(self, self.diagnostics)
+
+    def diagnostics(self) -> Report:
+        """Phase and pose, per stream what its stamps say (rate, lost, gaps, duplicates,
+        late) and its QoS, DDS's incompatible-QoS reports, the lockstep credit."""
+        step = self.seq.step
+        values = {"phase": self.phase, "step": f"{self.seq.step_index + 1}/{len(self.steps)}",
+                  "pose": step.label, "lockstep": self.lockstep}
+        if self.lockstep:
+            values.update(credit=self.credit, processed=max(0, self.processed()),
+                          hold=self.hold if self.phase == "window" else None)
+        trouble = 0
+        for topic, stream in self.seq.streams.items():
+            stats = stream.stats
+            qos = self.stream_qos.get(topic)
+            values.update({f"{topic} stamp_rate_hz": stats.rate_hz(),
+                           f"{topic} lost_samples": stats.lost, f"{topic} gaps": stats.gaps,
+                           f"{topic} duplicates": stats.duplicates, f"{topic} late": stats.late,
+                           f"{topic} qos": qos_text(qos) if qos else "not subscribed yet"})
+            trouble += stats.lost + stats.gaps
+        values["qos_mismatches"] = dict(self.qos_events) or "none"
+        values["table_requests"] = dict(self.table_requests)
+        if self.failed:
+            return Report(ERROR, f"failed: {self.failure}", values, dict(self.arrived))
+        level = WARN if trouble or self.qos_events else OK
+        return Report(level, f"step {values['step']} '{step.label}': {self.phase}", values,
+                      dict(self.arrived))
 
     @property
     def phase(self) -> str:

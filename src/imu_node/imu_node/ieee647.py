@@ -21,7 +21,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imu_node.error_model import apply_simplified
-from imu_node.noise import NoiseGenerator, NoiseParams, as_seed_sequence, check_range, child_seed
+from imu_node.noise import (
+    NoiseGenerator,
+    NoiseParams,
+    as_seed_sequence,
+    check_range,
+    child_seed,
+    sample_variance,
+)
 from labtwin.kinematics import rows_times
 
 
@@ -78,6 +85,13 @@ class SensorParams:
         if not isinstance(self.noise, NoiseParams):
             raise TypeError(f"{name}.noise = {self.noise!r}; expected a NoiseParams")
         self.noise.validate(f"{name}.noise")
+
+    def sample_variance(self, rate_hz: float) -> float:
+        """Per-sample noise variance of the output at rate_hz: the white noise terms
+        (noise.sample_variance) plus the rounding to the LSB, resolution^2 / 12 (uniform
+        rounding error, independent of the signal once the noise spans a few LSB)."""
+        rounding = 0.0 if self.resolution is None else self.resolution**2 / 12.0
+        return sample_variance(self.noise, rate_hz) + rounding
 
 
 @dataclass(frozen=True, eq=False)

@@ -24,24 +24,25 @@ from imu_node.schema import OPEN_PREFIXES, SCHEMA, check_hardware, model_params
 from lab_interfaces.msg import ImuErrors, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.cdr import BatchSerializer, locate_double
+from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 
 HARDWARE_TICK_S = 0.01  # hardware mode: wall time between emissions of the covered samples
 NOISE_STREAM = 0x1E0  # seed key of drops and stamp jitter: independent of the table's drops
 
 
-def white_noise_variance(params: ImuModelParams | None) -> tuple[float, float]:
-    """Per-sample variance of the white part of the noise (random walk N: N^2 * rate is the
-    variance of one sample at that rate), gyro and accel; 0 for the ideal sensor."""
+def noise_variance(params: ImuModelParams | None, rate_hz: float) -> tuple[float, float]:
+    """Per-sample noise variance of gyro and accel at the output rate (white noise,
+    quantisation, LSB rounding: SensorParams.sample_variance); 0 for the ideal sensor."""
     if params is None:
         return 0.0, 0.0
-    return params.gyro.noise.random_walk ** 2, params.accel.noise.random_walk ** 2
+    return params.gyro.sample_variance(rate_hz), params.accel.sample_variance(rate_hz)
 
 
 def imu_serializer(frame_id: str, gyro_var: float = 0.0, accel_var: float = 0.0
                    ) -> BatchSerializer:
     """Template Imu: orientation unknown (orientation_covariance[0] = -1, the message's own
-    convention), diagonal covariances of the white noise, marker values to find the offsets
-    of the vectors."""
+    convention), diagonal covariances of the per-sample noise, marker values to find the
+    offsets of the vectors."""
     msg = Imu()
     msg.header.frame_id = frame_id
     for i in (0, 4, 8):
@@ -73,9 +74,8 @@ class ImuNode(Node):
         self.model = (None if self.params is None
                       else ImuModel(self.params, out_rate, self.p["seed"]))
         self.errors = self._ideal_errors() if self.model is None else self._model_errors()
-        gyro_n2, accel_n2 = white_noise_variance(self.params)
-        self.serializer = imu_serializer(self.p["frame_id"], gyro_n2 * out_rate,
-                                         accel_n2 * out_rate)
+        self.serializer = imu_serializer(self.p["frame_id"],
+                                         *noise_variance(self.params, out_rate))
         depth = self.p["sample_topic_depth"]
         self.pub_imu = self.create_publisher(Imu, rc.IMU_DATA, (
             rc.named_qos(self.p["hardware.qos"], depth) if self.hardware
@@ -93,6 +93,19 @@ class ImuNode(Node):
             self.drops, self.jitter = (np.random.default_rng(s) for s in
                                        np.random.SeedSequence([seed, NOISE_STREAM]).spawn(2))
             rc.steady_timer(self, HARDWARE_TICK_S, self.emit_device_samples)
+        self.counts = {rc.TRUE_UUT_MOTION: 0, rc.IMU_DATA: 0}  # samples in and out
+        self.lost_samples = self.dropped = 0  # lost upstream; dropped on purpose (hardware.*)
+        Diagnostics(self, self.diagnostics)
+
+    def diagnostics(self) -> Report:
+        """Grade and mode, samples in and out, samples lost upstream, drops (hardware.*)."""
+        level = WARN if self.lost_samples else OK
+        message = (f"{self.lost_samples} true-motion samples lost upstream" if self.lost_samples
+                   else "ended" if self.done.done() else "running")
+        return Report(level, message, {
+            "grade": self.p["grade"], "mode": "hardware-like" if self.hardware else "twin",
+            "lost_samples": self.lost_samples, "dropped_samples": self.dropped},
+            dict(self.counts))
 
     def _ideal_errors(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """(bias, scale factor, misalignment) per triad from the gyro.* / accel.* parameters."""
@@ -143,10 +156,12 @@ class ImuNode(Node):
                 self.done.set_result(0)
             return
         if self.next_index is not None and msg.first_index != self.next_index:
+            self.lost_samples += max(0, msg.first_index - self.next_index)
             self.get_logger().error(f"true-motion batch starts at sample {msg.first_index}, "
                                     f"expected {self.next_index}: samples lost upstream")
         data = rc.unpack_batch(msg)
         self.next_index = msg.first_index + msg.count
+        self.counts[rc.TRUE_UUT_MOTION] += msg.count
         if self.hardware:  # emitted by the wall timer once covered
             self.sampler.add(msg.first_index, msg.rate_hz, data["angular_rate"],
                              data["specific_force"])
@@ -156,6 +171,7 @@ class ImuNode(Node):
         stamps = rc.sample_stamp_ns(index, msg.rate_hz)
         rc.publish_serialized(self.pub_imu, self.serializer.build(
             stamps, {"angular_velocity": omega, "linear_acceleration": force}))
+        self.counts[rc.IMU_DATA] += msg.count
 
     def emit_device_samples(self) -> None:
         """Hardware mode: publish every device sample the true motion covers by now, each
@@ -166,6 +182,8 @@ class ImuNode(Node):
             return
         omega, force = self.measure(omega, force)
         kept = self.drops.random(len(k)) >= self.p["hardware.drop_probability"]
+        self.counts[rc.IMU_DATA] += int(kept.sum())
+        self.dropped += len(k) - int(kept.sum())
         jitter = np.round(self.jitter.standard_normal(len(k))
                           * (self.p["hardware.stamp_jitter_s"] * 1e9)).astype(np.int64)
         values = {"angular_velocity": omega[kept], "linear_acceleration": force[kept]}

@@ -290,6 +290,21 @@ def term_avar(params: NoiseParams, term: str, taus: ArrayLike) -> np.ndarray:
     raise ValueError(f"unknown noise term {term!r}; known: {', '.join(TERMS)}")
 
 
+def sample_variance(params: NoiseParams, rate_hz: float) -> float:
+    """Variance of one output sample at rate_hz due to the terms that are white at the
+    sample level, as synthesised below (SI rate units squared):
+
+    * random walk: white rate of std N / sqrt(dt): N^2 rate;
+    * quantisation: (e_k - e_{k-1}) / dt with e_k ~ N(0, Q^2): 2 Q^2 rate^2 (IEEE 952's Q,
+      AVAR 3 Q^2 / tau^2; an angle LSB q gives Q = q / sqrt(12)).
+
+    The correlated terms (bias instability, Markov, rate random walk, rate ramp) are left
+    out: they wander slowly like a bias rather than adding scatter from sample to sample.
+    """
+    check_range("rate_hz", rate_hz, 0.0, low_open=True)
+    return params.random_walk**2 * rate_hz + 2.0 * (params.quantisation * rate_hz) ** 2
+
+
 def expected_adev(params: NoiseParams, taus: ArrayLike) -> dict[str, np.ndarray]:
     """Expected Allan deviation of each enabled term at taus (their RSS is the total)."""
     return {term: np.sqrt(term_avar(params, term, taus)) for term in params.enabled_terms()}

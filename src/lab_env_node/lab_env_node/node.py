@@ -26,6 +26,7 @@ from rosgraph_msgs.msg import Clock
 from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
+from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 
 GROUND_CHANNELS = (("displacement", "m"), ("velocity", "m/s"), ("acceleration", "m/s^2"))
 FOUNDATION_CHANNELS = (("attitude", "rad"), ("angular_rate", "rad/s"),
@@ -100,6 +101,35 @@ class LabEnvNode(Node):
                                      rc.stream_qos(depth))
         # Flat out, credits drive production; a paced run also needs a clock to wait for.
         rc.steady_timer(self, 0.005 if self.p["pace_rtf"] > 0 else 0.1, self.produce)
+        self.reported_index = -1  # diagnostics: next_index at the last report
+        Diagnostics(self, self.diagnostics)
+
+    def diagnostics(self) -> Report:
+        """State, sim time, each consumer's credit; WARN while production stands still,
+        naming what holds it (a consumer's credit, the true joint states)."""
+        moved, self.reported_index = self.next_index != self.reported_index, self.next_index
+        missing = [c for c in self.p["consumers"] if c not in self.credits]
+        credit = min(self.credits.values()) if self.credits and not missing else None
+        if self.done.done():
+            level, state = OK, f"ended after {self.next_index} samples"
+        elif self.stopping:
+            level, state = WARN, "stopping (signal)"
+        elif missing:
+            level, state = WARN, f"waiting for the first credit of {', '.join(missing)}"
+        elif moved:
+            level, state = OK, "producing"
+        elif credit is not None and self.next_index >= credit:
+            holder = min(self.credits, key=self.credits.get)
+            level, state = WARN, f"held by the credit of {holder} (sample {credit})"
+        else:
+            level, state = WARN, "waiting for the true joint states (unbalance load)"
+        return Report(level, state, {
+            "state": state, "sim_time_s": self.next_index / self.rate_hz,
+            "samples_produced": self.next_index, "credit": dict(self.credits),
+            "credit_ahead_samples": None if credit is None else credit - self.next_index,
+            "pace_rtf": self.p["pace_rtf"],
+            "environment": type(self.model).__name__},
+            {rc.FOUNDATION_STATE: self.next_index})
 
     def on_credit(self, msg: FlowCredit) -> None:
         if msg.consumer not in self.p["consumers"] or self.done.done():

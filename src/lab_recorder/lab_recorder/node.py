@@ -10,6 +10,10 @@ Per-sample messages are held in a list per topic and written WRITE_BATCH at a ti
 topic keeps its own order in the file (not the order across topics) and every message its
 stamp as log time; the credit follows the newest sample received, written or not.
 
+It also writes the AC3350's TF (lab_recorder.robot_tf, the robot_state_publisher role):
+/robot_description and /tf_static once at start (latched in the bag's QoS metadata), and a
+/tf per /joint_states written (`tf_rate_hz` decimates), at the same log time.
+
 At wall time (use_sim_time false: real drivers, whose stamps may be device times) every
 message is logged with its receive time on the host clock instead, as rosbag2 does. The
 per-sample subscriptions are created once their publishers are discovered, with the QoS
@@ -26,15 +30,20 @@ from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 from lab_interfaces.msg import FlowCredit
+from lab_recorder.robot_tf import RobotTf
 from lab_recorder.schema import SCHEMA
 from labtwin import ros_common as rc
 from labtwin.bag import BagWriter
 from labtwin.cdr import header_stamp_ns, parse_batch_header
+from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.sampling import sample_index
-from labtwin.topics import BATCH_TOPICS, SAMPLE_TOPICS
+from labtwin.topics import BATCH_TOPICS, DERIVED_TOPICS, JOINT_STATES, SAMPLE_TOPICS
 
 UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
 WRITE_BATCH = 256  # per-sample messages held before they are written
+# Changeable at runtime (the rest are read-only): name -> when a change takes effect.
+MUTABLE = {"discovery_timeout_s": "at once, while waiting for the publishers",
+           "drain_timeout_s": "from the end of stream on (a deadline set keeps its time)"}
 
 
 class RecorderNode(Node):
@@ -42,12 +51,14 @@ class RecorderNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("recorder_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         self.window = max(1, round(self.p["credit_window_s"] * self.rate_hz))
         rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
-        self.writer = BagWriter(self.p["bag_path"], [(t, m) for t, m, _ in rc.RECORDED_TOPICS])
+        self.writer = BagWriter(self.p["bag_path"], [
+            *((t, m) for t, m, _ in rc.RECORDED_TOPICS), *((t, m) for t, m, _ in DERIVED_TOPICS)],
+            latched={t for t, _, latched in DERIVED_TOPICS if latched})
         self.next_sample = {t: 0 for t in SAMPLE_TOPICS + BATCH_TOPICS}  # next index per stream
         self.end_index: dict[str, int] = {}
         self.last_stamp = 0
@@ -58,6 +69,7 @@ class RecorderNode(Node):
         self.since_update = 0
         self.pending: dict[str, list[bytes]] = {t: [] for t in SAMPLE_TOPICS}
         self.wall = not self.p["use_sim_time"]
+        self.tf = RobotTf(self, self.writer, self.p, time.time_ns() if self.wall else 0)
         self.received: dict[str, list[int]] = {t: [] for t in SAMPLE_TOPICS}  # wall: ns
         self.stream_subs: dict[str, Subscription] = {}
         self.update_every = max(1, min(UPDATE_EVERY, self.window // 8))
@@ -72,12 +84,34 @@ class RecorderNode(Node):
         rc.steady_timer(self, 0.1, self.housekeeping)
         # A killed recorder keeps every chunk closed before its death (labtwin.bag.BagWriter).
         rc.steady_timer(self, self.p["flush_period_s"], self.flush)
+        self.batch_samples = dict.fromkeys(BATCH_TOPICS, 0)  # received (diagnostics)
+        self.unmatched: list[str] = []  # stream topics whose publishers' QoS matches not
+        Diagnostics(self, self.diagnostics)
+
+    def diagnostics(self) -> Report:
+        """State, the credit granted, messages written, streams without a publisher and
+        publishers whose QoS the subscription cannot match."""
+        waiting = [t for t, _, kind in rc.RECORDED_TOPICS
+                   if kind in ("sample", "batch") and self.publishers(t) == 0]
+        state = ("closed" if self.closing else "draining the tail" if self.drain_deadline
+                 else "recording" if self.granted >= 0 else "waiting for publishers")
+        counts = {t: self.writer.counts[t] + len(self.pending[t]) for t in SAMPLE_TOPICS}
+        counts.update(self.batch_samples)
+        level = WARN if (self.unmatched or (waiting and not self.closing)) else OK
+        return Report(level, state, {
+            "state": state, "bag_path": self.p["bag_path"], "credit": self.granted,
+            "processed": self.processed() if not self.wall else None,
+            "messages_written": sum(self.writer.counts.values()),
+            "streams_without_publisher": waiting or "none",
+            "qos_mismatches": self.unmatched or "none"}, counts)
 
     def _callback(self, topic: str, kind: str):
         if kind == "sample":
             return self._sample_callback(topic)
 
         def on_message(raw: bytes) -> None:
+            if self.closing:  # e.g. /diagnostics between the bag's close and the exit
+                return
             if kind in ("batch", "clock"):
                 stamp = header_stamp_ns(raw)
                 self.last_stamp = max(self.last_stamp, stamp)
@@ -88,6 +122,7 @@ class RecorderNode(Node):
             if kind == "batch":
                 first, count = parse_batch_header(raw)
                 self.next_sample[topic] = first + count
+                self.batch_samples[topic] += count
                 if count == 0:
                     self.end_index[topic] = first
                 self.update()
@@ -131,6 +166,8 @@ class RecorderNode(Node):
     def write_pending(self) -> None:
         self.note_pending()
         for topic, held in self.pending.items():
+            if held and topic == JOINT_STATES:  # /tf at the joint states' log times
+                self.tf.joint_states(held, self.received[topic] if self.wall else None)
             if held and self.wall:  # receive times
                 for raw, stamp in zip(held, self.received[topic]):
                     self.writer.write(topic, stamp, raw)
@@ -193,6 +230,7 @@ class RecorderNode(Node):
         if waiting:
             self.get_logger().warning(f"no publisher on {', '.join(waiting)} after {timeout} s: "
                                       "recording without them")
+        self.unmatched = unmatched
         if unmatched:
             self.get_logger().warning(f"stream_qos {self.p['stream_qos']} matches no publisher "
                                       f"of {', '.join(unmatched)} (incompatible QoS)")

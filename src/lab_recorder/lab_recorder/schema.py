@@ -4,18 +4,30 @@ from labtwin.params import SUBSCRIPTION_QOS, Param
 
 SCHEMA = {
     "bag_path": Param("str", "bag", "rosbag2 directory to create (MCAP storage)"),
-    "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of the recording",
+    "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of the recording (s)",
                              0.01, 3600.0),
-    "drain_timeout_s": Param("float", 10.0, "wall time to wait for the tail after end of stream",
-                             0.1, 600.0),
+    "drain_timeout_s": Param("float", 10.0, "wall time to wait for the tail after end of "
+                             "stream (s)", 0.1, 600.0),
     "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
     "sample_topic_depth": Param("int", 4000, "queue depth of the per-sample streams", 10,
                                 1000000),
     "discovery_timeout_s": Param("float", 10.0, "wall time to wait for a publisher on every "
-                                 "stream topic before granting the first credit", 0.0, 600.0),
+                                 "stream topic before granting the first credit (s)", 0.0, 600.0),
     "flush_period_s": Param("float", 0.05, "wall time between flushes of the bag: what a "
-                            "killed recorder can lose at most", 0.001, 60.0),
+                            "killed recorder can lose at most (s)", 0.001, 60.0),
     "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
                         "auto adapts to the publishers discovered (as rosbag2 does), else a "
                         "fixed profile", choices=SUBSCRIPTION_QOS),
+    # The AC3350 in TF (labtwin.tf_tree): /robot_description, /tf_static, /tf in the bag.
+    "tf_rate_hz": Param("float", 0.0, "rate of the /tf messages written from /joint_states "
+                        "(Hz; 0 = one per joint state, else the first joint state of each "
+                        "1/rate slot of stamps)", 0.0, 100000.0),
+    "uut.mount_rpy_deg": Param("float[]", [0.0, 0.0, 0.0],
+                               "UUT orientation in t1 for /tf_static and the URDF: roll, pitch, "
+                               "yaw (deg; labtwin run copies turntable_node's, on a real lab "
+                               "calibration_node's)", -360.0, 360.0, length=3),
+    "uut.lever_arm_m": Param("float[]", [0.0, 0.0, 0.0], "UUT origin in t1 for /tf_static and "
+                             "the URDF (m; copied as uut.mount_rpy_deg)", -1.0, 1.0, length=3),
+    "robot_description_file": Param("str", "", "URDF published on /robot_description ('' = "
+                                    "turntable_node's installed urdf/ac3350.urdf)"),
 }

@@ -21,8 +21,7 @@ with mcap's NonSeekingReader; the messages of the unfinished chunk (<= ~1 MiB) a
 from __future__ import annotations
 
 import struct
-import sys
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from io import BytesIO
@@ -37,12 +36,21 @@ from mcap.stream_reader import get_chunk_data_stream
 from mcap.stream_reader import lz4 as _lz4
 from mcap.stream_reader import zstandard as _zstandard
 from mcap.summary import Summary
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from labtwin.cdr import header_stamp_ns, header_stamps_ns, row_stamps_ns
 from labtwin.sampling import sample_indices
+from labtwin.share import share_candidates
 
 INTERFACE_PACKAGE = "lab_interfaces"
 
@@ -54,14 +62,7 @@ class BagError(ValueError):
 def _interface_dir() -> Path:
     """lab_interfaces' .msg files: through the ament index, else in this Python's prefix (the
     pip venv is a ROS prefix, even with AMENT_PREFIX_PATH unset), else in the source tree."""
-    candidates = [Path(sys.prefix) / "share" / INTERFACE_PACKAGE / "msg",
-                  Path(__file__).resolve().parents[2] / INTERFACE_PACKAGE / "msg"]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.insert(0, Path(get_package_share_directory(INTERFACE_PACKAGE)) / "msg")
-    except Exception:  # noqa: BLE001, S110 (not in the index: try the others)
-        pass
+    candidates = share_candidates(INTERFACE_PACKAGE, "msg")
     for path in candidates:
         if path.is_dir():
             return path
@@ -80,6 +81,11 @@ def typestore() -> Typestore:
     return store
 
 
+# rosbag2's offered QoS of a latched publisher (RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1),
+# with its "infinite" deadline, lifespan and lease duration.
+_INFINITE = QosTime(sec=9223372036, nsec=854775807)
+LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+                  _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
 _MESSAGE = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, seq, 2 times
 CHUNK_BYTES = 256 * 1024  # a chunk is closed at this size (rosbags: 1 MiB)
 
@@ -102,15 +108,21 @@ class BagWriter:
     (read_tolerant). Falls back to rosbags' public write if its MCAP storage ever changes.
     """
 
-    def __init__(self, path: str | Path, topics: Sequence[tuple[str, str]]) -> None:
+    def __init__(self, path: str | Path, topics: Sequence[tuple[str, str]],
+                 latched: Collection[str] = ()) -> None:
+        """`latched`: topics whose QoS metadata says TRANSIENT_LOCAL (players re-send their
+        last message on a seek, as they do for a latched publisher's)."""
         path = Path(path)
         if path.exists():
             raise BagError(f"bag {path} exists already: refusing to overwrite a recording")
         self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         store = typestore()
-        self._connections = {topic: self._writer.add_connection(topic, msgtype, typestore=store)
-                             for topic, msgtype in topics}
+        self._connections = {
+            topic: self._writer.add_connection(
+                topic, msgtype, typestore=store,
+                offered_qos_profiles=[LATCHED_QOS] if topic in latched else ())
+            for topic, msgtype in topics}
         self.counts = dict.fromkeys(self._connections, 0)
         storage = self._writer.storage
         fast = all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk", "bio"))
@@ -136,17 +148,28 @@ class BagWriter:
                 stamp = header_stamp_ns(raw)
                 self.write(topic, stamp, raw)
             return stamp
-        size, cid = len(raws[0]), self._connections[topic].id
-        joined = b"".join(raws)
-        stamps = row_stamps_ns(np.frombuffer(joined, dtype=np.uint8).reshape(n, size))
+        rows = np.frombuffer(b"".join(raws), dtype=np.uint8).reshape(n, len(raws[0]))
+        stamps = row_stamps_ns(rows)
+        self.write_rows(topic, stamps, rows)
+        return int(stamps[-1])
+
+    def write_rows(self, topic: str, log_ns: np.ndarray, rows: np.ndarray) -> None:
+        """write() of N serialized messages of one length, given as the rows of an (N, size)
+        uint8 array, message i at log time log_ns[i]: the MCAP records built at once."""
+        n, size = rows.shape
+        if self._storage is None or n == 0:
+            for stamp, row in zip(np.asarray(log_ns).tolist(), rows):
+                self.write(topic, int(stamp), row.tobytes())
+            return
+        cid = self._connections[topic].id
         records = np.empty(n, dtype=_message_records(size))
         records["opcode"], records["length"], records["channel"], records["sequence"] = (
             0x05, 22 + size, cid, 0)
-        records["log_time"] = records["publish_time"] = stamps
-        records["data"] = np.frombuffer(joined, dtype=f"V{size}")
-        self._append(cid, stamps.tolist(), records.tobytes(), records.itemsize)
+        records["log_time"] = records["publish_time"] = log_ns
+        records["data"] = np.ascontiguousarray(rows).view(f"V{size}").reshape(n)
+        self._append(cid, np.asarray(log_ns, dtype=np.int64).tolist(), records.tobytes(),
+                     records.itemsize)
         self.counts[topic] += n
-        return int(stamps[-1])
 
     def _append(self, cid: int, stamps: list[int], records: bytes, size: int) -> None:
         """What rosbags' McapWriter.write and Writer.write do per message, for Message
@@ -160,7 +183,10 @@ class BagWriter:
         chunk.message_start_time = min(chunk.message_start_time, lo)
         chunk.message_end_time = max(chunk.message_end_time, hi)
         storage.channel_stats[cid] += len(stamps)
-        self._writer.counts[cid] += len(stamps)
+        writer = self._writer
+        writer.counts[cid] += len(stamps)
+        writer.min_timestamp = min(writer.min_timestamp, lo)  # metadata.yaml's starting_time
+        writer.max_timestamp = max(writer.max_timestamp, hi)  # and duration
         start = chunk.bio.tell()
         chunk.msgs[cid].extend(zip(stamps, range(start, start + len(stamps) * size, size)))
         chunk.bio.write(records)

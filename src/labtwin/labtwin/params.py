@@ -125,7 +125,7 @@ def validate(node: str, schema: Mapping[str, Param], given: Mapping[str, Any],
     full = {**COMMON, **schema}
     unknown = sorted(k for k in set(given) - set(full) if not k.startswith(open_prefixes))
     if unknown:
-        close = {u: _closest(u, full) for u in unknown}
+        close = {u: closest(u, full) for u in unknown}
         hints = "; ".join(f"'{u}'" + (f" (did you mean '{c}'?)" if c else "")
                           for u, c in close.items())
         raise ParameterError(f"{node}: unknown parameter {hints}; known: {', '.join(sorted(full))}")
@@ -135,7 +135,8 @@ def validate(node: str, schema: Mapping[str, Param], given: Mapping[str, Any],
     return out
 
 
-def _closest(name: str, known: Mapping[str, Param]) -> str | None:
+def closest(name: str, known: Mapping[str, Param]) -> str | None:
+    """The known name a misspelt one most probably means (difflib), or None."""
     import difflib
 
     match = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)

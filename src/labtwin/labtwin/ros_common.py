@@ -27,7 +27,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
-from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError, validate  # noqa: E402
+from labtwin.params import SUBSCRIPTION_QOS, ParameterError  # noqa: E402
+from labtwin.ros_params import read_parameters  # noqa: E402, F401  (descriptors: see there)
 from labtwin.sampling import sample_stamp_ns  # noqa: E402, F401  (re-exported for nodes)
 from labtwin.topics import *  # noqa: E402, F403  (names of the graph, re-exported)
 
@@ -67,25 +68,6 @@ def control_qos() -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-
-
-RCLPY_OWN_PARAMETERS = {"start_type_description_service"}  # declared by every rclpy node
-
-
-def read_parameters(node: Node, schema: Mapping[str, Param],
-                    open_prefixes: tuple[str, ...] = ()) -> dict[str, Any]:
-    """Validate the node's overrides (from --params-file / -p) against its schema.
-
-    The node is created with automatically_declare_parameters_from_overrides, so a misspelt
-    name shows up here as an unknown parameter instead of silently keeping its default.
-    """
-    given = {name: p.value for name, p in node._parameters.items()  # noqa: SLF001
-             if name not in RCLPY_OWN_PARAMETERS}
-    values = validate(node.get_name(), schema, given, open_prefixes)
-    for name, value in values.items():
-        if not node.has_parameter(name):
-            node.declare_parameter(name, value)
-    return values
 
 
 def check_window_fits_queue(node: str, window: int, depth: int) -> None:

@@ -12,6 +12,7 @@ IMU_DATA = "/imu/data"
 IMU_INJECTED_ERRORS = "/imu/injected_errors"
 CALIBRATION_PROGRESS = "/calibration/progress"
 CALIBRATION_RESULT = "/calibration/result"
+DIAGNOSTICS = "/diagnostics"
 SRV_MOVE = "/turntable/move_axes"
 SRV_SPIN = "/turntable/spin_axis"
 SRV_STOP = "/turntable/stop"
@@ -31,6 +32,17 @@ RECORDED_TOPICS = (
     (CALIBRATION_PROGRESS, "lab_interfaces/msg/CalibrationProgress", "control"),
     (CALIBRATION_RESULT, "lab_interfaces/msg/CalibrationResult", "latched"),
     (FLOW_CREDIT, "lab_interfaces/msg/FlowCredit", "credit"),
+    (DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "control"),  # 1 Hz, every node
+)
+# What the recorder writes itself (the robot_state_publisher role, labtwin.tf_tree): topic,
+# type, latched (TRANSIENT_LOCAL in the bag's QoS metadata). Not subscribed to.
+ROBOT_DESCRIPTION = "/robot_description"
+TF = "/tf"
+TF_STATIC = "/tf_static"
+DERIVED_TOPICS = (
+    (ROBOT_DESCRIPTION, "std_msgs/msg/String", True),
+    (TF_STATIC, "tf2_msgs/msg/TFMessage", True),
+    (TF, "tf2_msgs/msg/TFMessage", False),  # one per /joint_states (recorder_node.tf_rate_hz)
 )
 SAMPLE_TOPICS = tuple(t for t, _, kind in RECORDED_TOPICS if kind == "sample")
 BATCH_TOPICS = tuple(t for t, _, kind in RECORDED_TOPICS if kind == "batch")

@@ -384,6 +384,7 @@ def run(scenario: Path, out: Path, seed: int | None = None,
                                            **keep_schedule_file(scenario, checked, out)}}
     for node, values in (overrides or {}).items():
         node_overrides.setdefault(node, {}).update(values)
+    recorder_mount(scenario, checked, node_overrides)
     # The scenario travels with its bag: `labtwin calibrate` reads the surveyed lab from it.
     if scenario.resolve() != (out / "scenario.yaml").resolve():
         shutil.copyfile(scenario, out / "scenario.yaml")
@@ -402,6 +403,24 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     report.write(out, doc, scenario)
     write_status(out, "completed")
     return doc
+
+
+MOUNT = ("uut.mount_rpy_deg", "uut.lever_arm_m")
+
+
+def recorder_mount(scenario: Path, checked: dict[str, dict],
+                   node_overrides: dict[str, dict[str, str]]) -> None:
+    """The UUT mount of the bag's TF (recorder_node.uut.*): the twin's true mount
+    (turntable_node), on a real lab the calibration's assumed one; a recorder_node block
+    that sets its own keeps it."""
+    source = "turntable_node" if "turntable_node" in checked else "calibration_node"
+    own = load_scenario(scenario).get("recorder_node", {})
+    recorder = node_overrides.setdefault("recorder_node", {})
+    for key in MOUNT:
+        if key not in own and key not in recorder and source in checked:
+            given = node_overrides.get(source, {}).get(key)
+            values = checked[source][key] if given is None else yaml.safe_load(given)
+            recorder[key] = str([float(v) for v in values])  # a ROS double array
 
 
 def remaps(checked: dict[str, dict]) -> dict[str, list[str]]:

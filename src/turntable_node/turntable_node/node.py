@@ -34,6 +34,7 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
+from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.kinematics import BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
 from turntable_node import acl_server, config
 from turntable_node.hardware import defer_responses, drop_generator
@@ -41,14 +42,22 @@ from turntable_node.imperfections import apply
 from turntable_node.schema import SCHEMA, check_acl_server, check_hardware
 from turntable_node.servo import AxisLimits, AxisServo
 
+# /joint_states effort (N m): NaN = not measured. The servo model is kinematic (rate and
+# acceleration limits, no gimbal inertia or friction), so it implies no drive torque.
+UNMEASURED_EFFORT = (math.nan, math.nan, math.nan)
+
 
 def joint_state_serializer(frame_id: str = "turntable_base") -> BatchSerializer:
-    """Template JointState (outer, middle, inner) with marker values to find the offsets."""
+    """Template JointState (outer, middle, inner) with marker values to find the offsets.
+
+    effort is UNMEASURED_EFFORT, never empty: rmw_serialize pads a message that ends in an
+    empty float64[] by 4 bytes, which strict CDR readers (rosbags) refuse."""
     msg = JointState()
     msg.header.frame_id = frame_id
     msg.name = list(rc.JOINT_NAMES)
     msg.position = [1.0e300, 1.1e300, 1.2e300]
     msg.velocity = [2.0e300, 2.1e300, 2.2e300]
+    msg.effort = list(UNMEASURED_EFFORT)
     buf = serialize_message(msg)
     return BatchSerializer(buf, {"position": (locate_double(buf, 1.0e300), 3),
                                  "velocity": (locate_double(buf, 2.0e300), 3)})
@@ -106,6 +115,24 @@ class TurntableNode(Node):
                 defer_responses(self, services, self.p["hardware.answer_delay_s"])
         if acl_mode:
             self.acl = self._serve_acl()
+        self.published = {rc.JOINT_STATES: 0, rc.TRUE_UUT_MOTION: 0}  # samples (diagnostics)
+        self.lost_samples = 0  # foundation samples missing upstream (lockstep)
+        Diagnostics(self, self.diagnostics)
+
+    def diagnostics(self) -> Report:
+        """Mode, each axis' servo mode, samples published, samples lost upstream."""
+        if self.acl is not None:
+            mode = f"ACL server on {acl_server.HOST}:{self.acl.port}"
+        else:
+            mode = ("hardware-like" if self.hardware else
+                    "lockstep (sim time)" if self.p["use_sim_time"] else "wall clock")
+        level = WARN if self.lost_samples else OK
+        message = (f"{self.lost_samples} foundation samples lost upstream" if self.lost_samples
+                   else "ended" if self.done.done() else f"running: {mode}")
+        return Report(level, message, {
+            "mode": mode, "sim_time_s": self.now_s,
+            "axis_modes": {name: servo.mode for name, servo in self.servos.items()},
+            "lost_samples": self.lost_samples}, dict(self.published))
 
     def _serve_acl(self) -> acl_server.AclServer:
         """ACL mode: the emulator commands these servos (under servo_lock) at wall time."""
@@ -158,6 +185,7 @@ class TurntableNode(Node):
             self._finish()
             return
         if msg.first_index != self.next_index:
+            self.lost_samples += max(0, msg.first_index - self.next_index)
             self.get_logger().error(f"foundation batch starts at sample {msg.first_index}, "
                                     f"expected {self.next_index}: samples lost upstream")
         self.next_index = msg.first_index
@@ -206,6 +234,9 @@ class TurntableNode(Node):
                          "velocity": measured.velocity}))
         self._publish_batches(first, (true, *motion))
         self.next_index = first + count
+        self.published[rc.TRUE_UUT_MOTION] += count
+        if self.pub_js is not None and not self.hardware:
+            self.published[rc.JOINT_STATES] += count
 
     def on_joint_timer(self) -> None:
         """Hardware mode: one joint state stamped with the host clock now (timer jitter and
@@ -218,6 +249,7 @@ class TurntableNode(Node):
         rc.publish_serialized(self.pub_js, self.js_serializer.build(
             np.array([stamp_ns]), {"position": wrap_angle(measured.position),
                                    "velocity": measured.velocity}))
+        self.published[rc.JOINT_STATES] += 1
 
     def _publish_batches(self, first: int, data: tuple | None) -> None:
         if data is None:
