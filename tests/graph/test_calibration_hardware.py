@@ -2,7 +2,7 @@
 against a real table driver and a real IMU driver: /joint_states at 100 Hz from the table's
 own timer with host-clock stamps, /imu/data at its own rate from the IMU's drifting device
 clock half a period off the epoch's grid, BEST_EFFORT / VOLATILE publishers (the calibration
-adapts its QoS), a few dropped messages, and a table that answers after 3 s. Real rclpy,
+adapts its QoS), a few dropped messages, and a table that answers after 1.5 s. Real rclpy,
 real messages; nothing here is on a k / rate grid."""
 
 from __future__ import annotations
@@ -81,13 +81,13 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
 
 
 @pytest.mark.graph
-def test_a_table_that_answers_after_3_s_executes_each_command_once(ros, tmp_path):
-    """service_timeout_s 1 s < the 3 s answer: the node reads the status instead of sending
-    the command again, and waits for the late answer."""
+def test_a_table_that_answers_after_1_5_s_executes_each_command_once(ros, tmp_path):
+    """service_timeout_s 0.5 s < the 1.5 s answer: the node reads the status (twice per
+    command) instead of sending the command again, and waits for the late answer."""
     doc, calib = run_hardware(
-        ros, tmp_path, table={"hardware.answer_delay_s": 3.0},
+        ros, tmp_path, table={"hardware.answer_delay_s": 1.5},
         imu={"hardware.rate_hz": 200.0},
-        calibration={"schedule": "six_position", "service_timeout_s": 1.0,
+        calibration={"schedule": "six_position", "service_timeout_s": 0.5,
                      "service_retries": 10, "gap_periods": 3.0},  # timer slips: not this test's
         timeout=90.0)
     assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",  # noqa: E501
