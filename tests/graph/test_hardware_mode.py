@@ -265,7 +265,8 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
         assert run.spin_until(lambda: len(recorder.stream_subs) == 2)
         start = time.time_ns()
         run.spin_for(1.5)
-        recorder.on_signal(2)
+        recorder.on_signal(2)  # a flag: the bag closes at the next housekeeping (0.1 s)
+        assert run.spin_until(recorder.done.done)
         end = time.time_ns()
         for sub in recorder.stream_subs.values():
             assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT

@@ -368,7 +368,8 @@ def test_a_graded_imu_is_noisy_reproducible_and_states_its_noise(ros):
 
 
 def test_model_overrides_are_checked_and_named(ros):
-    with pytest.raises(ParameterError, match="unknown override key 'gyro.noise.randomwalk'"):
+    with pytest.raises(ParameterError, match=r"unknown parameter 'model.gyro.noise.randomwalk' "
+                       r"\(did you mean 'model.gyro.noise.random_walk'\?\)"):
         ImuNode(context=ros.context, **overrides({"grade": "tactical",
                                                   "model.gyro.noise.randomwalk": 1e-5}))
     with pytest.raises(ParameterError, match="random_walk"):

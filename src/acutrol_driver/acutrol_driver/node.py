@@ -92,10 +92,14 @@ class AcutrolDriver(LifecycleNode):
             math.radians(self.p["settle_rate_tol_deg_s"]),
             dict(zip(rc.JOINT_NAMES, (math.radians(r) for r in self.p["max_rate_deg_s"]))))
         self.pub_js: Any = None  # created on the first activation (see on_activate)
-        self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move)
-        self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin)
-        self.create_service(StopAxes, rc.SRV_STOP, self.on_stop)
-        self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)
+        self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move,
+                            qos_profile=rc.service_qos())
+        self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin,
+                            qos_profile=rc.service_qos())
+        self.create_service(StopAxes, rc.SRV_STOP, self.on_stop,
+                            qos_profile=rc.service_qos())
+        self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status,
+                            qos_profile=rc.service_qos())
         self.lost: str | None = None  # the cause, while the link is down (configured only)
         self.autostart = self.p["autostart"]
         self.backoff_first, self.backoff_max = self.p["reconnect_backoff_s"]

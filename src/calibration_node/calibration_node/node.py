@@ -27,7 +27,7 @@ from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
 from calibration_node import procedure
-from calibration_node.schema import SCHEMA
+from calibration_node.schema import SCHEMA, credit_window_samples
 from calibration_node.sequencer import (
     Event,
     lockstep_hold,
@@ -183,8 +183,7 @@ class CalibrationNode(Node):
         self.steps: list[Step] = self.seq.steps
         # The clock may run ahead by at most one averaging window: a command must never be
         # due at a sample that has already been produced.
-        shortest = min(max(1, round(s.window_s * self.rate_hz)) for s in self.steps)
-        self.window = min(max(1, round(self.p["credit_window_s"] * self.rate_hz)), shortest)
+        self.window = credit_window_samples(self.p, self.steps)
         rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
         self.depth = self.p["sample_topic_depth"]
         self.stream_qos: dict[str, QoSProfile] = {}  # topic -> the subscription's QoS
@@ -194,10 +193,12 @@ class CalibrationNode(Node):
                                                   rc.control_qos())
         self.pub_result = self.create_publisher(CalibrationResult, rc.CALIBRATION_RESULT,
                                                 rc.latched_qos())
-        self.table = {"move": self.create_client(MoveAxes, rc.SRV_MOVE),
-                      "spin": self.create_client(SpinAxis, rc.SRV_SPIN),
-                      "stop": self.create_client(StopAxes, rc.SRV_STOP),
-                      "status": self.create_client(GetAxesStatus, rc.SRV_STATUS)}
+        srv_qos = rc.service_qos()  # a deep queue: no answer of a burst lost (ros_common)
+        self.table = {"move": self.create_client(MoveAxes, rc.SRV_MOVE, qos_profile=srv_qos),
+                      "spin": self.create_client(SpinAxis, rc.SRV_SPIN, qos_profile=srv_qos),
+                      "stop": self.create_client(StopAxes, rc.SRV_STOP, qos_profile=srv_qos),
+                      "status": self.create_client(GetAxesStatus, rc.SRV_STATUS,
+                                                   qos_profile=srv_qos)}
         self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
         self.started_schedule = False
         self.failed = False

@@ -19,6 +19,7 @@ gap inside its window), per pose the bag ends in, and for a truncated file.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -247,7 +248,12 @@ def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
                              params["estimate_g_sensitivity"])
     doc = procedure.results_document(estimates, replay.seq.poses, replay.seq.origin_ns or 0)
     if replay.truth_raw is not None:
-        doc["truth"] = imu_errors_block(replay.truth_raw)
+        try:
+            doc["truth"] = imu_errors_block(replay.truth_raw)
+        except (ValueError, IndexError, KeyError, TypeError, struct.error) as exc:
+            why = " ".join(str(exc).split())
+            replay.warnings.append(f"{IMU_INJECTED_ERRORS} is malformed ({type(exc).__name__}:"
+                                   f" {why}): the results have no truth block")
     run = run_block(params, replay.seq)
     complete = replay.seq.phase == "done" and not replay.warnings and source.complete
     streams = run["streams"]

@@ -6,7 +6,7 @@ The `survey.*` and `uut.*` values are the lab and the mount AS THE CALIBRATION A
 
 from typing import Any
 
-from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError
+from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError, check_window_fits_queue
 from labtwin.schedule import BUILTIN_SCHEDULES
 
 SCHEMA = {
@@ -63,13 +63,23 @@ SCHEMA = {
 }
 
 
+def credit_window_samples(values: dict[str, Any], steps: list) -> int:
+    """The credit window in samples: `credit_window_s`, but at most the shortest averaging
+    window (a command must never be due at a sample already produced)."""
+    rate = values["sample_rate_hz"]
+    shortest = min(step.window_samples(rate) for step in steps)
+    return min(max(1, round(values["credit_window_s"] * rate)), shortest)
+
+
 def validate_extra(values: dict[str, Any]) -> None:
     """The schedule (built-in or file) loads and determines every unknown it calibrates:
     refused before any process starts (plan.checked_steps; ScheduleError names the step,
     key and value, or the unknowns that cannot be separated)."""
     from calibration_node.plan import checked_steps
 
-    checked_steps(values)
+    steps = checked_steps(values)
+    check_window_fits_queue("calibration_node", credit_window_samples(values, steps),
+                            values["sample_topic_depth"])
     gap = values["joint_states_gap_periods"]
     if 0.0 < gap < SCHEMA["gap_periods"].low:
         raise ParameterError(f"calibration_node.joint_states_gap_periods = {gap}: expected 0 "

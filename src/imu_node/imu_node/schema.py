@@ -84,6 +84,7 @@ def model_params(values: dict[str, Any]) -> ImuModelParams | None:
     `model.*` key or value raises ParameterError naming it."""
     overrides = {k.removeprefix(MODEL_PREFIX): _matrix_from_row_major(k, v)
                  for k, v in values.items() if k.startswith(MODEL_PREFIX)}
+    check_model_names(overrides)  # a misspelt model.* name gets its "did you mean" first
     if values["grade"] == "ideal":
         if overrides:
             raise ParameterError(f"imu_node.{MODEL_PREFIX}{sorted(overrides)[0]}: model.* "
@@ -98,6 +99,33 @@ def model_params(values: dict[str, Any]) -> ImuModelParams | None:
         return preset(values["grade"], overrides)
     except (ValueError, TypeError) as exc:
         raise ParameterError(f"imu_node.model.*: {exc}") from exc
+
+
+def model_field_names(cls: type = ImuModelParams, prefix: str = "") -> list[str]:
+    """Every dotted leaf field of the sensor model (gyro.noise.random_walk, ...)."""
+    import dataclasses
+
+    names = []
+    for f in dataclasses.fields(cls):
+        inner = f.default_factory if f.default_factory is not dataclasses.MISSING else None
+        if isinstance(inner, type) and dataclasses.is_dataclass(inner):
+            names += model_field_names(inner, f"{prefix}{f.name}.")
+        else:
+            names.append(f"{prefix}{f.name}")
+    return names
+
+
+def check_model_names(overrides: dict[str, Any]) -> None:
+    """Unknown `model.*` names refused with a "did you mean", whatever the grade (the open
+    prefix bypasses params.validate's own check)."""
+    import difflib
+
+    known = model_field_names()
+    for key in sorted(set(overrides) - set(known)):
+        close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+        hint = f" (did you mean '{MODEL_PREFIX}{close[0]}'?)" if close else ""
+        raise ParameterError(f"imu_node: unknown parameter '{MODEL_PREFIX}{key}'{hint}; "
+                             f"known: {', '.join(MODEL_PREFIX + k for k in known)}")
 
 
 MATRIX_FIELDS = ("misalignment", "g_sensitivity")

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config
+from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config, window_history_error
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
@@ -145,17 +145,11 @@ class LabEnvNode(Node):
         imu <- true UUT motion) gets only the last batch_topic_depth batches (TRANSIENT_LOCAL).
         Until it has matched, no consumer processes anything, so production stops at the
         consumers' first credit window: a window, in batches, must fit the history."""
-        ahead = int(msg.credit) - int(msg.processed)
-        size, depth = self.p["batch_size"], self.p["batch_topic_depth"]
-        batches = -(-ahead // size) + 1  # a window that straddles block boundaries
-        if batches <= depth:
-            return True
-        self.get_logger().error(
-            f"{msg.consumer}'s credit window of {ahead} samples spans up to {batches} "
-            f"batches of batch_size = {size}, more than batch_topic_depth = {depth} keeps for "
-            "a subscriber that matches late: raise batch_topic_depth or batch_size, or shorten "
-            "the consumer's credit_window_s")
-        return False
+        error = window_history_error(msg.consumer, int(msg.credit) - int(msg.processed),
+                                     self.p["batch_size"], self.p["batch_topic_depth"])
+        if error:
+            self.get_logger().error(error)
+        return error is None
 
     def on_joints(self, msg: SampleBatch) -> None:
         if msg.count == 0:

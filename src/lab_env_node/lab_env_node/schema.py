@@ -31,8 +31,28 @@ def environment_config(values: dict[str, Any]) -> dict[str, Any] | None:
     """The validated LabEnvironment config of a parameter set, or None when disabled.
     ParameterError names the parameter, its value and what is allowed."""
     if not values.get("environment.enabled", False):
+        check_names(values)  # a misspelt `environment.enable: true` must not pass unnoticed
         return None
     return checked_config(values)
+
+
+def check_names(values: dict[str, Any]) -> None:
+    """Unknown `environment.*` names refused with a "did you mean" even while the
+    environment is disabled (the open prefix bypasses params.validate's own check)."""
+    given = sorted(name for name in values
+                   if name.startswith(ENV_PREFIX) and name != "environment.enabled")
+    if given:  # the model (and scipy) only when there is something to check
+        from lab_env_node.environment import DEFAULTS
+
+        _refuse_unknown([name[len(ENV_PREFIX):] for name in given], [*DEFAULTS, "enabled"])
+
+
+def _refuse_unknown(keys: list[str], known: list[str]) -> None:
+    for key in sorted(set(keys) - set(known)):
+        close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+        hint = f" (did you mean '{ENV_PREFIX}{close[0]}'?)" if close else ""
+        raise ParameterError(f"lab_env_node: unknown parameter '{ENV_PREFIX}{key}'{hint}; "
+                             f"known: {', '.join(ENV_PREFIX + k for k in sorted(known))}")
 
 
 def checked_config(values: dict[str, Any]) -> dict[str, Any]:
@@ -42,11 +62,7 @@ def checked_config(values: dict[str, Any]) -> dict[str, Any]:
 
     config = {name[len(ENV_PREFIX):]: value for name, value in values.items()
               if name.startswith(ENV_PREFIX) and name != "environment.enabled"}
-    for key in sorted(set(config) - set(DEFAULTS)):
-        close = difflib.get_close_matches(key, list(DEFAULTS), n=1, cutoff=0.6)
-        hint = f" (did you mean '{ENV_PREFIX}{close[0]}'?)" if close else ""
-        raise ParameterError(f"lab_env_node: unknown parameter '{ENV_PREFIX}{key}'{hint}; "
-                             f"known: {', '.join(ENV_PREFIX + k for k in sorted(DEFAULTS))}")
+    _refuse_unknown(list(config), [*DEFAULTS, "enabled"])
     config.setdefault("seed", values.get("seed", 0))
     try:
         return validate_config(config)
@@ -58,3 +74,28 @@ def checked_config(values: dict[str, Any]) -> dict[str, Any]:
 def validate_extra(values: dict[str, Any]) -> None:
     """Runner hook: the environment config is checked before any process starts."""
     environment_config(values)
+
+
+def window_history_error(consumer: str, ahead: int, size: int, depth: int) -> str | None:
+    """Why a consumer's credit window of `ahead` samples cannot be held for a subscriber
+    that matches late (turntable <- foundation state, imu <- true UUT motion): it gets only
+    the last batch_topic_depth batches (TRANSIENT_LOCAL), and until it has matched no consumer
+    processes anything, so production stops one credit window in. None if it fits."""
+    batches = -(-ahead // size) + 1  # a window that straddles block boundaries
+    if batches <= depth:
+        return None
+    return (f"{consumer}'s credit window of {ahead} samples spans up to {batches} batches of "
+            f"batch_size = {size}, more than batch_topic_depth = {depth} keeps for a "
+            "subscriber that matches late: raise batch_topic_depth or batch_size, or shorten "
+            "the consumer's credit_window_s")
+
+
+def check_consumer_windows(values: dict[str, Any], windows: dict[str, int]) -> None:
+    """Runner hook (before any process starts): every consumer's credit window (samples,
+    from its own schema) fits this node's batch history, as on_credit checks at run time."""
+    for consumer in values["consumers"]:
+        if consumer in windows:
+            error = window_history_error(consumer, windows[consumer], values["batch_size"],
+                                         values["batch_topic_depth"])
+            if error:
+                raise ParameterError(f"lab_env_node: {error}")

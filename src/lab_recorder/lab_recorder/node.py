@@ -31,7 +31,7 @@ from rclpy.task import Future
 
 from lab_interfaces.msg import FlowCredit
 from lab_recorder.robot_tf import RobotTf
-from lab_recorder.schema import SCHEMA
+from lab_recorder.schema import SCHEMA, credit_window_samples, validate_extra
 from labtwin import ros_common as rc
 from labtwin.bag import BagWriter
 from labtwin.cdr import header_stamp_ns, parse_batch_header
@@ -54,8 +54,8 @@ class RecorderNode(Node):
         self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
-        self.window = max(1, round(self.p["credit_window_s"] * self.rate_hz))
-        rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
+        self.window = credit_window_samples(self.p)
+        validate_extra(self.p)  # the same checks the runner made
         self.writer = BagWriter(self.p["bag_path"], [
             *((t, m) for t, m, _ in rc.RECORDED_TOPICS), *((t, m) for t, m, _ in DERIVED_TOPICS)],
             latched={t for t, _, latched in DERIVED_TOPICS if latched})
@@ -66,6 +66,7 @@ class RecorderNode(Node):
         self.started = time.monotonic()
         self.granted = -1
         self.closing = False
+        self.stop_requested = False  # a signal arrived: close at the next housekeeping
         self.since_update = 0
         self.pending: dict[str, list[bytes]] = {t: [] for t in SAMPLE_TOPICS}
         self.wall = not self.p["use_sim_time"]
@@ -180,6 +181,8 @@ class RecorderNode(Node):
         return min(self.next_sample.values())
 
     def update(self) -> None:
+        if self.closing:  # samples the executor still delivers between close and exit
+            return
         self.since_update = 0
         if sum(map(len, self.pending.values())) >= WRITE_BATCH:
             self.write_pending()
@@ -201,6 +204,9 @@ class RecorderNode(Node):
                                            processed=self.processed()))
 
     def housekeeping(self) -> None:
+        if self.stop_requested:
+            self.close(0)
+            return
         if len(self.stream_subs) < len(SAMPLE_TOPICS):  # at wall time data may flow already
             self.subscribe_streams(time.monotonic() - self.started >= self.p["discovery_timeout_s"])
         if self.granted >= 0 and not self.closing:
@@ -255,7 +261,11 @@ class RecorderNode(Node):
         return self.count_publishers(self.resolve_topic_name(topic))
 
     def on_signal(self, _signum: int) -> None:
-        self.close(0)
+        """Only a flag: Python runs a signal handler between any two bytecodes of the
+        callback it interrupts, so closing the bag here could close it in the middle of a
+        write_pending() that then writes on (issue 18: write after close). The 10 Hz
+        housekeeping timer closes it, between callbacks."""
+        self.stop_requested = True
 
 
 def main(args: list[str] | None = None) -> None:

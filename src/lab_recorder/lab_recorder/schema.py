@@ -1,6 +1,8 @@
 """Parameters of recorder_node (pure)."""
 
-from labtwin.params import SUBSCRIPTION_QOS, Param
+from typing import Any
+
+from labtwin.params import SUBSCRIPTION_QOS, Param, check_window_fits_queue
 
 SCHEMA = {
     "bag_path": Param("str", "bag", "rosbag2 directory to create (MCAP storage)"),
@@ -31,3 +33,15 @@ SCHEMA = {
     "robot_description_file": Param("str", "", "URDF published on /robot_description ('' = "
                                     "turntable_node's installed urdf/ac3350.urdf)"),
 }
+
+
+def credit_window_samples(values: dict[str, Any]) -> int:
+    """The recorder's credit window in samples (at least one)."""
+    return max(1, round(values["credit_window_s"] * values["sample_rate_hz"]))
+
+
+def validate_extra(values: dict[str, Any]) -> None:
+    """The credit window must fit the per-sample queues twice over (the node refuses it
+    otherwise: labtwin.params.check_window_fits_queue)."""
+    check_window_fits_queue("recorder_node", credit_window_samples(values),
+                            values["sample_topic_depth"])

@@ -128,7 +128,12 @@ class BagWriter:
         fast = all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk", "bio"))
         self._storage = storage if fast and hasattr(storage.chunk, "msgs") else None
 
+    def _check_open(self) -> None:
+        if self._writer is None:
+            raise BagError("write to a closed bag: its index and metadata are written already")
+
     def write(self, topic: str, stamp_ns: int, raw: bytes) -> None:
+        self._check_open()
         connection = self._connections[topic]
         if self._storage is None:
             self._writer.write(connection, stamp_ns, raw)
@@ -156,6 +161,7 @@ class BagWriter:
     def write_rows(self, topic: str, log_ns: np.ndarray, rows: np.ndarray) -> None:
         """write() of N serialized messages of one length, given as the rows of an (N, size)
         uint8 array, message i at log time log_ns[i]: the MCAP records built at once."""
+        self._check_open()
         n, size = rows.shape
         if self._storage is None or n == 0:
             for stamp, row in zip(np.asarray(log_ns).tolist(), rows):

@@ -71,7 +71,11 @@ def _check(buf: bytes, what: str) -> None:
 
 def header_stamp_ns(buf: bytes) -> int:
     """Stamp of a serialized message that starts with a std_msgs/Header or a Time."""
-    sec, nsec = STAMP.unpack_from(buf, _HEADER)
+    try:
+        sec, nsec = STAMP.unpack_from(buf, _HEADER)
+    except struct.error:
+        raise CdrError(f"a message of {len(buf)} bytes has no header stamp: expected at "
+                       f"least {_HEADER + 8}") from None
     return sec * 1_000_000_000 + nsec
 
 
@@ -86,8 +90,30 @@ def header_stamps_ns(buffer: bytes, starts: np.ndarray, ends: np.ndarray) -> np.
 
 
 def _stamp_and_frame_end(buf: bytes) -> tuple[int, int]:
-    sec, nsec, length = struct.unpack_from("<iII", buf, _HEADER)
+    sec, nsec, length = _unpack("<iII", buf, _HEADER, "header")
+    _fits(buf, _HEADER + 12, length, "frame_id")
     return sec * 1_000_000_000 + nsec, _HEADER + 12 + length
+
+
+def _unpack(fmt: str, buf: bytes, pos: int, what: str) -> tuple:
+    """struct.unpack_from, a short message raising CdrError (not struct.error)."""
+    try:
+        return struct.unpack_from(fmt, buf, pos)
+    except struct.error:
+        raise CdrError(f"{what} at byte {pos} runs past the message's {len(buf)} bytes: "
+                       "expected a complete message") from None
+
+
+def _fits(buf: bytes, pos: int, size: int, what: str) -> None:
+    """A sequence or string length read from the message must fit in what is left of it (a
+    corrupt count of 4e9 otherwise asks struct for gigabytes)."""
+    if size > len(buf) - pos:
+        raise CdrError(f"{what} of {size} bytes at byte {pos} does not fit the message's "
+                       f"{len(buf)} bytes: expected a length within the message")
+
+
+def _indexed(what: str, index: int, exc: CdrError) -> CdrError:
+    return CdrError(f"{what} message {index}: {exc}")
 
 
 def _rows(messages: Sequence[bytes], fixed: int) -> np.ndarray | None:
@@ -114,41 +140,56 @@ def _doubles(rows: np.ndarray, offset: int, count: int) -> np.ndarray:
 def parse_imu(messages: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Stamps (ns), angular velocity (N,3) and linear acceleration (N,3) of serialized Imu."""
     if messages:
-        _check(messages[0], "sensor_msgs/Imu")
-        _, pos = _stamp_and_frame_end(messages[0])
+        try:
+            _check(messages[0], "sensor_msgs/Imu")
+            _, pos = _stamp_and_frame_end(messages[0])
+        except CdrError as exc:
+            raise _indexed("sensor_msgs/Imu", 0, exc) from None
         start = _align(pos, 8) + 13 * 8  # after orientation (4) and its covariance (9)
         rows = _rows(messages, pos)
-        if rows is not None:  # one layout: read the columns (the same doubles, ~20x faster)
+        # one layout (and long enough): read the columns (the same doubles, ~20x faster)
+        if rows is not None and rows.shape[1] >= start + 15 * 8:
             return (row_stamps_ns(rows), _doubles(rows, start, 3),
                     _doubles(rows, start + 12 * 8, 3))
     n = len(messages)
     stamps = np.empty(n, dtype=np.int64)
     data = np.empty((n, 6))
     for i, buf in enumerate(messages):
-        _check(buf, "sensor_msgs/Imu")
-        stamps[i], pos = _stamp_and_frame_end(buf)
-        start = _align(pos, 8) + 13 * 8
-        data[i, :3] = struct.unpack_from("<3d", buf, start)
-        data[i, 3:] = struct.unpack_from("<3d", buf, start + 12 * 8)
+        try:
+            _check(buf, "sensor_msgs/Imu")
+            stamps[i], pos = _stamp_and_frame_end(buf)
+            start = _align(pos, 8) + 13 * 8
+            data[i, :3] = _unpack("<3d", buf, start, "angular_velocity")
+            data[i, 3:] = _unpack("<3d", buf, start + 12 * 8, "linear_acceleration")
+        except CdrError as exc:
+            raise _indexed("sensor_msgs/Imu", i, exc) from None
     return stamps, data[:, :3], data[:, 3:]
 
 
 def _parse_strings(buf: bytes, pos: int) -> tuple[list[str], int]:
-    (count,) = struct.unpack_from("<I", buf, _align(pos, 4))
+    (count,) = _unpack("<I", buf, _align(pos, 4), "name count")
     pos = _align(pos, 4) + 4
+    _fits(buf, pos, 4 * count, f"name sequence of {count} strings")
     names = []
-    for _ in range(count):
+    for k in range(count):
         pos = _align(pos, 4)
-        (length,) = struct.unpack_from("<I", buf, pos)
-        names.append(buf[pos + 4:pos + 3 + length].decode())
+        (length,) = _unpack("<I", buf, pos, f"name[{k}] length")
+        _fits(buf, pos + 4, length, f"name[{k}]")
+        raw = buf[pos + 4:pos + 3 + length]
+        try:
+            names.append(raw.decode())
+        except UnicodeDecodeError as exc:
+            raise CdrError(f"name[{k}] {raw!r} is not UTF-8 (byte {exc.start}): expected a "
+                           "UTF-8 joint name") from None
         pos += 4 + length
     return names, pos
 
 
 def _parse_doubles(buf: bytes, pos: int) -> tuple[tuple[float, ...], int]:
     pos = _align(pos, 4)
-    (count,) = struct.unpack_from("<I", buf, pos)
+    (count,) = _unpack("<I", buf, pos, "double sequence count")
     pos = _align(pos + 4, 8) if count else pos + 4
+    _fits(buf, pos, 8 * count, f"double sequence of {count} values")
     return struct.unpack_from(f"<{count}d", buf, pos), pos + 8 * count
 
 
@@ -156,7 +197,10 @@ def parse_joint_states(messages: Sequence[bytes], joints: Sequence[str]
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Stamps (ns), positions and velocities (N, len(joints)) of serialized JointState, the
     columns in the order of `joints` whatever order the publisher used."""
-    fast = _joint_columns(messages, joints)
+    try:
+        fast = _joint_columns(messages, joints)
+    except CdrError:
+        fast = None  # the per-message path names the message
     if fast is not None:
         return fast
     n = len(messages)
@@ -164,11 +208,14 @@ def parse_joint_states(messages: Sequence[bytes], joints: Sequence[str]
     pos_out = np.empty((n, len(joints)))
     vel_out = np.empty((n, len(joints)))
     for i, buf in enumerate(messages):
-        _check(buf, "sensor_msgs/JointState")
-        stamps[i], pos = _stamp_and_frame_end(buf)
-        names, pos = _parse_strings(buf, pos)
-        position, pos = _parse_doubles(buf, pos)
-        velocity, pos = _parse_doubles(buf, pos)
+        try:
+            _check(buf, "sensor_msgs/JointState")
+            stamps[i], pos = _stamp_and_frame_end(buf)
+            names, pos = _parse_strings(buf, pos)
+            position, pos = _parse_doubles(buf, pos)
+            velocity, pos = _parse_doubles(buf, pos)
+        except CdrError as exc:
+            raise _indexed("sensor_msgs/JointState", i, exc) from None
         try:
             order = [names.index(j) for j in joints]
         except ValueError as exc:
@@ -216,5 +263,5 @@ def parse_batch_header(buf: bytes) -> tuple[int, int]:
     _check(buf, "lab_interfaces/SampleBatch")
     _, pos = _stamp_and_frame_end(buf)
     pos = _align(pos, 8) + 8  # rate_hz
-    first, count = struct.unpack_from("<QI", buf, pos)
+    first, count = _unpack("<QI", buf, pos, "first_index and count")
     return first, count

@@ -22,9 +22,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from labtwin.kinematics import rows_times
+from labtwin.params import ParameterError, load_yaml
 
 SENSORS = ("gyro", "accel")
 BLOCKS = ("bias", "scale_factor", "misalignment")
@@ -131,9 +131,9 @@ def load_results(path: str | Path) -> ImuCorrection:
     if not path.is_file():
         raise CorrectionError(f"results file {path} does not exist: expected a results.yaml")
     try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise CorrectionError(f"results file {path} is not valid YAML: {exc}") from exc
+        doc = load_yaml(path, "results file")  # bounded, UTF-8, one line
+    except ParameterError as exc:
+        raise CorrectionError(str(exc)) from None
     return from_results(doc, str(path))
 
 

@@ -155,7 +155,57 @@ def flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-class _ScenarioLoader(yaml.SafeLoader):
+# Bounds of every YAML file the CLI and the nodes read (scenarios, schedules): a hostile or
+# broken file is refused in milliseconds instead of exhausting the stack or the memory.
+MAX_YAML_BYTES = 16 * 2**20
+MAX_YAML_DEPTH = 64  # nested mappings / sequences (a scenario needs < 10)
+MAX_YAML_NODES = 200_000  # nodes with every alias expanded (an alias bomb grows exponentially)
+
+
+class _LimitError(yaml.composer.ComposerError):
+    """A document over one of the bounds (its message says which and the limit)."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader that refuses nesting deeper than MAX_YAML_DEPTH (PyYAML's composer recurses:
+    50,000 levels would end in RecursionError) and documents whose size with every alias
+    expanded exceeds MAX_YAML_NODES (the loader shares aliased nodes, but `flatten` and every
+    consumer walk them once per reference)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._sizes: dict[int, int] = {}
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        mark = self.peek_event().start_mark
+        alias = self.check_event(yaml.AliasEvent)
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise _LimitError(None, None, f"nested {self._depth} levels deep: expected "
+                                  f"at most {MAX_YAML_DEPTH}", mark)
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        if alias and id(node) not in self._sizes:
+            raise _LimitError(None, None, "recursive alias (it refers to a node that contains "
+                              "it): expected aliases of complete nodes", mark)
+        size = self._sizes.setdefault(id(node), self._size(node))
+        if size > MAX_YAML_NODES:
+            raise _LimitError(None, None, f"{size} nodes with aliases expanded: expected at "
+                              f"most {MAX_YAML_NODES} (an alias bomb?)", mark)
+        return node
+
+    def _size(self, node: yaml.Node) -> int:
+        if isinstance(node, yaml.MappingNode):
+            return 1 + sum(self._sizes[id(k)] + self._sizes[id(v)] for k, v in node.value)
+        if isinstance(node, yaml.SequenceNode):
+            return 1 + sum(self._sizes[id(v)] for v in node.value)
+        return 1
+
+
+class _ScenarioLoader(_BoundedLoader):
     """YAML 1.1 reads `10e6` (no dot, or no exponent sign) as a string; ROS 2's parameter
     parser reads it as a double. Resolve such plain scalars as floats too, as ROS does."""
 
@@ -169,12 +219,7 @@ _ScenarioLoader.add_implicit_resolver(
 def load_scenario(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a ROS 2 parameters file into {node_name: {param: value}} with `/**` merged in."""
     path = Path(path)
-    if not path.is_file():
-        raise ParameterError(f"scenario file {path} does not exist")
-    try:
-        doc = yaml.load(path.read_text(), Loader=_ScenarioLoader)  # noqa: S506 (a SafeLoader)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"scenario file {path} is not valid YAML: {exc}") from exc
+    doc = load_yaml(path, "scenario file", _ScenarioLoader)
     if not isinstance(doc, Mapping):
         raise ParameterError(f"scenario file {path}: expected a mapping of node names")
     common: dict[str, Any] = {}
@@ -183,9 +228,77 @@ def load_scenario(path: str | Path) -> dict[str, dict[str, Any]]:
         if not isinstance(block, Mapping) or set(block) != {"ros__parameters"}:
             raise ParameterError(f"scenario file {path}: '{node}' must hold exactly one "
                                  "'ros__parameters' mapping")
+        if not isinstance(block["ros__parameters"] or {}, Mapping):
+            raise ParameterError(f"scenario file {path}: '{node}.ros__parameters' is a "
+                                 f"{type(block['ros__parameters']).__name__}: expected a "
+                                 "mapping of parameter names to values")
         params = flatten(block["ros__parameters"] or {})
         if node in ("/**", "**"):
             common.update(params)
         else:
             nodes[str(node).lstrip("/")] = params
     return {node: {**common, **params} for node, params in nodes.items()} | {"/**": common}
+
+
+def load_yaml(path: str | Path, what: str, loader: type[yaml.SafeLoader] = _BoundedLoader,
+              error: type[ParameterError] = ParameterError) -> Any:
+    """The one way a labtwin YAML input file is read: UTF-8 only, bounded in size, depth and
+    alias expansion (_BoundedLoader). Any problem raises `error` with one line naming the
+    file, the line and column and what was expected."""
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{what} {path} does not exist" + (" (a directory)" if path.is_dir() else ""))
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise error(f"{what} {path} cannot be read: {exc.strerror}") from None
+    if len(data) > MAX_YAML_BYTES:
+        raise error(f"{what} {path} has {len(data)} bytes: expected at most {MAX_YAML_BYTES}")
+    text = _utf8(data, f"{what} {path}", error)
+    try:
+        return yaml.load(text, Loader=loader)  # noqa: S506 (a SafeLoader)
+    except yaml.YAMLError as exc:
+        expected = "" if isinstance(exc, _LimitError) else ": the file is not valid YAML"
+        raise error(f"{what} {path}:{_yaml_problem(exc, text)}{expected}") from None
+
+
+def _utf8(data: bytes, where: str, error: type[ParameterError]) -> str:
+    """The text of a file that must be UTF-8 (what rcl's parser reads), or one line naming
+    the first bad byte by line and column."""
+    for bom, name in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
+                      (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16")):
+        if data.startswith(bom):
+            raise error(f"{where} is {name} (byte-order mark {bom.hex()}): expected UTF-8")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise error(f"{where}:{line}:{column}: byte 0x{data[exc.start]:02x} is not UTF-8 "
+                    "text: expected a UTF-8 file") from None
+
+
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
+    """'line:column: problem (context)' of a PyYAML error, on one line (no caret lines)."""
+    if isinstance(exc, yaml.reader.ReaderError):
+        before = text[:exc.position]
+        line, column = before.count("\n") + 1, exc.position - (before.rfind("\n") + 1) + 1
+        code = ord(exc.character) if isinstance(exc.character, str) else exc.character
+        return f"{line}:{column}: character U+{code:04X} is not allowed in YAML"
+    if isinstance(exc, yaml.MarkedYAMLError):
+        mark = exc.problem_mark or exc.context_mark
+        problem = exc.problem or exc.context or type(exc).__name__
+        context = f" ({exc.context})" if exc.problem and exc.context else ""
+        where = f"{mark.line + 1}:{mark.column + 1}" if mark else "?:?"
+        return f"{where}: {' '.join(problem.split())}{context}"
+    return "?:?: " + " ".join(str(exc).split())
+
+
+def check_window_fits_queue(node: str, window: int, depth: int) -> None:
+    """A credit window of samples must fit the KEEP_LAST queues twice over, or samples in
+    flight could be overwritten before they are read. The node and the runner (through the
+    node's schema.validate_extra) both call this, so the runner refuses what the node would."""
+    if 2 * window + 10 > depth:
+        raise ParameterError(f"{node}: credit_window_s covers {window} samples, but "
+                             f"sample_topic_depth = {depth} holds fewer than 2 x {window} + 10: "
+                             "shorten the window or deepen the queue")

@@ -6,9 +6,12 @@ from __future__ import annotations
 import array
 import importlib
 import os
+import re
 import resource
 import signal
 import sys
+import tempfile
+import threading
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -22,16 +25,23 @@ from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.impl.implementation_singleton import rclpy_implementation  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
-from labtwin.params import SUBSCRIPTION_QOS, ParameterError  # noqa: E402
+from labtwin import early_signals  # noqa: E402
+from labtwin.params import (  # noqa: E402
+    SUBSCRIPTION_QOS,
+    ParameterError,
+    check_window_fits_queue,  # noqa: F401  (re-exported: the nodes call rc.check_...)
+)
 from labtwin.ros_params import read_parameters  # noqa: E402, F401  (descriptors: see there)
 from labtwin.sampling import sample_stamp_ns  # noqa: E402, F401  (re-exported for nodes)
 from labtwin.topics import *  # noqa: E402, F403  (names of the graph, re-exported)
 
+RCLError = rclpy_implementation.RCLError  # rcl's own failures (e.g. at init)
 ACK_TIMEOUT = Duration(seconds=5.0)  # a publisher's last samples must be acked before exit
 
 
@@ -70,13 +80,22 @@ def control_qos() -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def check_window_fits_queue(node: str, window: int, depth: int) -> None:
-    """A credit window of samples must fit the KEEP_LAST queues twice over, or samples in
-    flight could be overwritten before they are read."""
-    if 2 * window + 10 > depth:
-        raise ParameterError(f"{node}: credit_window_s covers {window} samples, but "
-                             f"sample_topic_depth = {depth} holds fewer than 2 x {window} + 10: "
-                             "shorten the window or deepen the queue")
+SERVICE_DEPTH = 1000  # requests (and responses) held per service endpoint
+
+
+def service_qos() -> QoSProfile:
+    """Every /turntable/* service and its clients: RELIABLE, VOLATILE, KEEP_LAST 1000.
+
+    rclpy's default (services_default) keeps only 10: a burst of more than 10 requests,
+    taken by the executor after they arrived, lost the rest without an answer (issue 18:
+    100 sent, 10 answered). KEEP_LAST 1000, not KEEP_ALL: a full KEEP_ALL queue blocks the
+    writer, so a client flooding a busy server would block inside its own executor; with
+    1000 every request of a burst of 1000 is answered (accepted or refused with a reason),
+    at a preallocated cost of ~1000 small samples per endpoint. Both sides use it: the
+    response reader of a client is as shallow as the request reader of a server."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SERVICE_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 def pack_batch(msg: Any, first_index: int, rate_hz: float,
@@ -147,6 +166,34 @@ def end_on_signal(done: Future, use_sim_time: bool, signum: int) -> None:
         done.set_result(128 + signum if use_sim_time else 0)
 
 
+def rcl_error_line(exc: Exception) -> str:
+    """rcl's error as one line for the user: the file and the parser's own words, without
+    rcl's source locations (', at /project/src/parse.c:391')."""
+    text = " ".join(str(exc).split())
+    match = re.search(r"params file: '--params-file (.*?)'\. Error: (.*?)(?:, at /|$)", text)
+    if match:
+        return (f"parameters file {match.group(1)}: {match.group(2)}: expected a file rcl's "
+                "parameter parser accepts (ROS 2 parameters YAML)")
+    return re.sub(r", at /\S+", "", text)
+
+
+def _quiet_init(args: Sequence[str] | None) -> None:
+    """rclpy.init with rcl's own stderr held back until it succeeds: on failure rcl also
+    logs 'Failed to parse global arguments', a second line beside the RCLError's."""
+    with tempfile.TemporaryFile() as held:
+        saved = os.dup(2)
+        sys.stderr.flush()
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        held.seek(0)
+        sys.stderr.buffer.write(held.read())  # a successful init's warnings are kept
+        sys.stderr.flush()
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Process main: create the node (a ParameterError exits 2 with one clear line), spin it
     on an EventsExecutor until it completes its `done` future (its exit code).
@@ -155,7 +202,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     gracefully (close a bag, forward end-of-stream) instead of having its context torn down.
     A 10 Hz steady timer gives Python control so the handler runs even when no data flows.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        _quiet_init(args)
+    except RCLError as exc:  # e.g. a parameters file rcl's parser refuses
+        print(f"error: {rcl_error_line(exc)}", file=sys.stderr, flush=True)
+        return 2
     try:
         node = factory()
     except ParameterError as exc:
@@ -173,6 +224,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    for signum in early_signals.take():  # arrived while importing / building the node
+        on_signal(signum, None)
     steady_timer(node, 0.1, lambda: None)
     executor = EventsExecutor()
     executor.add_node(node)
@@ -184,12 +237,30 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        code = int(done.result() or 0) if done.done() else 1
+        executor.shutdown()  # now, not in the interpreter's teardown (an exit hung there)
         node.destroy_node()
         rclpy.try_shutdown()
         usage = resource.getrusage(resource.RUSAGE_SELF)
         print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
-              f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()}", flush=True)
-    return int(done.result() or 0) if done.done() else 1
+              f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()} exit={code}",
+              flush=True)
+        exit_guard(code)
+    return code
+
+
+EXIT_GRACE_S = 5.0  # the interpreter's teardown after RESOURCES: at most this long
+
+
+def exit_guard(code: int, grace_s: float = EXIT_GRACE_S) -> None:
+    """End the process with `code` if the interpreter's teardown (threads, atexit, the DDS
+    objects' finalizers) has not within `grace_s`: the node's work is done and reported,
+    so a stuck teardown must not turn a completed run into a hung one (issue 18). A daemon
+    thread, so a normal exit does not wait for it; a teardown stuck holding the GIL is
+    caught by the runner instead (it kills a node that printed RESOURCES and did not exit)."""
+    guard = threading.Timer(grace_s, os._exit, (code,))
+    guard.daemon = True
+    guard.start()
 
 
 QOS_PROFILES = SUBSCRIPTION_QOS  # labtwin.params: the names schemas accept

@@ -39,9 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from labtwin.params import ParameterError
+from labtwin.params import ParameterError, load_yaml
 
 AXES = ("outer", "middle", "inner")
 MAX_RATE_DEG_S = 1000.0  # the calibration_node's rate_deg_s bound; the table has its own limit
@@ -350,10 +348,5 @@ def load_schedule(path: str | Path, defaults: Defaults = Defaults()) -> list[Ste
     if not path.is_file():
         raise ScheduleError(f"schedule file {path} does not exist: expected a YAML file with "
                             "a 'steps' list")
-    try:
-        doc: Any = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ScheduleError(f"schedule file {path} is not valid YAML ({first}): expected a "
-                            "mapping with a 'steps' list") from exc
+    doc: Any = load_yaml(path, "schedule file", error=ScheduleError)  # bounded, one line
     return parse_schedule(doc, f"schedule file {path}", defaults)

@@ -22,9 +22,9 @@ from typing import IO
 import yaml
 
 from calibration_node.plan import resolve_schedule_file
-from labtwin.params import Param, ParameterError, load_scenario, validate
+from labtwin.params import COMMON, Param, ParameterError, load_scenario, validate
 from labtwin.topics import IMU_DATA
-from labtwin_cli import report, results, shm
+from labtwin_cli import report, results, rundir, shm
 
 # (package, executable, node name): consumers first so they are up before data flows.
 RECORDER = ("lab_recorder", "recorder_node", "recorder_node")
@@ -81,9 +81,21 @@ def graph_of(scenario: dict[str, dict]) -> tuple[tuple[str, str, str], ...]:
 
 
 def validate_scenario(path: Path) -> dict[str, dict]:
-    """Every started node's block checked before any process starts; unknown node names
-    refused, and blocks of nodes this graph does not start (a real lab has no imu_node)."""
+    """Every started node's block checked before any process starts, with the same rules
+    (rcl's reading, each schema's validate_extra, the cross-node ones) the nodes apply; unknown
+    node names refused, and blocks of nodes this graph does not start (a real lab has no
+    imu_node). A ParameterError names the file."""
+    try:
+        return _validate_scenario(path)
+    except ParameterError as exc:
+        if str(path) in str(exc):
+            raise
+        raise ParameterError(f"{path}: {exc}") from None
+
+
+def _validate_scenario(path: Path) -> dict[str, dict]:
     scenario = load_scenario(path)
+    check_rcl_reading(path, scenario)
     known = schema_modules()
     unknown = sorted(set(scenario) - set(known) - {"/**", RUN_SECTION})
     if unknown:
@@ -112,7 +124,65 @@ def validate_scenario(path: Path) -> dict[str, dict]:
         if hasattr(module, "validate_extra"):
             module.validate_extra(values)
         checked[node] = values
+    check_clock(path, run_values["graph"], checked, nodes)
+    check_consumer_windows(known, checked)
     return checked
+
+
+def check_rcl_reading(path: Path, scenario: dict[str, dict]) -> None:
+    """The nodes read the file with rcl's parser, not PyYAML's YAML 1.1: a value the two
+    read differently, or a file rcl refuses, is refused here (labtwin.rcl_yaml)."""
+    from labtwin.rcl_yaml import rcl_mismatch
+
+    mismatch = rcl_mismatch(path, scenario)
+    if mismatch:
+        raise ParameterError(mismatch)
+
+
+def check_clock(path: Path, graph: str, checked: dict[str, dict], nodes: list[str]) -> None:
+    """One clock for the whole graph: with lab_env_node (the twin) every node runs on its
+    /clock (use_sim_time true), without it (ACL twin, real lab) every node at wall time. A
+    scenario without a `/**` block leaves use_sim_time false everywhere, so a twin scenario
+    without `/**: {ros__parameters: {use_sim_time: true}}` is refused, never started."""
+    sim = "lab_env_node" in nodes
+    wrong = [node for node in nodes if bool(checked[node]["use_sim_time"]) != sim]
+    if not wrong:
+        return
+    if sim:
+        raise ParameterError(f"{path}: {wrong[0]}.use_sim_time = false, but graph '{graph}' "
+                             "runs on lab_env_node's /clock: set use_sim_time: true in the "
+                             "scenario's `/**` block (without one every node runs at wall time)")
+    raise ParameterError(f"{path}: {wrong[0]}.use_sim_time = true, but this graph has no clock "
+                         f"master (it starts {nodes}): set use_sim_time: false")
+
+
+def check_consumer_windows(known: dict, checked: dict[str, dict]) -> None:
+    """Cross-node: each flow-credit consumer's window (its own schema's
+    credit_window_samples) must fit lab_env_node's batch history, or lab_env_node refuses
+    the first credit (lab_env_node.schema.check_consumer_windows)."""
+    if "lab_env_node" not in checked:
+        return
+    from calibration_node.plan import checked_steps
+
+    windows = {}
+    if "recorder_node" in checked:
+        windows["recorder_node"] = known["recorder_node"].credit_window_samples(
+            checked["recorder_node"])
+    if "calibration_node" in checked:
+        values = checked["calibration_node"]
+        windows["calibration_node"] = known["calibration_node"].credit_window_samples(
+            values, checked_steps(values))
+    known["lab_env_node"].check_consumer_windows(checked["lab_env_node"], windows)
+
+
+def check_seed(seed: int | None) -> None:
+    """`--seed` within the range every node's `seed` parameter takes (params.COMMON), before
+    anything starts: it is written into every node's parameters."""
+    spec = COMMON["seed"]
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)
+                             or not spec.low <= seed <= spec.high):
+        raise ParameterError(f"--seed {seed!r} is out of range: expected an integer in "
+                             f"[{spec.low:.0f}, {spec.high:.0f}] (every node's `seed`)")
 
 
 class DomainLease:
@@ -240,6 +310,8 @@ class Run:
     graph: tuple[tuple[str, str, str], ...] = GRAPH
     remaps: dict[str, list[str]] = field(default_factory=dict)  # node -> ROS remap rules
     procs: list[Proc] = field(default_factory=list)
+    stuck: list[str] = field(default_factory=list)  # nodes killed after their work was done
+    hold_fds: tuple[int, ...] = ()  # the --out lock: every node holds it too (rundir)
 
     def overrides_file(self) -> Path:
         """A second parameters file with the runner's values (seed, paths, overrides) in
@@ -269,6 +341,7 @@ class Run:
             log = open(log_path, "w")  # noqa: SIM115
             popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
                                      start_new_session=True,  # Ctrl-C reaches the runner only
+                                     pass_fds=self.hold_fds,
                                      preexec_fn=_child_setup(self.batch))
             self.procs.append(Proc(node, popen, log, log_path))
 
@@ -344,17 +417,25 @@ class Run:
         for p in self.procs:
             p.log.close()
 
-    @staticmethod
-    def _end(signalled: list[Proc], waited: list[Proc], timeout_s: float = 20.0) -> None:
-        """SIGINT to `signalled`, then wait for `waited` (SIGINT again, then SIGKILL)."""
+    def _end(self, signalled: list[Proc], waited: list[Proc], timeout_s: float = 20.0) -> None:
+        """SIGINT to `signalled`, then wait for `waited` (SIGINT again, then SIGKILL). A node
+        whose log ends its work (`RESOURCES ... exit=0`, printed after its bag or results
+        were closed) but whose process does not go is killed after STUCK_EXIT_S and noted
+        in `stuck`: a teardown that hangs, not a failed node."""
         for p in signalled:
             if p.popen.poll() is None:
                 p.popen.send_signal(signal.SIGINT)
         deadline = time.monotonic() + timeout_s
         for p in waited:
-            try:
-                p.popen.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
+            while p.popen.poll() is None and time.monotonic() < deadline:
+                finished = finished_at(p.log_path)
+                if finished is not None and time.monotonic() - finished > STUCK_EXIT_S:
+                    p.popen.kill()
+                    p.popen.wait()
+                    self.stuck.append(p.node)
+                    break
+                time.sleep(0.05)
+            if p.popen.poll() is None:
                 p.popen.send_signal(signal.SIGINT)
                 try:
                     p.popen.wait(timeout=3.0)
@@ -362,20 +443,86 @@ class Run:
                     p.popen.kill()
                     p.popen.wait()
 
+    def stuck_note(self) -> str:
+        what = {"recorder_node": "its bag was closed"}
+        return "; ".join(f"{node} did not exit after {what.get(node, 'its work was done')}: "
+                         "killed" for node in self.stuck)
+
+
+STUCK_EXIT_S = 8.0  # after a node's final RESOURCES line (its own exit guard: 5 s)
+_FINISHED: dict[Path, float] = {}  # log -> when the runner first saw its final line
+
+
+def finished_at(log_path: Path) -> float | None:
+    """When (monotonic) the runner first saw `RESOURCES ... exit=0` in this node's log:
+    the node finished its work cleanly; None while it has not."""
+    if log_path in _FINISHED:
+        return _FINISHED[log_path]
+    try:
+        with open(log_path, "rb") as fh:
+            fh.seek(max(0, fh.seek(0, os.SEEK_END) - 4096))
+            tail = fh.read().decode(errors="replace")
+    except OSError:
+        return None
+    if re.search(r"^RESOURCES .* exit=0\s*$", tail, re.MULTILINE):
+        _FINISHED[log_path] = time.monotonic()
+        return _FINISHED[log_path]
+    return None
+
 
 def write_status(out: Path, status: str, reason: str = "") -> None:
     """DIR/status.yaml: running, stopping (a fault was noticed, the nodes are being stopped),
     completed, failed or interrupted, and why. Only a completed run has a results.yaml."""
-    doc = {"status": status, "reason": reason, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    doc = {"status": status, "reason": reason, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+           **rundir.me()}  # the runner's pid: a later command tells a dead run (rundir)
     (out / "status.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def make_out_dir(out: Path) -> None:
+    """--out as a writable directory (made with its parents), or RunError in one line: an
+    existing file in the way, a parent that cannot be made, no write permission."""
+    if out.exists() and not out.is_dir():
+        raise RunError(f"--out {out} exists and is not a directory: expected a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"--out {out} cannot be made: {exc.strerror} "
+                       f"({exc.filename or out}): expected a writable directory") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise RunError(f"--out {out} is not writable: expected a writable directory")
 
 
 def run(scenario: Path, out: Path, seed: int | None = None,
         on_progress: Callable[[dict], None] | None = None,
         overrides: dict[str, dict[str, str]] | None = None) -> dict:
     """Run one scenario end to end; returns the results document. Raises RunError."""
+    check_seed(seed)
     checked = validate_scenario(scenario)
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
+    lock = take_out_dir(out)  # before any process starts, held until the run ends
+    try:
+        return _run_in(scenario, out, checked, seed, on_progress, overrides, lock.fileno())
+    finally:
+        lock.close()
+
+
+def take_out_dir(out: Path) -> IO[str]:
+    """The --out directory's lock (labtwin_cli.rundir), and a word on a dead runner's run."""
+    try:
+        lock = rundir.take(out)
+    except rundir.DirectoryBusy as exc:
+        raise RunError(str(exc)) from None
+    note = rundir.dead_run(out)
+    if note:
+        print(f"labtwin run: {note}", file=sys.stderr)
+    return lock
+
+
+def _run_in(scenario: Path, out: Path, checked: dict[str, dict], seed: int | None,
+            on_progress: Callable[[dict], None] | None,
+            overrides: dict[str, dict[str, str]] | None, lock_fd: int) -> dict:
+    """run() once the directory is held (`lock_fd`: the nodes inherit it, so the directory
+    stays taken until the last of them is gone, even after the runner's death)."""
     for stale in ("results.yaml", "bag"):
         if (out / stale).exists():
             raise RunError(f"{out / stale} exists: choose a new --out directory")
@@ -389,10 +536,11 @@ def run(scenario: Path, out: Path, seed: int | None = None,
     if scenario.resolve() != (out / "scenario.yaml").resolve():
         shutil.copyfile(scenario, out / "scenario.yaml")
     write_status(out, "running")
+    the_run = Run(scenario, out, seed, node_overrides, on_progress,
+                  batch=flat_out(checked, node_overrides), graph=graph_of(checked),
+                  remaps=remaps(checked), hold_fds=(lock_fd,))
     try:
-        doc = _run_graph(Run(scenario, out, seed, node_overrides, on_progress,
-                             batch=flat_out(checked, node_overrides),
-                             graph=graph_of(checked), remaps=remaps(checked)))
+        doc = _run_graph(the_run)
     except KeyboardInterrupt:
         write_status(out, "interrupted", "Ctrl-C: every node stopped, the bag closed")
         raise RunInterrupted("interrupted (Ctrl-C): every node stopped, the bag closed") from None
@@ -401,7 +549,10 @@ def run(scenario: Path, out: Path, seed: int | None = None,
         raise
     (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
     report.write(out, doc, scenario)
-    write_status(out, "completed")
+    note = the_run.stuck_note()  # the bag and results are complete: not a failed run
+    if note:
+        print(f"labtwin run: warning: {note}", file=sys.stderr)
+    write_status(out, "completed", note)
     return doc
 
 
@@ -468,7 +619,8 @@ def _run_graph(the_run: Run) -> dict:
             lease.release()
         shm.clean()  # a killed node leaves its shared-memory segments behind
     out = the_run.out
-    failed = [p for p in the_run.procs if p.popen.returncode != 0]
+    failed = [p for p in the_run.procs
+              if p.popen.returncode != 0 and p.node not in the_run.stuck]
     if failed:
         raise RunError("; ".join(f"{p.node} exited {p.popen.returncode} while stopping: "
                                  f"{Run._last_error(p.log_path)}" for p in failed)

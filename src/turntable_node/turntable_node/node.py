@@ -39,7 +39,7 @@ from labtwin.kinematics import BaseMotion, JointMotion, Mount, rot_zyx, uut_moti
 from turntable_node import acl_server, config
 from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
-from turntable_node.schema import SCHEMA, check_acl_server, check_hardware
+from turntable_node.schema import SCHEMA, check_acl_server, check_hardware, check_payload
 from turntable_node.servo import AxisLimits, AxisServo
 
 # /joint_states effort (N m): NaN = not measured. The servo model is kinematic (rate and
@@ -69,7 +69,7 @@ class TurntableNode(Node):
         super().__init__("turntable_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
         self.p = rc.read_parameters(self, SCHEMA)
-        self._check_payload()
+        check_payload(self.p)
         check_hardware(self.p)
         check_acl_server(self.p)
         self.hardware = self.p["hardware.enabled"]
@@ -97,10 +97,14 @@ class TurntableNode(Node):
         self.pub_motion = self.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION,
                                                 rc.stream_qos(depth))
         services = [] if acl_mode else [
-            self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move),
-            self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin),
-            self.create_service(StopAxes, rc.SRV_STOP, self.on_stop),
-            self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status)]
+            self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move,
+                                qos_profile=rc.service_qos()),
+            self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin,
+                                qos_profile=rc.service_qos()),
+            self.create_service(StopAxes, rc.SRV_STOP, self.on_stop,
+                                qos_profile=rc.service_qos()),
+            self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status,
+                                qos_profile=rc.service_qos())]
         if self.p["use_sim_time"]:
             self.create_subscription(SampleBatch, rc.FOUNDATION_STATE, self.on_foundation,
                                      rc.stream_qos(depth))
@@ -156,16 +160,6 @@ class TurntableNode(Node):
             server.stop()
             print(f"ACL_STATS {json.dumps(server.command_counts, sort_keys=True)}", flush=True)
         super().destroy_node()
-
-    def _check_payload(self) -> None:
-        mass, limit = self.p["uut.mass_kg"], self.p["max_payload_kg"]
-        if mass > limit:
-            raise rc.ParameterError(f"turntable_node.uut.mass_kg = {mass} exceeds the table's "
-                                    f"payload limit max_payload_kg = {limit}")
-        half = self.p["free_space_m"] / 2
-        if np.any(np.abs(self.p["uut.lever_arm_m"]) > half):
-            raise rc.ParameterError(f"turntable_node.uut.lever_arm_m = {self.p['uut.lever_arm_m']}"
-                                    f" lies outside the free space of +/-{half} m")
 
     # --- stepping -------------------------------------------------------------------------
     @property

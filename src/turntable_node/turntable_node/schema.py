@@ -157,9 +157,24 @@ def check_acl_server(values: dict[str, Any]) -> None:
                              "axis numbers 1, 2, 3 once each (outer, middle, inner)")
 
 
+def check_payload(values: dict[str, Any]) -> None:
+    """The UUT within the AC3350's payload and its free space (paper section 3): the node
+    and the runner (validate_extra) both call this, so no graph starts that the node refuses."""
+    mass, limit = values["uut.mass_kg"], values["max_payload_kg"]
+    if mass > limit:
+        raise ParameterError(f"turntable_node.uut.mass_kg = {mass} exceeds the table's "
+                             f"payload limit max_payload_kg = {limit}")
+    half = values["free_space_m"] / 2
+    arm = list(values["uut.lever_arm_m"])
+    if any(abs(r) > half for r in arm):
+        raise ParameterError(f"turntable_node.uut.lever_arm_m = {arm} lies outside the free "
+                             f"space of +/-{half} m (free_space_m = {values['free_space_m']})")
+
+
 def validate_extra(values: dict[str, Any]) -> None:
-    """Cross-parameter checks (list lengths, integer orders, model limits): builds the models
-    once so the runner refuses what the node would refuse."""
+    """Cross-parameter checks (list lengths, integer orders, model limits, payload): builds
+    the models once so the runner refuses what the node would refuse."""
+    check_payload(values)
     build(values)
     check_hardware(values)
     check_acl_server(values)

@@ -381,7 +381,7 @@ def _parse_range(text: str) -> tuple[float, float]:
 
 def _pose_spans(args: argparse.Namespace, origin_ns: int) -> tuple[list[tuple[int, int]], str]:
     """Stamp spans of every pose labelled --pose in the run's results.yaml."""
-    import yaml
+    from labtwin.params import ParameterError, load_yaml
 
     path = run_file(args, "results", "results.yaml")
     if path is None or not path.is_file():
@@ -389,12 +389,14 @@ def _pose_spans(args: argparse.Namespace, origin_ns: int) -> tuple[list[tuple[in
         raise AllanError(f"--pose {args.pose}: {where} does not exist: expected the run's "
                          "results.yaml (or give --results FILE)")
     try:
-        poses = (yaml.safe_load(path.read_text()) or {}).get("poses") or []
+        poses = (load_yaml(path, "results file") or {}).get("poses") or []
         found = [p for p in poses if p.get("label") == args.pose]
         spans = [(origin_ns + int(round(float(p["start_time_s"]) * 1e9)),
                   origin_ns + int(round((float(p["start_time_s"]) + float(p["duration_s"]))
                                         * 1e9))) for p in found]
-    except (yaml.YAMLError, AttributeError, KeyError, TypeError, ValueError) as exc:
+    except ParameterError as exc:  # the file itself: one line with line and column
+        raise AllanError(str(exc)) from None
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
         raise AllanError(f"{path}: cannot read its poses (label, start_time_s, duration_s): "
                          f"{type(exc).__name__}: {exc}") from None
     if not found:

@@ -67,8 +67,11 @@ def write_results(doc: dict, out: Path) -> Path:
 def main(args: argparse.Namespace) -> int:
     from calibration_node import offline
     from labtwin.params import ParameterError
-    from labtwin_cli import results
+    from labtwin_cli import results, rundir
 
+    note = rundir.dead_run(Path(args.bag).resolve().parent)  # a run whose runner died
+    if note:
+        print(f"labtwin calibrate: {note}", file=sys.stderr)
     out = out_dir(args)
     if (out / "results.yaml").exists():
         print(f"labtwin calibrate: {out / 'results.yaml'} exists already: expected a new "

@@ -86,10 +86,12 @@ def applied_results(args: argparse.Namespace, params: Mapping, out: Path) -> tup
     if args.results or path.is_file():
         if not path.is_file():
             raise CorrectionError(f"results file {path} does not exist: expected a results.yaml")
+        from labtwin.params import ParameterError, load_yaml
+
         try:
-            return path, yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise CorrectionError(f"results file {path} is not valid YAML: {exc}") from exc
+            return path, load_yaml(path, "results file")  # bounded, UTF-8, one line
+        except ParameterError as exc:
+            raise CorrectionError(str(exc)) from None
     doc, _, _ = offline.calibrate_bag(args.bag, params)
     return write_yaml(doc, out / "calibration.yaml"), doc
 
