@@ -17,9 +17,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from pathlib import Path
 
-import yaml
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
@@ -42,6 +40,7 @@ from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
+from labtwin.params import dump_yaml
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import AXES, Step
 
@@ -480,11 +479,7 @@ class CalibrationNode(Node):
             doc["run"]["status"] = "partial"
             doc["run"]["warnings"] = warnings
         if self.p["results_path"]:
-            path = Path(self.p["results_path"])
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
-            tmp.replace(path)  # atomic: a reader never sees half a results.yaml
+            dump_yaml(doc, self.p["results_path"])  # atomic: never half a results.yaml
         self.pub_result.publish(self.result_message(estimates))
         self.table["stop"].call_async(StopAxes.Request()).add_done_callback(
             lambda _f: self._exit(0))

@@ -240,6 +240,17 @@ def load_scenario(path: str | Path) -> dict[str, dict[str, Any]]:
     return {node: {**common, **params} for node, params in nodes.items()} | {"/**": common}
 
 
+def dump_yaml(doc: Any, path: str | Path) -> Path:
+    """Write `doc` to `path` atomically (a temporary file, then a rename): a reader never
+    sees half a file. The parent directory is created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
+    tmp.replace(path)
+    return path
+
+
 def load_yaml(path: str | Path, what: str, loader: type[yaml.SafeLoader] = _BoundedLoader,
               error: type[ParameterError] = ParameterError) -> Any:
     """The one way a labtwin YAML input file is read: UTF-8 only, bounded in size, depth and

@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
+from labtwin.params import dump_yaml
 
 NAME = "calibrate"
 HELP = "calibrate offline from a recorded bag (same estimator as the online node)"
@@ -46,22 +46,13 @@ def scenario_path(args: argparse.Namespace) -> Path | None:
     return copy if copy.is_file() else None
 
 
-def out_dir(args: argparse.Namespace) -> Path:
+def out_dir(args: argparse.Namespace, command: str = NAME) -> Path:
+    """--out, else runs/<command>-<bag's run>-<time>."""
     if args.out:
         return Path(args.out)
     bag = Path(args.bag).resolve()
     name = bag.parent.name if bag.name == "bag" else bag.name
-    return Path("runs") / f"calibrate-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def write_results(doc: dict, out: Path) -> Path:
-    """out/results.yaml, atomically (a reader never sees half a file)."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "results.yaml"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
-    tmp.replace(path)
-    return path
+    return Path("runs") / f"{command}-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
 def main(args: argparse.Namespace) -> int:
@@ -92,7 +83,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"labtwin calibrate: warning: {line}", file=sys.stderr)
     if "truth" in doc:
         doc["error"] = results.error_block(doc, doc["truth"])
-    path = write_results(doc, out)
+    path = dump_yaml(doc, out / "results.yaml")
     print(f"results: {path}  ({len(doc['poses'])} poses, status {doc['run']['status']})")
     if not source.complete:
         print(f"recovered {source.recovered} messages")

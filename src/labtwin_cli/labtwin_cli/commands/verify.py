@@ -24,15 +24,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import yaml
 
-from labtwin_cli.commands.calibrate import scenario_path
+from labtwin.params import dump_yaml
+from labtwin_cli.commands.calibrate import out_dir, scenario_path
 
 if TYPE_CHECKING:
     from labtwin.correction import ImuCorrection
@@ -59,23 +58,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "BAG_DIR/../scenario.yaml if it exists, else defaults)")
 
 
-def out_dir(args: argparse.Namespace) -> Path:
-    if args.out:
-        return Path(args.out)
-    bag = Path(args.bag).resolve()
-    name = bag.parent.name if bag.name == "bag" else bag.name
-    return Path("runs") / f"verify-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
-
-
-def write_yaml(doc: dict, path: Path) -> Path:
-    """path, atomically (a reader never sees half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
-    tmp.replace(path)
-    return path
-
-
 def applied_results(args: argparse.Namespace, params: Mapping, out: Path) -> tuple[Path, dict]:
     """(path, document) of the calibration to apply: --results, the run's results.yaml next
     to the bag, else the bag's own offline calibration (written to OUT/calibration.yaml)."""
@@ -93,7 +75,7 @@ def applied_results(args: argparse.Namespace, params: Mapping, out: Path) -> tup
         except ParameterError as exc:
             raise CorrectionError(str(exc)) from None
     doc, _, _ = offline.calibrate_bag(args.bag, params)
-    return write_yaml(doc, out / "calibration.yaml"), doc
+    return dump_yaml(doc, out / "calibration.yaml"), doc
 
 
 def ratio(value: object, sigma: object) -> list:
@@ -202,7 +184,7 @@ def main(args: argparse.Namespace) -> int:
     from labtwin.correction import CorrectionError, from_results
     from labtwin.params import ParameterError
 
-    out = out_dir(args)
+    out = out_dir(args, NAME)
     if (out / "verify.yaml").exists():
         print(f"labtwin verify: {out / 'verify.yaml'} exists already: expected a new output "
               "directory", file=sys.stderr)
@@ -223,7 +205,7 @@ def main(args: argparse.Namespace) -> int:
     for line in offline.iter_warnings(source, warnings):
         print(f"labtwin verify: warning: {line}", file=sys.stderr)
     doc = verification(recal, applied, applied_path)
-    path = write_yaml(doc, out / "verify.yaml")
+    path = dump_yaml(doc, out / "verify.yaml")
     print_summary(doc)
     print(f"verify: {path}  (applied {applied_path}, status {doc['run']['status']})")
     return 0
