@@ -3,12 +3,30 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 import rclpy
 
-from harness import Harness
-from labtwin_cli.runner import DomainLease
+from harness import DATA, Harness
+from labtwin_cli.runner import DomainLease, run
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory) -> Path:
+    """One `labtwin run tests/data/tiny.yaml` for every test that only reads a finished
+    run (its bag, results.yaml, logs): the run directory. Readers must not write into it."""
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    run(DATA / "tiny.yaml", out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tactical_run(tmp_path_factory) -> Path:
+    """The same for tests/data/tiny_tactical.yaml (a graded, noisy IMU)."""
+    out = tmp_path_factory.mktemp("tactical") / "run"
+    run(DATA / "tiny_tactical.yaml", out)
+    return out
 
 
 @pytest.fixture

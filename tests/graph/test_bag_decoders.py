@@ -20,10 +20,8 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from harness import DATA
 from labtwin.bag import typestore
 from labtwin.topics import RECORDED_TOPICS
-from labtwin_cli.runner import run
 
 FOXGLOVE = Path(__file__).resolve().parents[1] / "foxglove"
 EXACT = ("/joint_states", "/imu/data")  # the per-sample topics: not one byte left over
@@ -70,11 +68,9 @@ class Digest:
 
 
 @pytest.fixture(scope="module")
-def twin_bag(tmp_path_factory) -> Path:
+def twin_bag(tactical_run) -> Path:
     """tiny_tactical.yaml through the whole graph (graded IMU: non-zero covariances)."""
-    out = tmp_path_factory.mktemp("decoders") / "run"
-    run(DATA / "tiny_tactical.yaml", out)
-    return out / "bag"
+    return tactical_run / "bag"
 
 
 @pytest.fixture(scope="module")

@@ -11,17 +11,14 @@ import yaml
 from calibration_node import offline
 from harness import DATA
 from labtwin_cli.cli import main
-from labtwin_cli.runner import run
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
 
 
 @pytest.fixture(scope="module")
-def online(tmp_path_factory):
+def online(tiny_run):
     """One tiny.yaml run through the node graph: (its results.yaml, the run directory)."""
-    out = tmp_path_factory.mktemp("offline") / "run"
-    run(DATA / "tiny.yaml", out)
-    return yaml.safe_load((out / "results.yaml").read_text()), out
+    return yaml.safe_load((tiny_run / "results.yaml").read_text()), tiny_run
 
 
 def parameters_of(doc: dict) -> np.ndarray:

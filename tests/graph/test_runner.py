@@ -62,16 +62,16 @@ def test_ideal_scenario_recovers_the_injected_errors(tmp_path):
 
 
 @pytest.mark.graph
-def test_paced_and_flat_out_give_the_same_estimates(tmp_path):
-    flat = run(DATA / "tiny.yaml", tmp_path / "flat")
+def test_paced_and_flat_out_give_the_same_estimates(tiny_run, tmp_path):
+    flat = yaml.safe_load((tiny_run / "results.yaml").read_text())  # flat out, the default
     paced = run(DATA / "tiny.yaml", tmp_path / "paced",
-                overrides={"lab_env_node": {"pace_rtf": "1.0"}})
+                overrides={"lab_env_node": {"pace_rtf": "3.0"}})
     for sensor in ("gyro", "accel"):
         assert flat[sensor] == paced[sensor]  # bit for bit: lockstep, not machine speed
     assert flat["run"]["samples"] == paced["run"]["samples"]
     assert [p["start_time_s"] for p in flat["poses"]] == [p["start_time_s"] for p in paced["poses"]]
-    for run_dir, policy in (("flat", "batch"), ("paced", "other")):  # SCHED_BATCH flat out only
-        for log in (tmp_path / run_dir / "logs").glob("*_node.log"):
+    for run_dir, policy in ((tiny_run, "batch"), (tmp_path / "paced", "other")):  # flat: BATCH
+        for log in (run_dir / "logs").glob("*_node.log"):
             assert f"sched={policy}" in log.read_text(), log
 
 

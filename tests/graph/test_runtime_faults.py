@@ -76,11 +76,13 @@ RECORDERS, WAVE = 10, 5  # recorder processes, started WAVE at a time
 
 
 def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_path):
-    """10 recorder executables, 5 at a time, SIGINT at seeded random moments: the first wave
+    """10 recorder executables, 5 at a time, SIGTERM at seeded random moments: the first wave
     0.5-1.5 s after start (importing, discovering), the others 0-0.8 s after their
     subscriptions matched a /imu/data publisher in bursts (~20k msg/s) that go on after the signal
-    (the close races real writes). Each exits 0 within 5 s without a traceback, its bag
-    reads back closed (indexed), and every recorder of the later waves recorded data."""
+    (the close races real writes). Each ends within 5 s without a traceback: one still
+    importing at once (exit 143 with one line, or SIGTERM's own end before labtwin's first
+    line runs; no bag: nothing was started), any other with exit 0
+    and its bag read back closed (indexed); every recorder of the later waves recorded data."""
     rng = random.Random(18)
     env = {**os.environ, "ROS_DOMAIN_ID": str(ros.context.get_domain_id()),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOG_DIR": str(tmp_path / "log")}
@@ -119,12 +121,20 @@ def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_
             offsets, t0 = [rng.uniform(0.0, 0.8) for _ in procs], time.monotonic()
         for at, popen in sorted(zip(offsets, procs.values()), key=lambda p: p[0]):
             publish(max(0.0, t0 + at - time.monotonic()))
-            popen.send_signal(signal.SIGINT)
+            popen.send_signal(signal.SIGTERM)  # what the runner sends (runner._stop_signal)
         publish(0.3)  # data still arriving while the recorders close their bags
         for n, popen in procs.items():
             out, _ = popen.communicate(timeout=5.0)
-            assert popen.returncode == 0, out
             assert "Traceback" not in out and "Error" not in out, out
+            if wave == 0 and popen.returncode in (128 + signal.SIGTERM, -signal.SIGTERM):
+                # still importing: nothing started, so it ended at once (in the interpreter's
+                # own start-up by SIGTERM's default action, silently)
+                assert popen.returncode < 0 or "SIGTERM while starting: ended before " \
+                    "anything was started" in out, out
+                assert not (tmp_path / f"bag{n}").exists(), out
+                recorded[n] = 0
+                continue
+            assert popen.returncode == 0, out
             assert BagSource(tmp_path / f"bag{n}").problem is None, out  # closed: indexed
             reader = open_bag(tmp_path / f"bag{n}")
             recorded[n] = sum(c.msgcount for c in reader.connections if c.topic == rc.IMU_DATA)
@@ -191,12 +201,13 @@ def test_one_out_dir_takes_one_run_and_a_killed_runner_is_reported_interrupted(t
 
 def test_a_node_stuck_after_its_final_line_is_killed_and_named_not_failed(tmp_path, monkeypatch):
     """A process that printed its final `RESOURCES ... exit=0` line (run_node: after its bag
-    was closed) and then neither exits nor heeds SIGINT: the runner's stop kills it after
+    was closed) and then neither exits nor heeds SIGINT / SIGTERM: the runner's stop kills it after
     STUCK_EXIT_S and names it, where before it waited 20 s + 3 s and called the run failed."""
     monkeypatch.setattr(runner, "STUCK_EXIT_S", 0.5)
     log_path = tmp_path / "recorder_node.log"
     log = open(log_path, "w")  # noqa: SIM115
     code = ("import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN); "
             "print('RESOURCES cpu_user_s=0.1 exit=0', flush=True); time.sleep(60)")
     popen = subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=subprocess.STDOUT)
     the_run = runner.Run(TINY, tmp_path, procs=[runner.Proc("recorder_node", popen, log,

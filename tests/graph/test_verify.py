@@ -8,7 +8,6 @@ import yaml
 
 from harness import DATA
 from labtwin_cli.cli import main
-from labtwin_cli.runner import run
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
 SENSORS = ("gyro", "accel")
@@ -27,11 +26,11 @@ def max_abs(values) -> float:
 
 
 @pytest.mark.graph
-def test_an_ideal_calibration_leaves_float_precision_and_a_wrong_one_shows(tmp_path, capsys):
-    run(DATA / "tiny.yaml", tmp_path / "run")
+def test_an_ideal_calibration_leaves_float_precision_and_a_wrong_one_shows(tiny_run, tmp_path,
+                                                                          capsys):
     injected = yaml.safe_load((DATA / "tiny.yaml").read_text())["imu_node"]["ros__parameters"]
-    v = verify(capsys, str(tmp_path / "run" / "bag"), "--out", str(tmp_path / "v"))
-    assert v["applied"] == str(tmp_path / "run" / "results.yaml")  # found next to the bag
+    v = verify(capsys, str(tiny_run / "bag"), "--out", str(tmp_path / "v"))
+    assert v["applied"] == str(tiny_run / "results.yaml")  # found next to the bag
     assert v["run"]["status"] == "ok"
     for sensor in SENSORS:
         for block in BLOCKS:
@@ -39,11 +38,11 @@ def test_an_ideal_calibration_leaves_float_precision_and_a_wrong_one_shows(tmp_p
             assert max_abs(v["residual"][sensor][block]) < 1e-9 * scale, (sensor, block)
             assert max_abs(v["truth_residual"][sensor][block]) < 1e-9 * scale, (sensor, block)
     # a calibration off by known amounts: the re-calibration must find them again
-    wrong = yaml.safe_load((tmp_path / "run" / "results.yaml").read_text())
+    wrong = yaml.safe_load((tiny_run / "results.yaml").read_text())
     wrong["gyro"]["bias"][0] += 2e-5  # rad/s
     wrong["accel"]["scale_factor"][1] += 1e-4
     (tmp_path / "wrong.yaml").write_text(yaml.safe_dump(wrong))
-    w = verify(capsys, str(tmp_path / "run" / "bag"), "--results", str(tmp_path / "wrong.yaml"),
+    w = verify(capsys, str(tiny_run / "bag"), "--results", str(tmp_path / "wrong.yaml"),
                "--out", str(tmp_path / "w"))
     # corrected = K^-1 (m - b - db): a residual bias of -db, to the ~3e-4 of K's errors
     np.testing.assert_allclose(w["residual"]["gyro"]["bias"], [-2e-5, 0.0, 0.0], atol=2e-8)
@@ -54,16 +53,16 @@ def test_an_ideal_calibration_leaves_float_precision_and_a_wrong_one_shows(tmp_p
             np.testing.assert_allclose(w["residual"][sensor][block],
                                        w["truth_residual"][sensor][block], rtol=0,
                                        atol=1e-9 * max_abs(injected[sensor][block]))
-    assert main(["verify", str(tmp_path / "run" / "bag"), "--results",
+    assert main(["verify", str(tiny_run / "bag"), "--results",
                  str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "m")]) == 2
     assert "missing.yaml does not exist" in capsys.readouterr().err
 
 
 @pytest.mark.graph
-def test_a_noisy_calibration_leaves_its_error_within_a_few_sigma(tmp_path, capsys):
-    doc = run(DATA / "tiny_tactical.yaml", tmp_path / "run")
-    v = verify(capsys, str(tmp_path / "run" / "bag"), "--results",
-               str(tmp_path / "run" / "results.yaml"), "--out", str(tmp_path / "v"))
+def test_a_noisy_calibration_leaves_its_error_within_a_few_sigma(tactical_run, tmp_path, capsys):
+    doc = yaml.safe_load((tactical_run / "results.yaml").read_text())
+    v = verify(capsys, str(tactical_run / "bag"), "--results",
+               str(tactical_run / "results.yaml"), "--out", str(tmp_path / "v"))
     for sensor in SENSORS:
         # six poses, 4 unknowns per axis, pooled over 3 axes; Student t at 99.73% for 6 dof
         assert v["statistics"][sensor]["dof"] == 6

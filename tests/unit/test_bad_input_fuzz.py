@@ -351,7 +351,7 @@ def test_calibrate_on_fuzzed_bags_never_tracebacks(small_run, tmp_path, capsys):
     """40 damaged copies: CDR payloads flipped, truncated, emptied or grown (fixed seed), and
     the MCAP file itself flipped or cut. Every one ends in an exit code, never a traceback."""
     rng = random.Random(1818)
-    codes = []
+    codes, named = [], 0
     for n in range(40):
         dest = tmp_path / f"d{n}"
         if n < 30:
@@ -394,9 +394,11 @@ def test_calibrate_on_fuzzed_bags_never_tracebacks(small_run, tmp_path, capsys):
             assert len(lines) == 1, lines
         if code:
             assert "labtwin calibrate: " in lines[-1] and "Error" not in lines[-1].split(":")[1]
-    # the damage was seen: refused messages (1: FAILED naming the bag and message) and
-    # unreadable files (2); a flip inside a value reads as a (wrong) number, exit 0
-    assert codes.count(1) >= 10 and codes.count(2) >= 2, codes
+        named += any("warning: " in ln and "chunk at byte" in ln for ln in lines)
+    # the damage was seen: refused messages (1: FAILED naming the bag and message), unreadable
+    # files (2) and damaged chunks or chunk indexes named (labtwin.bag reads around them); a
+    # flip inside a value of a bag without chunk CRCs reads as a (wrong) number, exit 0
+    assert codes.count(1) >= 10 and codes.count(2) + named >= 2, codes
 
 
 # --- a node executable with a parameters file rcl cannot parse ----------------------------

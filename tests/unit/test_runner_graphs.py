@@ -14,6 +14,7 @@ from labtwin_cli.runner import (
     ACL_TWIN_GRAPH,
     GRAPH,
     REAL_LAB_GRAPH,
+    Run,
     graph_of,
     remaps,
     validate_scenario,
@@ -79,3 +80,22 @@ def test_the_twin_takes_no_driver_block_and_no_imu_topic(tmp_path):
     doc["labtwin_run"] = {"ros__parameters": {"imu_topic": "/other"}}
     with pytest.raises(ParameterError, match="applies to graph 'real_lab' only"):
         validate_scenario(write(tmp_path, doc))
+
+
+def test_each_node_gets_its_own_sros2_enclave_after_its_parameters_and_remaps(tmp_path):
+    """`--enclave /labtwin/<node>` (the README's keystore layout), after the scenario, the
+    overrides and the remaps; every runner test then starts the nodes with it (rcl takes it
+    without security enabled)."""
+    scenario = SCENARIOS / "hardware" / "ac3350.yaml"
+    doc = yaml.safe_load(scenario.read_text())
+    doc["labtwin_run"]["ros__parameters"]["imu_topic"] = "/xsens/imu/data"
+    checked = validate_scenario(write(tmp_path, doc))
+    the_run = Run(tmp_path / "scenario.yaml", tmp_path, graph=REAL_LAB_GRAPH,
+                  remaps=remaps(checked))
+    extra = tmp_path / "overrides.yaml"
+    assert the_run.ros_args("calibration_node", extra) == [
+        "--ros-args", "--params-file", str((tmp_path / "scenario.yaml").resolve()),
+        "--params-file", str(extra.resolve()), "--remap", "/imu/data:=/xsens/imu/data",
+        "--enclave", "/labtwin/calibration_node"]
+    assert the_run.ros_args("acutrol_driver", extra)[-2:] == ["--enclave",
+                                                              "/labtwin/acutrol_driver"]

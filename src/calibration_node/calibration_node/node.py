@@ -465,14 +465,16 @@ class CalibrationNode(Node):
     def complete(self) -> None:
         warnings: list[str] = []
         try:
-            estimates = procedure.estimate_available(self.seq.poses, warnings,
-                                                     self.p["estimate_g_sensitivity"])
+            estimates, table = procedure.estimate_from_params(self.seq.poses, warnings,
+                                                              self.p, self.steps)
         except UnderdeterminedError as exc:
             self.fail(f"no calibration from the poses averaged: {exc}")
             return
         for line in warnings:
             self.get_logger().error(line)
         doc = procedure.results_document(estimates, self.seq.poses, self.seq.origin_ns or 0)
+        if table is not None:  # estimate_table_axes: the table's non-orthogonality
+            doc["table"] = table
         doc["run"] = run_block(self.p, self.seq)
         doc["run"]["table_requests"] = dict(self.table_requests)  # sent, resends counted
         if warnings or len(self.seq.poses) < len(self.steps):

@@ -107,7 +107,7 @@ def calibrate_bag(bag_dir: str | Path, params: Mapping, correct: ImuTransform | 
     with its recovery counts). OfflineError / BagError for a bag that gives no result.
     `correct`: applied to the IMU samples before averaging (Sequencer.imu_correction), so
     the calibration is that of the corrected data (`labtwin verify`)."""
-    source = BagSource(bag_dir)
+    source = BagSource(bag_dir, warn=False)  # damaged chunks: in iter_warnings
     replay = Replay(sequencer_from_params(params), params)
     replay.seq.imu_correction = correct
     try:
@@ -241,12 +241,24 @@ def estimates_of(poses: list[procedure.PoseMean], warnings: list[str],
         raise OfflineError(f"no calibration from this bag: {exc}") from exc
 
 
+def estimates_from_params(replay: Replay, params: Mapping
+                          ) -> tuple[dict[str, TriadEstimate], dict | None]:
+    """procedure.estimate_from_params (the node's estimate, with the table's axes when
+    `estimate_table_axes`); OfflineError if neither sensor can be estimated."""
+    try:
+        return procedure.estimate_from_params(replay.seq.poses, replay.warnings, params,
+                                              replay.seq.steps)
+    except UnderdeterminedError as exc:
+        raise OfflineError(f"no calibration from this bag: {exc}") from exc
+
+
 def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
     """results.yaml content: the online node's document and run block, plus the bag's
     truth and what the replay found (stream counts, recovery, warnings)."""
-    estimates = estimates_of(replay.seq.poses, replay.warnings,
-                             params["estimate_g_sensitivity"])
+    estimates, table = estimates_from_params(replay, params)
     doc = procedure.results_document(estimates, replay.seq.poses, replay.seq.origin_ns or 0)
+    if table is not None:  # estimate_table_axes: the table's non-orthogonality
+        doc["table"] = table
     if replay.truth_raw is not None:
         try:
             doc["truth"] = imu_errors_block(replay.truth_raw)
@@ -255,7 +267,8 @@ def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
             replay.warnings.append(f"{IMU_INJECTED_ERRORS} is malformed ({type(exc).__name__}:"
                                    f" {why}): the results have no truth block")
     run = run_block(params, replay.seq)
-    complete = replay.seq.phase == "done" and not replay.warnings and source.complete
+    complete = (replay.seq.phase == "done" and not replay.warnings and source.complete
+                and not source.damaged)
     streams = run["streams"]
     run.update({"status": "ok" if complete else "partial", "source": "offline",
                 "bag": str(source.path),
@@ -266,16 +279,20 @@ def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
     if not source.complete:
         run["recovered_messages"] = source.recovered
         run["truncation"] = source.truncation or source.problem
+    if source.damaged:
+        run["damaged_chunks"] = list(source.damaged)
     doc["run"] = run
     return doc
 
 
 def iter_warnings(source: BagSource, warnings: Iterable[str]) -> Iterator[str]:
-    """The lines a user must see about a replay: truncation first, then per pose."""
+    """The lines a user must see about a replay: truncation and damaged chunks first, then
+    per pose."""
     if not source.complete:
         yield (f"{source.problem}: read as a truncated recording, recovered "
                f"{source.recovered} messages" + (f" ({source.truncation})"
                                                  if source.truncation else ""))
+    yield from source.damaged
     yield from warnings
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from labtwin.estimation import UnderdeterminedError, check_design
 from labtwin.kinematics import JointMotion, Lab, Mount, rot_zyx, uut_motion
 from labtwin.schedule import AXES, Defaults, ScheduleError, Step, builtin, load_schedule
+from labtwin.table_axes import check_axes_design
 
 TURN_SAMPLES = 360  # evenly spaced phases of one turn: its mean is the whole-turns mean
 
@@ -90,6 +91,11 @@ def check_schedule(steps: list[Step], p: Mapping, source: str) -> None:
             check_design(omega, force, "gyro")
         if means["static"]:
             check_design(np.array([m[1] for m in means["static"]]), None, "accelerometer")
+        if p.get("estimate_table_axes", False):
+            rate = [s for s in steps if s.kind == "rate"]
+            force = np.array([m[1] for m in means["rate"]]) if g_sens else None
+            check_axes_design(np.array([m[0] for m in means["rate"]]).reshape(-1, 3),
+                              [pose_joints(s) for s in rate], lab, mount, force)
     except UnderdeterminedError as exc:
         raise ScheduleError(f"{source} is refused before it starts: {exc}") from exc
 

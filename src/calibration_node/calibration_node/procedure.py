@@ -1,18 +1,24 @@
 """The pure half of the calibration node: settle detection, pose averages against the
 reference motion estimated from the measured joint states (eq (3)/(4), ideal table, surveyed
 lab), streamed over the window (WindowMean), and the 12 + 12 least-squares estimate (+ 9
-gyro g-sensitivity unknowns on request). No rclpy."""
+gyro g-sensitivity unknowns on request; + the table's 3 non-orthogonality angles with
+`estimate_table_axes`, labtwin.table_axes). No rclpy."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from calibration_node.plan import lab_and_mount, pose_joints
 from labtwin.angles import wrap_angle
 from labtwin.estimation import TriadEstimate, UnderdeterminedError, estimate_triad
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import ARCSEC, JointMotion, Lab, Mount, uut_motion
 from labtwin.schedule import AXES, Step
+from labtwin.table_axes import AxesEstimate, corrected_force, estimate_with_axes
+
+PAIRS = ("outer-middle", "middle-inner", "inner-outer")  # order of the `table` block
 
 
 @dataclass
@@ -305,6 +311,58 @@ def estimate_available(poses: list[PoseMean], warnings: list[str],
         raise UnderdeterminedError("; ".join(reasons or ["no pose was averaged"]))
     warnings.extend(reasons)
     return out
+
+
+def estimate_with_table_axes(poses: list[PoseMean], steps: list[Step], lab: Lab, mount: Mount,
+                             warnings: list[str], g_sensitivity: bool = False
+                             ) -> tuple[dict[str, TriadEstimate], AxesEstimate | None]:
+    """The gyro with the table's three non-orthogonality angles from the rate poses, the
+    accelerometer against its reference corrected at those angles (labtwin.table_axes;
+    each pose's nominal joint motion from its step). Without rate poses that determine the
+    angles: estimate_available and a warning (None for the angles)."""
+    joints = {s.label: pose_joints(s) for s in steps}
+    rate = [p for p in poses if p.kind == "rate"]
+    static = [p for p in poses if p.kind == "static"]
+    try:
+        if not rate:
+            raise UnderdeterminedError("gyro with the table's axes: no rate pose averaged")
+        axes = estimate_with_axes(
+            [p.measured_rate for p in rate], [p.reference_rate for p in rate],
+            [joints[p.label] for p in rate], lab, mount,
+            rate_force=[p.reference_force for p in rate] if g_sensitivity else None)
+    except UnderdeterminedError as exc:
+        warnings.append(f"{exc}: the table's axes are not estimated")
+        return estimate_available(poses, warnings, g_sensitivity), None
+    out = {"gyro": axes.gyro}
+    if static:
+        try:
+            reference = corrected_force([p.reference_force for p in static],
+                                        [joints[p.label] for p in static], lab, mount,
+                                        axes.non_orthogonality)
+            out["accel"] = estimate_triad([p.measured_force for p in static], reference,
+                                          "accelerometer")
+        except UnderdeterminedError as exc:
+            warnings.append(str(exc))
+    return out, axes
+
+
+def table_block(axes: AxesEstimate) -> dict:
+    """results.yaml `table`: the estimated non-orthogonality and its 1-sigma (arcsec)."""
+    return {"non_orthogonality_arcsec": (axes.non_orthogonality / ARCSEC).tolist(),
+            "non_orthogonality_sigma_arcsec": (axes.non_orthogonality_sigma / ARCSEC).tolist(),
+            "pairs": list(PAIRS)}
+
+
+def estimate_from_params(poses: list[PoseMean], warnings: list[str], p: Mapping,
+                         steps: list[Step]) -> tuple[dict[str, TriadEstimate], dict | None]:
+    """The node's and the replay's estimate: estimate_available, or with
+    `estimate_table_axes` estimate_with_table_axes; (estimates, `table` block or None)."""
+    if not p.get("estimate_table_axes", False):
+        return estimate_available(poses, warnings, p["estimate_g_sensitivity"]), None
+    lab, mount = lab_and_mount(p)
+    estimates, axes = estimate_with_table_axes(poses, steps, lab, mount, warnings,
+                                               p["estimate_g_sensitivity"])
+    return estimates, None if axes is None else table_block(axes)
 
 
 def triad_block(est: TriadEstimate) -> dict:

@@ -15,6 +15,9 @@ SCHEMA = {
     "schedule_file": Param("str", "", "pose schedule YAML file ('' = the built-in `schedule`)"),
     "estimate_g_sensitivity": Param("bool", False, "also estimate the gyro g-sensitivity "
                                     "(9 more unknowns; the schedule must excite it)"),
+    "estimate_table_axes": Param("bool", False, "also estimate the table's three "
+                                 "non-orthogonality angles with the gyro (labtwin.table_axes; "
+                                 "the schedule must excite them, e.g. axis_compensating)"),
     "rate_deg_s": Param("float", 40.0, "table rate of the gyro poses (deg/s)", 1e-3, 1000.0),
     "rate_turns": Param("int", 10, "whole turns averaged per rate pose (10 at 40 deg/s = 90 s)",
                         1, 100000),

@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
+from lab_env_node.credit_rules import CreditLog, credit_refusal
 from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config, window_history_error
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
@@ -86,6 +87,7 @@ class LabEnvNode(Node):
         self.cache: tuple[int, dict, dict] | None = None
         self.credits: dict[str, int] = {}
         self.stopping = False
+        self.credit_log = CreditLog()  # refused credits: counted, logged throttled
         self.wall_start: float | None = None
         depth = self.p["batch_topic_depth"]
         self.pub_clock = self.create_publisher(Clock, rc.CLOCK, 10)
@@ -128,16 +130,27 @@ class LabEnvNode(Node):
             "samples_produced": self.next_index, "credit": dict(self.credits),
             "credit_ahead_samples": None if credit is None else credit - self.next_index,
             "pace_rtf": self.p["pace_rtf"],
-            "environment": type(self.model).__name__},
+            "environment": type(self.model).__name__,
+            "credits_refused": dict(self.credit_log.counts),
+            "last_refused_credit": self.credit_log.last_reason},
             {rc.FOUNDATION_STATE: self.next_index})
 
     def on_credit(self, msg: FlowCredit) -> None:
-        if msg.consumer not in self.p["consumers"] or self.done.done():
+        """Take a consumer's credit (credit_rules: who, when, never back, never beyond the
+        samples produced); a refused one is counted and logged, production unmoved."""
+        refusal = credit_refusal(
+            msg.consumer, int(msg.credit), int(msg.processed), consumers=self.p["consumers"],
+            credits=self.credits, produced=self.next_index,
+            producing=not (self.done.done() or self.stopping))
+        if refusal is not None:
+            line = self.credit_log.refused(msg.consumer, refusal, time.monotonic())
+            if line:
+                self.get_logger().warning(f"refused {line}")
             return
         if not self.window_fits_history(msg):
             self.done.set_result(2)
             return
-        self.credits[msg.consumer] = max(self.credits.get(msg.consumer, 0), msg.credit)
+        self.credits[msg.consumer] = max(self.credits.get(msg.consumer, 0), int(msg.credit))
         self.produce()
 
     def window_fits_history(self, msg: FlowCredit) -> bool:

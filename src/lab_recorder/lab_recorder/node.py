@@ -24,6 +24,7 @@ the subscription they always had."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -36,6 +37,7 @@ from labtwin import ros_common as rc
 from labtwin.bag import BagWriter
 from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
+from labtwin.diskspace import EXIT_DISK_FULL, disk_error
 from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, DERIVED_TOPICS, JOINT_STATES, SAMPLE_TOPICS
 
@@ -119,7 +121,9 @@ class RecorderNode(Node):
             else:  # unstamped: the newest sample's time
                 self.note_pending()
                 stamp = self.last_stamp
-            self.writer.write(topic, time.time_ns() if self.wall else stamp, raw)
+            if not self.written(self.writer.write, topic,
+                                time.time_ns() if self.wall else stamp, raw):
+                return
             if kind == "batch":
                 first, count = parse_batch_header(raw)
                 self.next_sample[topic] = first + count
@@ -185,7 +189,8 @@ class RecorderNode(Node):
             return
         self.since_update = 0
         if sum(map(len, self.pending.values())) >= WRITE_BATCH:
-            self.write_pending()
+            if not self.written(self.write_pending):
+                return
         else:
             self.note_pending()
         processed = self.processed()
@@ -243,18 +248,38 @@ class RecorderNode(Node):
         self.grant(self.window)
 
     def flush(self) -> None:
-        if not self.closing:
-            self.write_pending()
-            self.writer.flush()
+        if not self.closing and self.written(self.write_pending):
+            self.written(self.writer.flush)
 
     def close(self, code: int) -> None:
         if self.done.done() or self.closing:
             return
         self.closing = True
-        self.write_pending()
-        self.writer.close()
-        self.get_logger().info(f"bag closed: {self.writer.counts}")
-        self.done.set_result(code)
+        if self.written(self.write_pending) and self.written(self.writer.close):
+            self.get_logger().info(f"bag closed: {self.writer.counts}")
+            self.done.set_result(code)
+
+    def written(self, write: Callable[..., object], *args: object) -> bool:
+        """Run a write; False if it failed for want of room (ENOSPC, EDQUOT, EFBIG): then
+        the recording ends here, the bag keeping its whole chunks (no summary can be
+        written: labtwin.bag.BagSource reads it), and the node exits EXIT_DISK_FULL, which
+        the runner reports as a full disk even when this log cannot be written."""
+        try:
+            write(*args)
+        except OSError as exc:
+            reason = disk_error(exc)
+            if reason is None:
+                raise
+            self.closing = True
+            try:
+                self.get_logger().error(f"cannot write the bag {self.p['bag_path']}: {reason}"
+                                        f" ({exc}): recording stopped, whole chunks kept")
+            except Exception:  # noqa: BLE001 (the log may be on the same full disk)
+                pass
+            if not self.done.done():
+                self.done.set_result(EXIT_DISK_FULL)
+            return False
+        return True
 
     def publishers(self, topic: str) -> int:
         """Publishers of `topic` as this node sees it (graph queries do not apply remaps)."""

@@ -15,24 +15,36 @@ uncompressed messages, held in memory until full; schemas and channels in the fi
 and the summary, footer and metadata.yaml only on close. A recorder killed with SIGKILL
 leaves an .mcap of whole chunks (plus maybe half a chunk) without footer and no
 metadata.yaml: everything up to the last whole chunk is recovered by streaming the file
-with mcap's NonSeekingReader; the messages of the unfinished chunk (<= ~1 MiB) are lost.
+record by record (mcap's record parsers); the messages of the unfinished chunk are lost.
+
+Integrity (MCAP spec: Chunk.uncompressed_crc, DataEnd.data_section_crc, Footer.summary_crc,
+each a zlib CRC-32; 0 = not computed): rosbags writes all three as 0. BagWriter writes every
+chunk with its CRC and, at close, the data section's and the summary's. Every reader here
+checks each chunk's CRC (when non-zero: older bags read as before) and skips a chunk that
+fails it or cannot be parsed, with one BagWarning line per chunk naming the file, the chunk's
+byte offset, its log-time range and the messages lost (`BagSource.damaged`), and goes on.
 """
 
 from __future__ import annotations
 
+import heapq
 import struct
-from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
+import warnings
+import zlib
+from collections import defaultdict
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from io import BytesIO
 from pathlib import Path
+from types import MethodType
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import InvalidMagic, McapError
-from mcap.reader import NonSeekingReader, make_reader
-from mcap.records import Chunk
-from mcap.stream_reader import get_chunk_data_stream
+from mcap.exceptions import EndOfFile, InvalidMagic, McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Message
+from mcap.stream_reader import breakup_chunk, get_chunk_data_stream
 from mcap.stream_reader import lz4 as _lz4
 from mcap.stream_reader import zstandard as _zstandard
 from mcap.summary import Summary
@@ -44,7 +56,8 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import PendingChunk
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -57,6 +70,10 @@ INTERFACE_PACKAGE = "lab_interfaces"
 
 class BagError(ValueError):
     """A bag path that is missing, empty, not a rosbag2 bag, or lacks a needed topic."""
+
+
+class BagWarning(UserWarning):
+    """A damaged chunk was skipped while reading: its messages are missing."""
 
 
 def _interface_dir() -> Path:
@@ -105,7 +122,9 @@ class BagWriter:
     0.11.9's own write costs ~4x more per message, and the recorder writes every per-sample
     message). `flush()` closes the pending chunk and flushes the file, so a recorder killed
     later loses at most what came after its last flush: the chunks before it stay readable
-    (read_tolerant). Falls back to rosbags' public write if its MCAP storage ever changes.
+    (read_tolerant). Chunks are closed by `_close_chunk` (rosbags' layout, with the CRC) and
+    the data-section and summary CRCs set at close (module docstring). Falls back to
+    rosbags' public write (no CRCs) if its MCAP storage ever changes.
     """
 
     def __init__(self, path: str | Path, topics: Sequence[tuple[str, str]],
@@ -125,8 +144,11 @@ class BagWriter:
             for topic, msgtype in topics}
         self.counts = dict.fromkeys(self._connections, 0)
         storage = self._writer.storage
-        fast = all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk", "bio"))
+        fast = all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk", "bio",
+                                                 "chunks", "compressor", "compression", "path"))
         self._storage = storage if fast and hasattr(storage.chunk, "msgs") else None
+        if self._storage is not None:
+            _checksummed(storage)
 
     def _check_open(self) -> None:
         if self._writer is None:
@@ -210,8 +232,91 @@ class BagWriter:
     def close(self) -> None:
         """Write the index and metadata; a second call (e.g. from a signal) does nothing."""
         writer, self._writer = self._writer, None
-        if writer is not None:
+        if writer is None:
+            return
+        storage = self._storage
+        if storage is None:
             writer.close()
+            return
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        data_end = storage.bio.tell(), storage.bio.crc  # the rest: rosbags' Metadata record
+        writer.close()
+        _seal(storage.path, *data_end)
+
+
+class _CrcFile:
+    """The .mcap file being written, with the running CRC-32 of every byte written."""
+
+    def __init__(self, file, crc: int) -> None:
+        self.file, self.crc = file, crc
+
+    def write(self, data) -> int:
+        self.crc = zlib.crc32(data, self.crc)
+        return self.file.write(data)
+
+    def __getattr__(self, name: str):
+        return getattr(self.file, name)
+
+
+def _checksummed(storage) -> None:
+    """rosbags' McapWriter, just opened, made to write chunk CRCs and count the data CRC."""
+    storage.bio.flush()
+    storage.bio = _CrcFile(storage.bio, zlib.crc32(storage.path.read_bytes()))  # magic, Header
+    storage.close_chunk = MethodType(_close_chunk, storage)
+
+
+def _close_chunk(storage) -> None:
+    """rosbags' McapWriter.close_chunk with Chunk.uncompressed_crc set: the Chunk record,
+    a MessageIndex per channel, the ChunkIndex kept for the summary (MCAP spec records)."""
+    chunk, out = storage.chunk, storage.bio
+    records = chunk.bio.getvalue()
+    data = storage.compressor(records)
+    compression = storage.compression.encode()
+    times = struct.pack("<QQ", chunk.message_start_time, chunk.message_end_time)
+    head = (times + struct.pack("<QII", len(records), zlib.crc32(records), len(compression))
+            + compression + struct.pack("<Q", len(data)))
+    start = out.tell()
+    out.write(struct.pack("<BQ", 0x06, len(head) + len(data)) + head)
+    out.write(data)
+    end = out.tell()
+    offsets = []
+    for cid, msgs in chunk.msgs.items():
+        offsets.append(struct.pack("<HQ", cid, out.tell()))
+        pairs = np.asarray(msgs, dtype="<u8").tobytes()  # (log time, offset) per message
+        out.write(struct.pack("<BQHI", 0x07, 6 + len(pairs), cid, len(pairs)) + pairs)
+    index = BytesIO()
+    index.write(times + struct.pack("<QQI", start, end - start, 10 * len(offsets))
+                + b"".join(offsets) + struct.pack("<QI", out.tell() - end, len(compression))
+                + compression + struct.pack("<QQ", len(data), len(records)))
+    storage.chunks.append(index)  # rosbags writes it as a ChunkIndex record at close
+    storage.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+
+
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
+
+
+def _seal(mcap: Path, data_pos: int, data_crc: int) -> None:
+    """Set DataEnd.data_section_crc and Footer.summary_crc of a .mcap rosbags just closed:
+    `data_crc` covers the file up to `data_pos`; only the rest of the data section (rosbags'
+    Metadata record) and the summary are read back."""
+    with mcap.open("r+b") as file:
+        size = file.seek(0, 2)
+        footer_at = size - 8 - _FOOTER.size
+        file.seek(footer_at)
+        opcode, _, summary_start, _, _ = _FOOTER.unpack(file.read(_FOOTER.size))
+        data_end = summary_start - 13  # DataEnd: opcode, length, data_section_crc
+        file.seek(data_end)
+        if opcode != 0x02 or file.read(9) != struct.pack("<BQ", 0x0F, 4) or data_pos > data_end:
+            return  # not rosbags' layout: leave the CRCs unset (0), as rosbags writes them
+        file.seek(data_pos)
+        data_crc = zlib.crc32(file.read(data_end - data_pos), data_crc)
+        file.seek(data_end + 9)
+        file.write(struct.pack("<I", data_crc))
+        file.seek(summary_start)
+        summary_crc = zlib.crc32(file.read(footer_at + _FOOTER.size - 4 - summary_start))
+        file.seek(footer_at + _FOOTER.size - 4)
+        file.write(struct.pack("<I", summary_crc))
 
 
 def open_bag(path: str | Path) -> Reader:
@@ -363,31 +468,149 @@ def chunk_summary(mcap: Path) -> Summary:
     return summary
 
 
-def iter_chunk_batches(mcap: Path, topics: Iterable[str], summary: Summary | None = None
-                       ) -> Iterator[MessageBatch]:
+Report = Callable[[tuple, str], None]  # (what was damaged, the line saying so)
+_DAMAGE = (McapError, ValueError, struct.error, RuntimeError, EOFError, OverflowError) + (
+    (_zstandard.ZstdError,) if _zstandard is not None else ())  # a chunk that cannot be used
+
+
+def _warn(_key: tuple, line: str) -> None:
+    warnings.warn(line, BagWarning, stacklevel=3)
+
+
+def _damage_line(mcap: Path, offset: int, start_ns: int, end_ns: int, lost: int | None,
+                 exc: BaseException) -> str:
+    """The one line naming a skipped chunk (BagWarning, BagSource.damaged)."""
+    why = " ".join(str(exc).split()) or "cannot be parsed"
+    lost_text = "its messages are" if lost is None else f"its {lost} messages are"
+    return (f"{mcap}: chunk at byte {offset} (log time {start_ns / 1e9:.3f} s to "
+            f"{end_ns / 1e9:.3f} s) is damaged ({type(exc).__name__}: {why}): skipped, "
+            f"{lost_text} missing")
+
+
+def _indexed_count(index_bytes: bytes) -> int | None:
+    """Messages listed by the MessageIndex records after a chunk (None: unreadable)."""
+    try:
+        return sum(len(at) for at in _channel_offsets(index_bytes).values())
+    except _DAMAGE:
+        return None
+
+
+def _index_agrees(data: bytes, offsets: Mapping[int, np.ndarray]) -> bool:
+    """Every offset of the (unchecksummed) MessageIndex records is a Message record of its
+    channel in the (checksummed) chunk."""
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    for channel, at in offsets.items():
+        if len(at) and (at.min() < 0 or at.max() + _MESSAGE_DATA > len(data)
+                        or (u8[at] != 0x05).any()
+                        or ((u8[at + 9] | (u8[at + 10].astype(np.int64) << 8)) != channel).any()):
+            return False
+    return True
+
+
+def _read_chunk(stream, index) -> tuple[bytes, dict[int, np.ndarray], bool]:
+    """(uncompressed records, channel -> Message record offsets, whether its MessageIndex
+    records were usable) of an indexed chunk, its CRC checked; one of `_DAMAGE` for a chunk
+    that cannot be used."""
+    stream.seek(index.chunk_start_offset + 9)  # past opcode and record length
+    record = stream.read(index.chunk_length - 9 + index.message_index_length)
+    index_bytes = record[index.chunk_length - 9:]
+    chunk = Chunk.read(ReadDataStream(BytesIO(record[:index.chunk_length - 9])))
+    if chunk.uncompressed_size != index.uncompressed_size:  # before allocating it
+        raise McapError(f"uncompressed size {chunk.uncompressed_size}, the index says "
+                        f"{index.uncompressed_size}")
+    data_stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    if size != index.uncompressed_size:
+        raise McapError(f"{size} bytes uncompressed, expected {index.uncompressed_size}")
+    data = data_stream.read(size)
+    if not index.message_index_offsets:
+        return data, _scan_offsets(data), True
+    try:
+        offsets = _channel_offsets(index_bytes)
+    except _DAMAGE:
+        offsets = None
+    if offsets is None or not _index_agrees(data, offsets):
+        return data, _scan_offsets(data), False  # a damaged index: the records themselves
+    return data, offsets, True
+
+
+def _usable_chunk(stream, index, mcap: Path, report: Report
+                  ) -> tuple[bytes, dict[int, np.ndarray]] | None:
+    """_read_chunk's records and offsets, or None with the damage reported (a damaged
+    MessageIndex reported too: the chunk is then read by scanning its records)."""
+    try:
+        data, offsets, index_ok = _read_chunk(stream, index)
+        if not index_ok:
+            report((str(mcap), index.chunk_start_offset, "index"), (
+                f"{mcap}: the MessageIndex records of the chunk at byte "
+                f"{index.chunk_start_offset} are damaged (they do not match its records): "
+                "read by scanning the chunk instead"))
+        return data, offsets
+    except _DAMAGE as exc:
+        stream.seek(index.chunk_start_offset + index.chunk_length)
+        lost = _indexed_count(stream.read(index.message_index_length))
+        report((str(mcap), index.chunk_start_offset), _damage_line(
+            mcap, index.chunk_start_offset, index.message_start_time, index.message_end_time,
+            lost, exc))
+        return None
+
+
+def _wanted_chunks(summary: Summary, wanted: Collection[int]) -> list:
+    """The ChunkIndex of every chunk that may hold a wanted channel, in file order."""
+    return [index for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            if not index.message_index_offsets or set(index.message_index_offsets) & set(wanted)]
+
+
+def iter_chunk_batches(mcap: Path, topics: Iterable[str], summary: Summary | None = None,
+                       report: Report | None = None) -> Iterator[MessageBatch]:
     """MessageBatch per topic and chunk of an indexed .mcap file, in file order. BagError
     (before any batch) if the file cannot be read by chunks (see the module docstring);
-    `summary`: its chunk_summary, when already read."""
+    `summary`: its chunk_summary, when already read. A damaged chunk is skipped and given to
+    `report` (default: a BagWarning)."""
     topics = set(topics)
     summary = summary or chunk_summary(mcap)
+    wanted = {cid: c.topic for cid, c in summary.channels.items() if c.topic in topics}
     with mcap.open("rb") as stream:
-        wanted = {cid: c.topic for cid, c in summary.channels.items() if c.topic in topics}
-        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-            channels = set(index.message_index_offsets) & set(wanted)
-            if index.message_index_offsets and not channels:
-                continue
-            stream.seek(index.chunk_start_offset + 9)  # past opcode and record length
-            record = stream.read(index.chunk_length - 9 + index.message_index_length)
-            chunk = Chunk.read(ReadDataStream(BytesIO(record)))
-            try:
-                data_stream, _ = get_chunk_data_stream(chunk, validate_crc=True)
-            except McapError as exc:  # a checksum mismatch: a damaged file
-                raise BagError(f"{mcap}: chunk at byte {index.chunk_start_offset}: {exc}"
-                               ) from exc
-            data = data_stream.read(index.uncompressed_size)
-            offsets = (_channel_offsets(record[index.chunk_length - 9:])
-                       if index.message_index_offsets else _scan_offsets(data))
-            yield from _chunk_batches(data, offsets, wanted)
+        for index in _wanted_chunks(summary, wanted):
+            chunk = _usable_chunk(stream, index, mcap, report or _warn)
+            if chunk is not None:
+                yield from _chunk_batches(*chunk, wanted)
+
+
+def iter_chunk_messages(mcap: Path, topics: Iterable[str], summary: Summary | None = None,
+                        report: Report | None = None) -> Iterator[tuple[str, int, bytes]]:
+    """(topic, log time ns, serialized bytes) of an indexed .mcap file in log-time order (ties:
+    file order, as rosbags' Reader.messages gives them), read by chunks as
+    iter_chunk_batches does (a damaged chunk skipped and reported); a chunk is read only
+    when the merge reaches its first log time."""
+    topics = set(topics)
+    summary = summary or chunk_summary(mcap)
+    wanted = {cid: c.topic for cid, c in summary.channels.items() if c.topic in topics}
+    with mcap.open("rb") as stream:
+        chunks = [_log_ordered(stream, index, mcap, wanted, report or _warn)
+                  for index in _wanted_chunks(summary, wanted)]
+        for log_ns, _, at, topic, raw in heapq.merge(*chunks):
+            if at >= 0:
+                yield topic, log_ns, raw
+
+
+def _log_ordered(stream, index, mcap: Path, wanted: Mapping[int, str], report: Report
+                 ) -> Iterator[tuple[int, int, int, str, bytes]]:
+    """(log time, chunk offset, record offset, topic, bytes) of one chunk's wanted messages
+    in log-time order, after a marker at the chunk's first log time (record offset -1)."""
+    offset = index.chunk_start_offset
+    yield index.message_start_time, offset, -1, "", b""
+    chunk = _usable_chunk(stream, index, mcap, report)
+    batches = [] if chunk is None else list(_chunk_batches(*chunk, wanted))
+    if not batches:
+        return
+    log_ns = np.concatenate([b.log_ns for b in batches])
+    starts = np.concatenate([b.starts for b in batches])
+    ends = np.concatenate([b.ends for b in batches]).tolist()
+    topic = np.repeat(np.arange(len(batches)), [len(b) for b in batches]).tolist()
+    data, names = batches[0].buffer, [b.topic for b in batches]
+    logs, firsts = log_ns.tolist(), starts.tolist()
+    for k in np.lexsort((starts, log_ns)).tolist():
+        yield logs[k], offset, firsts[k], names[topic[k]], data[firsts[k]:ends[k]]
 
 
 def _chunk_batches(data: bytes, offsets: Mapping[int, np.ndarray], wanted: Mapping[int, str]
@@ -416,6 +639,62 @@ def imu_errors_block(raw: bytes) -> dict:
             for name in ("gyro", "accel")}
 
 
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _data_records(stream) -> Iterator[tuple[int, int, bytes]]:
+    """(byte offset, opcode, body) of the records of an MCAP data section, up to its DataEnd;
+    EndOfFile / McapError where the file ends before it (inside a record or between)."""
+    magic = stream.read(8)
+    if magic != _MAGIC:
+        raise InvalidMagic(tuple(magic))
+    size = stream.seek(0, 2)
+    at = stream.seek(8)
+    while True:
+        head = stream.read(9)
+        if len(head) < 9:
+            raise EndOfFile()
+        opcode, length = struct.unpack("<BQ", head)
+        if at + 9 + length > size:
+            raise McapError(f"the record at byte {at} ({length} bytes) runs past the end "
+                            f"of the file ({size} bytes)")
+        if opcode == 0x0F:  # DataEnd
+            return
+        yield at, opcode, stream.read(length)
+        at += 9 + length
+
+
+def _parsed(opcode: int, body: bytes) -> Sequence:
+    """The Channel and Message records of one data-section record (a chunk's: its CRC
+    checked); one of `_DAMAGE` for a record that cannot be parsed."""
+    stream = ReadDataStream(BytesIO(body))
+    if opcode == 0x06:
+        return breakup_chunk(Chunk.read(stream), validate_crc=True)
+    if opcode == 0x04:
+        return [Channel.read(stream)]
+    if opcode == 0x05:
+        return [Message.read(stream, len(body))]
+    return ()
+
+
+def _summary_damage(mcap: Path) -> str | None:
+    """Why the summary of a .mcap cannot be trusted (its Footer.summary_crc fails), or None:
+    it matches, or there is no summary CRC (not BagWriter's file, or no footer)."""
+    with mcap.open("rb") as file:
+        size = file.seek(0, 2)
+        if size < 16 + _FOOTER.size + 8:
+            return None
+        file.seek(size - 8 - _FOOTER.size)
+        opcode, length, start, _, crc = _FOOTER.unpack(file.read(_FOOTER.size))
+        if opcode != 0x02 or length != 20 or not crc:
+            return None
+        if 8 <= start < size - 12:
+            file.seek(start)
+            if zlib.crc32(file.read(size - 12 - start)) == crc:
+                return None
+    return f"{mcap}: its summary (the chunk index) is damaged (Footer.summary_crc mismatch)"
+
+
 def _check_bag_dir(path: Path) -> list[Path]:
     """The directory's .mcap files; BagError for a path that cannot be a bag at all."""
     if not path.exists():
@@ -434,14 +713,19 @@ class BagSource:
     """The messages of a bag directory: through its index when the bag was closed, else
     streamed from its .mcap files in file order (a truncated recording, see the module
     docstring). `problem` says why the index was not used; `recovered` counts the messages
-    read from a truncated file, `truncation` names where reading stopped."""
+    read from a truncated file, `truncation` names where reading stopped; `damaged` has a
+    line per skipped chunk (each also a BagWarning unless `warn` is False: for a caller
+    that reports `damaged` itself)."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, warn: bool = True) -> None:
         self.path = Path(path)
         self._mcaps = _check_bag_dir(self.path)
         self.problem: str | None = None
         self.truncation: str | None = None
         self.recovered = 0
+        self.damaged: list[str] = []
+        self._damaged_keys: set[tuple] = set()
+        self._warn = warn
         self._reader: Reader | None = None
         try:
             self._reader = open_bag(self.path)
@@ -449,6 +733,11 @@ class BagSource:
             if not self._mcaps:
                 raise
             self.problem = str(exc)
+        summary = (next(filter(None, map(_summary_damage, self._mcaps)), None)
+                   if self._reader is not None else None)
+        if summary:  # an index that cannot be trusted: streamed as if truncated
+            self._reader.close()
+            self._reader, self.problem = None, summary
         self.complete = self._reader is not None  # closed properly: read through its index
 
     def topic_types(self) -> dict[str, str] | None:
@@ -462,11 +751,27 @@ class BagSource:
         """(topic, log time ns, serialized bytes): log-time order from the index, file order
         from a truncated bag."""
         topics = set(topics)
-        if self._reader is not None:
-            yield from iter_raw(self._reader, sorted(topics))
+        if self._reader is None:
+            for mcap in self._mcaps:
+                yield from self._stream(mcap, topics)
             return
-        for mcap in self._mcaps:
-            yield from self._stream(mcap, topics)
+        files = self._chunk_readable_files()
+        if files is not None:  # by chunks: a damaged one skipped, not the end of the bag
+            for mcap, summary in files:
+                yield from iter_chunk_messages(mcap, topics, summary, self._report)
+            return
+        try:
+            yield from iter_raw(self._reader, sorted(topics))
+        except ReaderError as exc:  # rosbags checks chunk CRCs too, but stops at a bad one
+            raise BagError(f"bag {self.path} cannot be read: {exc}") from exc
+
+    def _report(self, key: tuple, line: str) -> None:
+        """A damaged part of the bag, named once however often it is read."""
+        if key not in self._damaged_keys:
+            self._damaged_keys.add(key)
+            self.damaged.append(line)
+            if self._warn:
+                _warn(key, line)
 
     def batches(self, topics: Iterable[str]) -> Iterator[MessageBatch]:
         """The messages as MessageBatch: by chunks where the files allow it (the bulk path),
@@ -477,7 +782,7 @@ class BagSource:
             yield from grouped(self.messages(topics), topics)
             return
         for mcap, summary in files:
-            yield from iter_chunk_batches(mcap, topics, summary)
+            yield from iter_chunk_batches(mcap, topics, summary, self._report)
 
     def _chunk_readable_files(self) -> list[tuple[Path, Summary]] | None:
         """The .mcap files rosbags reads (decompressed copies of a file-compressed bag) with
@@ -496,21 +801,60 @@ class BagSource:
             return None
 
     def _stream(self, mcap: Path, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
-        count = 0
+        """The messages of a .mcap file in file order, record by record (no index needed);
+        every chunk's CRC checked, a damaged chunk skipped and reported (with the count of
+        its MessageIndex records), reading stopped at a record cut off (`truncation`)."""
+        count, orphans = 0, 0
+        channels: dict[int, str] = {}
+        bad: list | None = None  # a damaged record: offset, opcode, body, exception, lost
         with mcap.open("rb") as stream:
-            records = NonSeekingReader(stream).iter_messages(log_time_order=False)
             try:
-                for _, channel, message in records:
-                    count += 1
-                    self.recovered += 1
-                    if channel.topic in topics:
-                        yield channel.topic, message.log_time, message.data
+                for at, opcode, body in _data_records(stream):
+                    if opcode == 0x07:  # MessageIndex: channel (2 bytes), records length
+                        if bad is not None and len(body) >= 6:
+                            bad[4] += struct.unpack_from("<I", body, 2)[0] // 16
+                        continue
+                    if bad is not None:
+                        self._report_streamed(mcap, *bad)
+                        bad = None
+                    try:
+                        records = _parsed(opcode, body)
+                    except _DAMAGE as exc:
+                        bad = [at, opcode, body, exc, 0]
+                        continue
+                    for record in records:
+                        if isinstance(record, Channel):
+                            channels[record.id] = record.topic
+                        elif isinstance(record, Message):
+                            topic = channels.get(record.channel_id)
+                            if topic is None:
+                                orphans += 1
+                                continue
+                            count += 1
+                            self.recovered += 1
+                            if topic in topics:
+                                yield topic, record.log_time, record.data
             except InvalidMagic as exc:
                 raise BagError(f"{mcap} is not an MCAP file ({exc}): expected rosbag2 MCAP "
                                "storage") from exc
             except (McapError, struct.error) as exc:  # a record cut off by the kill
                 self.truncation = (f"{mcap.name} ends inside a record after {count} messages, "
                                    f"{type(exc).__name__}: not closed by its recorder")
+        if bad is not None:
+            self._report_streamed(mcap, *bad)
+        if orphans:
+            self._report((str(mcap), "orphans"), f"{mcap}: {orphans} messages of channels "
+                         "defined only in a damaged chunk: skipped")
+
+    def _report_streamed(self, mcap: Path, at: int, opcode: int, body: bytes,
+                         exc: BaseException, lost: int) -> None:
+        if opcode == 0x06 and len(body) >= 16:
+            start_ns, end_ns = struct.unpack_from("<QQ", body)
+            line = _damage_line(mcap, at, start_ns, end_ns, lost or None, exc)
+        else:
+            line = (f"{mcap}: record at byte {at} (opcode {opcode:#04x}) is damaged "
+                    f"({type(exc).__name__}: {' '.join(str(exc).split())}): skipped")
+        self._report((str(mcap), at), line)
 
     def close(self) -> None:
         if self._reader is not None:

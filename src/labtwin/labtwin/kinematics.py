@@ -24,6 +24,8 @@ Extended chain (all extensions optional; their defaults reproduce eq (3)/(4) bit
   relative to its parent (Figure 9a).
 * `AxisErrors.wobble` W_k(theta): angle-dependent tilt of the rotation axis, a harmonic series in
   the axis angle (Figure 9b); its rate d tau/d theta * theta_dot enters w_it1 and its derivative.
+* `AxisTilts` T_k(t): per-sample tilt of each bearing (e.g. elastic, under the UUT's unbalance
+  moment), given with its rate and acceleration; enters like the wobble, after it.
 
 Every rotation is exact (no small-angle truncation), and w_it1, d/dt w_it1 and R_t1_l are
 propagated through the same chain, so rate, angular acceleration and attitude stay consistent.
@@ -368,6 +370,36 @@ class Gimbals:
         return (self.outer, self.middle, self.inner)
 
 
+@dataclass(frozen=True, eq=False)
+class AxisTilts:
+    """Per-sample tilt of each gimbal's rotating part in its bearing, in Wobble's (u, v) axes
+    (outer, inner: x, y of the parent; middle: y, z of t3), e.g. the elastic tilt under a load
+    moment (turntable_node.imperfections.Unbalance). Unlike Wobble it may depend on every
+    gimbal angle and on time; the caller supplies its time derivatives.
+
+    tilt, rate, acceleration: (N, 3, 2) arrays (rad, rad/s, rad/s^2), axis index outer,
+    middle, inner. Applied after the axis' wobble: parent -> N -> W(theta) -> T(t) -> R(theta).
+    """
+
+    tilt: np.ndarray
+    rate: np.ndarray
+    acceleration: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("tilt", "rate", "acceleration"):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.ndim != 3 or arr.shape[1:] != (3, 2):
+                raise ValueError(f"AxisTilts.{name} has shape {arr.shape}, expected (N, 3, 2)")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"AxisTilts.{name} contains non-finite values")
+            object.__setattr__(self, name, arr)
+        if np.any(np.abs(self.tilt) > SMALL_ANGLE_LIMIT):
+            raise ValueError(f"AxisTilts.tilt max |value| {np.abs(self.tilt).max():.3g} rad is "
+                             f"outside [-{SMALL_ANGLE_LIMIT}, {SMALL_ANGLE_LIMIT}] rad")
+        if not len(self.tilt) == len(self.rate) == len(self.acceleration):
+            raise ValueError("AxisTilts: tilt, rate and acceleration need the same samples")
+
+
 def _cross(axis: np.ndarray, rate: np.ndarray, vec: np.ndarray) -> np.ndarray:
     """(rate * axis) x vec for per-sample rates (N,) and vectors (N, 3)."""
     return rate[:, None] * np.cross(axis, vec)
@@ -442,7 +474,8 @@ _TILT_AXES = ((0, 1), (1, 2), (0, 1))  # wobble tilt axes (u, v) of each gimbal
 
 
 def _chain(joints: JointMotion, lab: Lab, base: BaseMotion | None, gimbals: Gimbals | None,
-           sl: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           sl: slice, tilts: AxisTilts | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """w_it1, d/dt w_it1 (in t1) and R_t1_l for the samples `sl` (one block)."""
     pos, vel, acc = joints.position[sl], joints.velocity[sl], joints.acceleration[sl]
     n = len(pos)
@@ -465,6 +498,12 @@ def _chain(joints: JointMotion, lab: Lab, base: BaseMotion | None, gimbals: Gimb
                 r_e = _ROT[i](tau[:, j])
                 w, w_dot = _step(r_e, i, q_d, q_dd, w, w_dot, zeros)
                 r_k = r_e if r_k is None else r_e @ r_k
+        if tilts is not None:
+            for j, i in enumerate(_TILT_AXES[k]):
+                r_e = _ROT[i](tilts.tilt[sl, k, j])
+                w, w_dot = _step(r_e, i, tilts.rate[sl, k, j], tilts.acceleration[sl, k, j], w,
+                                 w_dot, zeros)
+                r_k = r_e if r_k is None else r_e @ r_k
         i = _GIMBAL_AXIS[k]
         r_axis = _ROT[i](theta)
         w, w_dot = _step(r_axis, i, theta_d, theta_dd, w, w_dot, zeros)
@@ -475,10 +514,13 @@ def _chain(joints: JointMotion, lab: Lab, base: BaseMotion | None, gimbals: Gimb
     return w, w_dot, r_t1_l
 
 
-def _check(joints: JointMotion, base: BaseMotion | None) -> int:
+def _check(joints: JointMotion, base: BaseMotion | None, tilts: AxisTilts | None = None
+           ) -> int:
     n = len(joints.position)
     if base is not None and base.samples is not None and base.samples != n:
         raise ValueError(f"BaseMotion has {base.samples} samples, joints have {n}")
+    if tilts is not None and len(tilts.tilt) != n:
+        raise ValueError(f"AxisTilts has {len(tilts.tilt)} samples, joints have {n}")
     return n
 
 
@@ -487,15 +529,17 @@ def _blocks(n: int) -> list[slice]:
 
 
 def gimbal_rates(joints: JointMotion, lab: Lab, *, base: BaseMotion | None = None,
-                 gimbals: Gimbals | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 gimbals: Gimbals | None = None, tilts: AxisTilts | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inner-gimbal inertial rate w_it1 and its derivative (both in t1), and R_t1_l.
 
     eq (3) without the final R_b_t1; the derivative uses dR/dt = -theta_dot [e x] R for each
     passive axis rotation, so it is exact for the given joint accelerations. Optional `base`
-    (foundation motion) and `gimbals` (non-orthogonality, wobble) extend the chain (module doc).
+    (foundation motion), `gimbals` (non-orthogonality, wobble) and `tilts` (per-sample bearing
+    tilts) extend the chain (module doc).
     """
-    n = _check(joints, base)
-    parts = [_chain(joints, lab, base, gimbals, sl) for sl in _blocks(n)]
+    n = _check(joints, base, tilts)
+    parts = [_chain(joints, lab, base, gimbals, sl, tilts) for sl in _blocks(n)]
     if len(parts) == 1:
         return parts[0]
     return tuple(np.concatenate(p) for p in zip(*parts))  # type: ignore[return-value]
@@ -518,8 +562,9 @@ def _centre_acceleration(base: BaseMotion, sl: slice) -> np.ndarray | None:
 
 
 def _uut_block(joints: JointMotion, lab: Lab, mount: Mount, base: BaseMotion | None,
-               gimbals: Gimbals | None, sl: slice) -> tuple[np.ndarray, np.ndarray]:
-    w1, w1_dot, r_t1_l = _chain(joints, lab, base, gimbals, sl)
+               gimbals: Gimbals | None, sl: slice, tilts: AxisTilts | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    w1, w1_dot, r_t1_l = _chain(joints, lab, base, gimbals, sl, tilts)
     r = np.broadcast_to(mount.lever_arm_t1, w1.shape)
     centripetal = np.cross(w1, np.cross(w1, r))
     tangential = np.cross(w1_dot, r)
@@ -532,16 +577,18 @@ def _uut_block(joints: JointMotion, lab: Lab, mount: Mount, base: BaseMotion | N
 
 
 def uut_motion(joints: JointMotion, lab: Lab, mount: Mount, *, base: BaseMotion | None = None,
-               gimbals: Gimbals | None = None) -> tuple[np.ndarray, np.ndarray]:
+               gimbals: Gimbals | None = None, tilts: AxisTilts | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """True (or estimated) UUT angular rate w_ib (rad/s) and specific force f_b (m/s^2).
 
     eq (3): w_ib = R_b_t1 w_it1.
     eq (4): f_b = R_b_t1 (W W r + W_dot r - R_t1_l gamma_l [+ R_t1_l a_base]), W = [w_it1 x].
     Optional `base` (foundation motion, a_base its linear acceleration) and `gimbals`
-    (non-orthogonality, wobble); None or zero inputs reproduce eq (3)/(4) bit for bit.
+    (non-orthogonality, wobble), `tilts` (per-sample bearing tilts, AxisTilts); None or zero
+    inputs reproduce eq (3)/(4) bit for bit.
     """
-    n = _check(joints, base)
-    parts = [_uut_block(joints, lab, mount, base, gimbals, sl) for sl in _blocks(n)]
+    n = _check(joints, base, tilts)
+    parts = [_uut_block(joints, lab, mount, base, gimbals, sl, tilts) for sl in _blocks(n)]
     if len(parts) == 1:
         return parts[0]
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])

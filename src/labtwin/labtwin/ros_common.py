@@ -32,6 +32,7 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
 from labtwin import early_signals  # noqa: E402
+from labtwin.heartbeat import Heartbeat  # noqa: E402
 from labtwin.params import (  # noqa: E402
     SUBSCRIPTION_QOS,
     ParameterError,
@@ -202,6 +203,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     gracefully (close a bag, forward end-of-stream) instead of having its context torn down.
     A 10 Hz steady timer gives Python control so the handler runs even when no data flows.
     """
+    early_signals.hold()  # from here a signal is handed to the node, not the end at once
     try:
         _quiet_init(args)
     except RCLError as exc:  # e.g. a parameters file rcl's parser refuses
@@ -226,7 +228,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     signal.signal(signal.SIGTERM, on_signal)
     for signum in early_signals.take():  # arrived while importing / building the node
         on_signal(signum, None)
-    steady_timer(node, 0.1, lambda: None)
+    steady_timer(node, 0.1, Heartbeat(node.get_name()))  # also hands Python the signals
     executor = EventsExecutor()
     executor.add_node(node)
     try:
@@ -242,9 +244,12 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         node.destroy_node()
         rclpy.try_shutdown()
         usage = resource.getrusage(resource.RUSAGE_SELF)
-        print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
-              f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()} exit={code}",
-              flush=True)
+        try:
+            print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
+                  f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()} exit={code}",
+                  flush=True)
+        except OSError:  # the log is on a full disk: the exit code must still get out
+            os._exit(code)  # (a failed flush at the interpreter's exit would make it 120)
         exit_guard(code)
     return code
 

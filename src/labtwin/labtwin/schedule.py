@@ -28,6 +28,16 @@ changes u. Built in:
     turn a tilt of the table base and the outer axis' errors through the UUT frame, so their
     first-order effect on the accelerometer estimate averages out.
   six_rate_six_position (the default), twelve_rate_g_twenty_four_position: combined.
+  axis_compensating (issue 17): the middle axis spun at +/- `rate` with the inner axis at
+    0, 90, 180, -90 deg (UUT +/-x, +/-y along it), the outer axis spun at +/- `rate` with
+    the middle axis at 0 and the inner axis at the same four angles (UUT z along it), then
+    six_position. A table axis tilt is fixed in its gimbal and turns with the inner angle in
+    the UUT frame, a UUT misalignment does not: with calibration_node.estimate_table_axes the
+    three non-orthogonality angles separate from the gyro errors (labtwin.table_axes);
+    sigma of each angle 0.5, 0.35, 0.35 x (pose noise / rate), of the misalignment 0.5 x.
+    Without the estimator the four inner angles already cancel the tilts in the gyro
+    estimate to first order (symmetry: sum cos = sum sin = 0); the accelerometer's six static
+    positions keep them 1:1, which only the estimator removes.
 """
 
 from __future__ import annotations
@@ -150,6 +160,35 @@ def twelve_rate(rate: float, turns: int) -> list[Step]:
             for label, (middle, inner) in FACES.items() for sign in (+1, -1)]
 
 
+INNER_ANGLES_DEG = (0, 90, 180, -90)
+
+
+def _uut_axis(vector: tuple[int, int, int]) -> str:
+    """'+x', '-y', ... of a UUT unit vector along a frame axis."""
+    i = max(range(3), key=lambda k: abs(vector[k]))
+    return f"{'+' if vector[i] > 0 else '-'}{'xyz'[i]}"
+
+
+def axis_compensating(rate: float, turns: int, static_window_s: float) -> list[Step]:
+    """Middle and outer axis spun at four inner angles each, then six_position (module
+    docstring): makes the table's non-orthogonality observable."""
+    steps = []
+    for deg in INNER_ANGLES_DEG:
+        alpha = math.radians(deg)
+        # the middle axis x_t2 in the UUT frame: Rz(alpha) e_x = [cos, -sin, 0]
+        along = (round(math.cos(alpha)), -round(math.sin(alpha)), 0)
+        for sign in (+1, -1):
+            name = _uut_axis(tuple(sign * a for a in along))
+            steps.append(rate_step(f"{name} rate, middle, inner {deg}",
+                                   {"outer": 0.0, "inner": alpha}, "middle", sign * rate, turns))
+    for deg in INNER_ANGLES_DEG:
+        for sign in (+1, -1):
+            steps.append(rate_step(f"{'+' if sign > 0 else '-'}z rate, outer, inner {deg}",
+                                   {"middle": 0.0, "inner": math.radians(deg)}, "outer",
+                                   sign * rate, turns))
+    return steps + six_position(static_window_s)
+
+
 def builtin(name: str, rate: float, turns: int, static_window_s: float) -> list[Step]:
     """A named built-in schedule."""
     schedules = {
@@ -161,6 +200,7 @@ def builtin(name: str, rate: float, turns: int, static_window_s: float) -> list[
         "twelve_rate_g": lambda: twelve_rate(rate, turns),
         "twelve_rate_g_twenty_four_position":
             lambda: twelve_rate(rate, turns) + twenty_four_position(static_window_s),
+        "axis_compensating": lambda: axis_compensating(rate, turns, static_window_s),
     }
     if name not in schedules:
         raise ValueError(f"unknown schedule '{name}': expected one of {', '.join(schedules)}")
@@ -168,7 +208,8 @@ def builtin(name: str, rate: float, turns: int, static_window_s: float) -> list[
 
 
 BUILTIN_SCHEDULES = ("six_rate_six_position", "six_rate", "six_position", "twelve_position",
-                     "twenty_four_position", "twelve_rate_g", "twelve_rate_g_twenty_four_position")
+                     "twenty_four_position", "twelve_rate_g", "twelve_rate_g_twenty_four_position",
+                     "axis_compensating")
 
 
 # --- schedule files ------------------------------------------------------------------------

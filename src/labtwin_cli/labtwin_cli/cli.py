@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 
 from labtwin_cli import commands
@@ -31,13 +32,22 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser, handlers = build_parser()
-    args = parser.parse_args(argv)
-    if args.command == "run":
-        from labtwin_cli.runner import main_run
+    """Ctrl-C in any phase of any command: one line and exit 130, never a traceback (a
+    command that has started something, `labtwin run`, stops it first and says so)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    command = ""
+    try:
+        parser, handlers = build_parser()
+        args = parser.parse_args(argv)
+        command = f" {args.command}"
+        if args.command == "run":
+            from labtwin_cli.runner import main_run
 
-        return main_run(args.scenario, args.out, args.seed)
-    return handlers[args.command](args)
+            return main_run(args.scenario, args.out, args.seed)
+        return handlers[args.command](args)
+    except KeyboardInterrupt:
+        print(f"labtwin{command}: interrupted (Ctrl-C)", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

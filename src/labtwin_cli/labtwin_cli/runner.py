@@ -22,6 +22,7 @@ from typing import IO
 import yaml
 
 from calibration_node.plan import resolve_schedule_file
+from labtwin import diskspace, heartbeat
 from labtwin.params import COMMON, Param, ParameterError, load_scenario, validate
 from labtwin.topics import IMU_DATA
 from labtwin_cli import report, results, rundir, shm
@@ -49,6 +50,7 @@ RUN_SCHEMA = {
     "imu_topic": Param("str", IMU_DATA, "the IMU driver's sensor_msgs/Imu topic (real_lab): "
                        "calibration and recorder are remapped to it"),
 }
+ENCLAVE_ROOT = "/labtwin"  # each node's SROS2 enclave: /labtwin/<node name>
 PROGRESS = re.compile(r"PROGRESS step=(\d+) steps=(\d+) sim_time=([\d.]+) phase=(\w+) label=(.*)")
 DOMAIN_LOCK_DIR = Path(os.environ.get("LABTWIN_LOCK_DIR", "/tmp"))
 # In the pip venv the venv itself is the ROS prefix; a sourced apt install sets its own.
@@ -222,8 +224,9 @@ def graph_env(domain: int | None, log_dir: Path) -> dict[str, str]:
     """The nodes' environment: a leased domain seen on this machine only, or (domain None,
     a real lab) the user's own ROS_DOMAIN_ID and discovery settings, where the IMU driver is."""
     env = dict(os.environ)
+    (log_dir / "heartbeat").mkdir(parents=True, exist_ok=True)
     env.update(ROS_LOG_DIR=str(log_dir / "ros"), RMW_IMPLEMENTATION="rmw_fastrtps_cpp",
-               PYTHONUNBUFFERED="1")
+               PYTHONUNBUFFERED="1", **{heartbeat.ENV: str(log_dir / "heartbeat")})
     if domain is not None:
         env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; it would override the range
@@ -284,6 +287,7 @@ class Proc:
     popen: subprocess.Popen
     log: IO[str]
     log_path: Path
+    started: float = field(default_factory=time.time)  # wall time, as the beats' mtimes
 
 
 def nest(values: dict[str, object]) -> dict:
@@ -312,6 +316,7 @@ class Run:
     procs: list[Proc] = field(default_factory=list)
     stuck: list[str] = field(default_factory=list)  # nodes killed after their work was done
     hold_fds: tuple[int, ...] = ()  # the --out lock: every node holds it too (rundir)
+    liveness: Liveness | None = None  # None: no heartbeat watch (a test's own graph)
 
     def overrides_file(self) -> Path:
         """A second parameters file with the runner's values (seed, paths, overrides) in
@@ -333,10 +338,7 @@ class Run:
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         extra = self.overrides_file()
         for package, exe, node in self.graph:
-            args = [str(executable(package, exe)), "--ros-args", "--params-file",
-                    str(self.scenario.resolve()), "--params-file", str(extra.resolve())]
-            for rule in self.remaps.get(node, []):
-                args += ["--remap", rule]
+            args = [str(executable(package, exe)), *self.ros_args(node, extra)]
             log_path = self.out / "logs" / f"{node}.log"
             log = open(log_path, "w")  # noqa: SIM115
             popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
@@ -344,6 +346,16 @@ class Run:
                                      pass_fds=self.hold_fds,
                                      preexec_fn=_child_setup(self.batch))
             self.procs.append(Proc(node, popen, log, log_path))
+
+    def ros_args(self, node: str, extra: Path) -> list[str]:
+        """A node's --ros-args: the scenario, then the runner's overrides, its remaps and its
+        SROS2 enclave (used where security is enabled: ROS_SECURITY_ENABLE=true with a
+        keystore, on an apt install; the pip Fast DDS has no security plugins)."""
+        args = ["--ros-args", "--params-file", str(self.scenario.resolve()),
+                "--params-file", str(extra.resolve())]
+        for rule in self.remaps.get(node, []):
+            args += ["--remap", rule]
+        return [*args, "--enclave", f"{ENCLAVE_ROOT}/{node}"]
 
     def proc(self, node: str) -> Proc:
         return next(p for p in self.procs if p.node == node)
@@ -353,6 +365,7 @@ class Run:
         calibration = self.proc("calibration_node")
         deadline = time.monotonic() + self.timeout_s
         offset = 0
+        disk = DiskWatch(self.out)
         while True:
             offset = self._read_progress(calibration.log_path, offset)
             code = calibration.popen.poll()
@@ -361,15 +374,26 @@ class Run:
                 if code != 0:
                     raise RunError(f"calibration_node failed (exit {code}): "
                                    f"{self._last_error(calibration.log_path)}"
-                                   + self._driver_report())
+                                   + self._driver_report() + disk.note())
                 return
             for p in self.procs:
                 if p is not calibration and p.popen.poll() is not None:
-                    raise RunError(f"{p.node} died (exit {p.popen.returncode}) during the run: "
-                                   f"{self._last_error(p.log_path)}; see {p.log_path}")
+                    raise RunError(self._death(p) + disk.note())
+            if self.liveness is not None:
+                self.liveness.check(self.procs)
+            disk.check()
             if time.monotonic() > deadline:
                 raise RunError(f"run timed out after {self.timeout_s} s")
             time.sleep(0.1)
+
+    def _death(self, p: Proc) -> str:
+        code = p.popen.returncode
+        if code == diskspace.EXIT_DISK_FULL:  # its log may be empty: it is on that disk
+            return (f"disk full: {p.node} could not write under {self.out} and stopped (exit "
+                    f"{code}: {self._last_error(p.log_path)}); what it wrote before stays "
+                    f"readable; see {p.log_path}")
+        return (f"{p.node} died (exit {code}) during the run: {self._last_error(p.log_path)}; "
+                f"see {p.log_path}")
 
     def _read_progress(self, path: Path, offset: int) -> int:
         with open(path) as fh:
@@ -402,8 +426,8 @@ class Run:
 
     def stop(self, graceful: bool) -> None:
         """Graceful: the sources end first and each node drains and exits: in sim time
-        through the clock master's end of stream, at wall time (no clock master) by a SIGINT
-        to each source, the recorder last. Otherwise SIGINT to all. Whatever is still alive
+        through the clock master's end of stream, at wall time (no clock master) by a SIGTERM
+        to each source, the recorder last. Otherwise SIGTERM to all. Whatever is still alive
         after the timeout is killed."""
         recorder = [p for p in self.procs if p.node == "recorder_node"]
         if not graceful:
@@ -418,13 +442,12 @@ class Run:
             p.log.close()
 
     def _end(self, signalled: list[Proc], waited: list[Proc], timeout_s: float = 20.0) -> None:
-        """SIGINT to `signalled`, then wait for `waited` (SIGINT again, then SIGKILL). A node
+        """SIGTERM to `signalled`, then wait for `waited` (SIGTERM again, then SIGKILL). A node
         whose log ends its work (`RESOURCES ... exit=0`, printed after its bag or results
         were closed) but whose process does not go is killed after STUCK_EXIT_S and noted
         in `stuck`: a teardown that hangs, not a failed node."""
         for p in signalled:
-            if p.popen.poll() is None:
-                p.popen.send_signal(signal.SIGINT)
+            _stop_signal(p)
         deadline = time.monotonic() + timeout_s
         for p in waited:
             while p.popen.poll() is None and time.monotonic() < deadline:
@@ -436,7 +459,7 @@ class Run:
                     break
                 time.sleep(0.05)
             if p.popen.poll() is None:
-                p.popen.send_signal(signal.SIGINT)
+                _stop_signal(p)
                 try:
                     p.popen.wait(timeout=3.0)
                 except subprocess.TimeoutExpired:
@@ -447,6 +470,88 @@ class Run:
         what = {"recorder_node": "its bag was closed"}
         return "; ".join(f"{node} did not exit after {what.get(node, 'its work was done')}: "
                          "killed" for node in self.stuck)
+
+
+def _stop_signal(p: Proc) -> None:
+    """SIGTERM, then SIGCONT: a node ends gracefully on either SIGINT or SIGTERM (run_node;
+    from its package's import on, labtwin.early_signals holds it), and a process still in the
+    interpreter's start-up dies of SIGTERM's default at once, where a SIGINT would print a
+    KeyboardInterrupt traceback. SIGCONT wakes a stopped node so that it can end too."""
+    if p.popen.poll() is None:
+        p.popen.send_signal(signal.SIGTERM)
+        p.popen.send_signal(signal.SIGCONT)
+
+
+class Liveness:
+    """Every node's heartbeat (labtwin.heartbeat, once a second from its executor): a node
+    whose last beat is older than `lease_s` (`startup_s` before its first) has stopped
+    making progress, and the run fails naming it and its process state. A node that has
+    printed its final line is ending (the stuck-exit rule of Run._end applies instead)."""
+
+    def __init__(self, directory: Path, lease_s: float, startup_s: float) -> None:
+        self.directory, self.lease_s, self.startup_s = directory, lease_s, startup_s
+        self.stopped_since: dict[str, float] = {}  # node -> when its process was seen stopped
+
+    @classmethod
+    def of(cls, checked: dict[str, dict], out: Path) -> Liveness:
+        """The calibration's own stall rule: a node is named within stall_timeout_s (the
+        lease is half of it, at least LEASE_MIN_S), before the calibration's data watchdog
+        (which names topics, not processes) fires."""
+        calibration = checked["calibration_node"]
+        lease = max(LEASE_MIN_S, 0.5 * calibration["stall_timeout_s"])
+        return cls(out / "logs" / "heartbeat", lease,
+                   max(lease, calibration["startup_timeout_s"]))
+
+    def check(self, procs: list[Proc]) -> None:
+        now = time.time()
+        for p in procs:
+            if p.popen.poll() is not None or finished_at(p.log_path) is not None:
+                continue
+            silent, limit, what = self._silence(p, now)
+            if silent > limit:
+                raise RunError(f"{p.node} stopped making progress: {what} for {silent:.1f} s "
+                               f"(limit {limit:g} s, from calibration_node.stall_timeout_s / "
+                               f"startup_timeout_s); process {p.popen.pid} is "
+                               f"{heartbeat.process_state(p.popen.pid)}; see {p.log_path}")
+
+    def _silence(self, p: Proc, now: float) -> tuple[float, float, str]:
+        """(seconds without progress, their limit, what is missing). A stopped process
+        (SIGSTOP) counts from when it was first seen stopped, even before its first beat."""
+        if heartbeat.process_state(p.popen.pid).startswith("stopped"):
+            return now - self.stopped_since.setdefault(p.node, now), self.lease_s, "stopped"
+        self.stopped_since.pop(p.node, None)
+        beat = heartbeat.last_beat(self.directory, p.node)
+        if beat is None:
+            return now - p.started, self.startup_s, "no first heartbeat"
+        return now - beat, self.lease_s, "no heartbeat"
+
+
+LEASE_MIN_S = 2.0  # two missed beats: below that a loaded host's timer jitter would count
+
+
+class DiskWatch:
+    """The free space under --out, once a second: the run stops while
+    diskspace.RESERVE_BYTES are still free, so the recorder can close its bag whole."""
+
+    def __init__(self, out: Path, period_s: float = 1.0) -> None:
+        self.out, self.period_s, self.next = out, period_s, 0.0
+
+    def check(self) -> None:
+        if time.monotonic() < self.next:
+            return
+        self.next = time.monotonic() + self.period_s
+        free = diskspace.free_bytes(self.out)
+        if free < diskspace.RESERVE_BYTES:
+            raise RunError(f"disk full: {diskspace.mib(free)} left under {self.out} (the run "
+                           f"stops below {diskspace.mib(diskspace.RESERVE_BYTES)}, so that the "
+                           "bag closes whole)")
+
+    def note(self) -> str:
+        """A word on the disk for a node's death: its log may say nothing, being on it."""
+        free = diskspace.free_bytes(self.out)
+        if free >= diskspace.RESERVE_BYTES:
+            return ""
+        return f"; the disk is full ({diskspace.mib(free)} left under {self.out})"
 
 
 STUCK_EXIT_S = 8.0  # after a node's final RESOURCES line (its own exit guard: 5 s)
@@ -475,7 +580,25 @@ def write_status(out: Path, status: str, reason: str = "") -> None:
     completed, failed or interrupted, and why. Only a completed run has a results.yaml."""
     doc = {"status": status, "reason": reason, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
            **rundir.me()}  # the runner's pid: a later command tells a dead run (rundir)
-    (out / "status.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    write_in_place(out / "status.yaml", yaml.safe_dump(doc, sort_keys=False))
+
+
+STATUS_BYTES = 4096  # status.yaml keeps this many bytes allocated: rewritable on a full disk
+
+
+def write_in_place(path: Path, text: str) -> None:
+    """Overwrite `path` within the blocks it already has (padded to STATUS_BYTES with a
+    comment), so the final status still lands when the disk filled during the run."""
+    data = text.encode()
+    if len(data) < STATUS_BYTES:
+        pad = b"# padding: the file keeps its blocks, so it can be rewritten on a full disk"
+        data += pad + b" " * max(0, STATUS_BYTES - len(data) - len(pad) - 1) + b"\n"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, data)
+        os.ftruncate(fd, len(data))
+    finally:
+        os.close(fd)
 
 
 def make_out_dir(out: Path) -> None:
@@ -535,25 +658,66 @@ def _run_in(scenario: Path, out: Path, checked: dict[str, dict], seed: int | Non
     # The scenario travels with its bag: `labtwin calibrate` reads the surveyed lab from it.
     if scenario.resolve() != (out / "scenario.yaml").resolve():
         shutil.copyfile(scenario, out / "scenario.yaml")
+    check_disk_before(out, checked)
     write_status(out, "running")
     the_run = Run(scenario, out, seed, node_overrides, on_progress,
                   batch=flat_out(checked, node_overrides), graph=graph_of(checked),
-                  remaps=remaps(checked), hold_fds=(lock_fd,))
+                  remaps=remaps(checked), hold_fds=(lock_fd,),
+                  liveness=Liveness.of(checked, out))
+    graph_done = False
     try:
         doc = _run_graph(the_run)
+        graph_done = True
+        _write_results(the_run, doc)
     except KeyboardInterrupt:
-        write_status(out, "interrupted", "Ctrl-C: every node stopped, the bag closed")
-        raise RunInterrupted("interrupted (Ctrl-C): every node stopped, the bag closed") from None
+        what = ("after every node had finished: the bag is complete, the report may not be"
+                if graph_done else "every node stopped, the bag closed"
+                if (out / "bag").exists() else "every node stopped before the bag was begun")
+        write_status(out, "interrupted", f"Ctrl-C: {what}")
+        raise RunInterrupted(f"interrupted (Ctrl-C): {what}") from None
     except (RunError, results.ResultsError) as exc:
         write_status(out, "failed", str(exc))
         raise
-    (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-    report.write(out, doc, scenario)
+    except OSError as exc:  # results.yaml or the report could not be written
+        reason = diskspace.disk_error(exc) or exc.strerror or str(exc)
+        message = f"cannot write {exc.filename or out}: {reason}"
+        write_status(out, "failed", message)
+        raise RunError(message) from None
     note = the_run.stuck_note()  # the bag and results are complete: not a failed run
     if note:
         print(f"labtwin run: warning: {note}", file=sys.stderr)
     write_status(out, "completed", note)
     return doc
+
+
+def _write_results(the_run: Run, doc: dict) -> None:
+    (the_run.out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    report.write(the_run.out, doc, the_run.scenario)
+
+
+# Bag bytes per sample of sample_rate_hz, all topics (measured: tiny.yaml's twin bag, 12.6 MB
+# for 9529 samples; a real lab's bag has no truth topics, /imu/data and /joint_states only).
+BAG_BYTES_PER_SAMPLE = {"twin": 1300, "real_lab": 600}
+
+
+def check_disk_before(out: Path, checked: dict[str, dict], free: int | None = None) -> None:
+    """Refuse a run that cannot fit in `free` bytes (default: what the disk of `out` has):
+    the averaging windows alone (a lower bound of the bag: moves and settling come on top),
+    plus the reserve the run stops at."""
+    from calibration_node.plan import checked_steps
+
+    calibration = checked["calibration_node"]
+    window_s = sum(step.window_s for step in checked_steps(calibration))
+    graph = "real_lab" if "lab_env_node" not in checked and "imu_node" not in checked else "twin"
+    needed = (window_s * calibration["sample_rate_hz"] * BAG_BYTES_PER_SAMPLE[graph]
+              + diskspace.RESERVE_BYTES)
+    free = diskspace.free_bytes(out) if free is None else free
+    if free < needed:
+        raise RunError(f"disk full: {diskspace.mib(free)} free under {out}, the bag needs at "
+                       f"least {diskspace.mib(needed)} ({window_s:g} s of averaging windows at "
+                       f"{calibration['sample_rate_hz']:g} Hz, ~{BAG_BYTES_PER_SAMPLE[graph]} "
+                       f"bytes per sample, and a {diskspace.mib(diskspace.RESERVE_BYTES)} "
+                       "reserve)")
 
 
 MOUNT = ("uut.mount_rpy_deg", "uut.lever_arm_m")
@@ -629,6 +793,10 @@ def _run_graph(the_run: Run) -> dict:
                             the_run.seed)
 
 
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main_run(scenario: str, out: str | None, seed: int | None) -> int:
     """CLI entry of `labtwin run`: progress on the terminal, one line per error."""
     from labtwin_cli.progress import ProgressView
@@ -637,12 +805,13 @@ def main_run(scenario: str, out: str | None, seed: int | None) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out_path = Path(out) if out else Path("runs") / f"{scenario_path.stem}-{stamp}"
     view = ProgressView()
+    signal.signal(signal.SIGTERM, _interrupt)  # a `kill` stops the run as Ctrl-C does
     try:
         with view:
             doc = run(scenario_path, out_path, seed, view.update)
     except RunInterrupted as exc:
-        print(f"labtwin run: INTERRUPTED: {exc}; partial bag in {out_path / 'bag'}",
-              file=sys.stderr)
+        partial = f"; partial bag in {out_path / 'bag'}" if (out_path / "bag").exists() else ""
+        print(f"labtwin run: INTERRUPTED: {exc}{partial}", file=sys.stderr)
         return 130
     except (RunError, ParameterError, results.ResultsError) as exc:
         print(f"labtwin run: FAILED: {exc}", file=sys.stderr)

@@ -17,11 +17,13 @@ from labtwin import earth
 from labtwin.kinematics import ARCSEC, AxisErrors, BaseMotion, Gimbals, Lab, Wobble
 from labtwin.params import ParameterError
 from turntable_node.imperfections import (
+    AxisCompliance,
     AxisImperfections,
     Imperfections,
     RateStability,
     ResolverError,
     TrackingError,
+    Unbalance,
 )
 
 NODE = "turntable_node"
@@ -128,6 +130,33 @@ def _axis(p: Mapping[str, Any], axis: str) -> AxisImperfections:
 def imperfections(p: Mapping[str, Any]) -> Imperfections:
     """Servo-side errors per axis (section 5): resolver, controller tracking, rate stability."""
     return Imperfections(*(_axis(p, axis) for axis in AXES))
+
+
+def _stiffness(inertia: float, frequency: float) -> float:
+    """J (2 pi f)^2, or math.inf (rigid) for f = 0."""
+    return AxisCompliance.loop_stiffness(inertia, frequency) if frequency > 0.0 else math.inf
+
+
+def unbalance(p: Mapping[str, Any]) -> Unbalance | None:
+    """The acentric UUT's load on the servos and bearings (issue 17), or None when off
+    (acentric.enabled false, no mechanism on, or a UUT on the centre of rotation)."""
+    servo, bearing = p["acentric.servo"], p["acentric.bearing"]
+    if not p["acentric.enabled"] or not (servo or bearing) or not any(p["uut.lever_arm_m"]):
+        return None
+    axes = []
+    for j, f_bw, f_s, k_tilt, d in zip(p["acentric.inertia_kgm2"],
+                                       p["acentric.servo_bandwidth_hz"],
+                                       p["acentric.structural_mode_hz"],
+                                       p["acentric.tilt_stiffness_nm_rad"],
+                                       p["acentric.bearing_offset_m"]):
+        axes.append(AxisCompliance(
+            servo=_stiffness(j, f_bw) if servo else math.inf,
+            structural=_stiffness(j, f_s) if servo else math.inf,
+            tilt=k_tilt if bearing and k_tilt > 0.0 else math.inf, bearing_offset=d))
+    try:
+        return Unbalance(p["uut.mass_kg"], tuple(p["uut.lever_arm_m"]), tuple(axes))
+    except ValueError as exc:
+        raise _fail("acentric.*", f"is refused: {exc}") from None
 
 
 FOUNDATION_FIELDS = (("attitude", "attitude"), ("angular_rate", "rate"),

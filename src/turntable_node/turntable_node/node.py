@@ -35,10 +35,11 @@ from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
-from labtwin.kinematics import BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
+from labtwin.kinematics import AxisTilts, BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
 from turntable_node import acl_server, config
 from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
+from turntable_node.request_rules import request_refusal, table_state
 from turntable_node.schema import SCHEMA, check_acl_server, check_hardware, check_payload
 from turntable_node.servo import AxisLimits, AxisServo
 
@@ -77,12 +78,14 @@ class TurntableNode(Node):
         self.acl: acl_server.AclServer | None = None
         self.servo_lock = threading.Lock()  # ACL mode: the server's thread commands the servos
         self.done: Future = Future()
+        self.ended: str | None = None  # why no sample will follow (request_rules)
         self.rate_hz = self.p["sample_rate_hz"]
         rates = np.radians(self.p["max_rate_deg_s"])
         accels = np.radians(self.p["max_accel_deg_s2"])
         self.servos = {name: AxisServo(AxisLimits(float(r), float(a)))
                        for name, r, a in zip(rc.JOINT_NAMES, rates, accels)}
         self.lab, self.gimbals, self.imperfections = config.build(self.p)
+        self.unbalance = config.unbalance(self.p)  # the acentric UUT's load (issue 17)
         roll, pitch, yaw = np.radians(self.p["uut.mount_rpy_deg"])
         self.mount = Mount(rot_zyx(yaw, pitch, roll), np.array(self.p["uut.lever_arm_m"]))
         self.next_index = 0
@@ -151,6 +154,7 @@ class TurntableNode(Node):
         return server
 
     def on_signal(self, signum: int) -> None:
+        self.ended = self.ended or f"stopping (signal {signum})"
         rc.end_on_signal(self.done, self.p["use_sim_time"], signum)
 
     def destroy_node(self) -> None:
@@ -175,6 +179,7 @@ class TurntableNode(Node):
 
     def on_foundation(self, msg: SampleBatch) -> None:
         if msg.count == 0:  # end of stream: forward it, then finish
+            self.ended = self.ended or f"ended (end of stream after {msg.first_index} samples)"
             self._publish_batches(msg.first_index, None)
             self._finish()
             return
@@ -188,6 +193,8 @@ class TurntableNode(Node):
         except ValueError as exc:  # NaN, a tilt beyond small angles, a malformed batch
             self.get_logger().error(f"foundation batch at sample {msg.first_index} refused: "
                                     f"{exc}; stopping (no UUT motion from a corrupt base)")
+            self.ended = self.ended or (f"stopped (foundation batch at sample "
+                                        f"{msg.first_index} refused)")
             if not self.done.done():
                 self.done.set_result(1)
             return
@@ -200,27 +207,41 @@ class TurntableNode(Node):
 
     def joints(self, times: np.ndarray, first: int) -> tuple[JointMotion, JointMotion]:
         """(true, measured) joint motion at `times` (s); `first` = index of the first sample."""
-        with self.servo_lock:
-            pva = [servo.evaluate(times) for servo in self.servos.values()]
-        ideal = JointMotion(*(np.stack([axis[i] for axis in pva], -1) for i in range(3)))
-        return apply(times, ideal, self.imperfections, first)
+        true, measured, _ = self.loaded_joints(times, first)
+        return true, measured
 
-    def motion(self, true: JointMotion, base: BaseMotion | None
+    def _commanded(self, times: np.ndarray) -> JointMotion:
+        pva = [servo.evaluate(times) for servo in self.servos.values()]
+        return JointMotion(*(np.stack([axis[i] for axis in pva], -1) for i in range(3)))
+
+    def loaded_joints(self, times: np.ndarray, first: int
+                      ) -> tuple[JointMotion, JointMotion, AxisTilts | None]:
+        """joints() and the bearings' tilts under the acentric UUT (None without: issue 17)."""
+        with self.servo_lock:
+            ideal = self._commanded(times)
+            load = (None if self.unbalance is None
+                    else self.unbalance.response(times, self._commanded, self.lab))
+        true, measured = apply(times, ideal, self.imperfections, first, load)
+        return true, measured, None if load is None else load.tilts
+
+    def motion(self, true: JointMotion, base: BaseMotion | None, tilts: AxisTilts | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """UUT rate and specific force (eq (3)/(4), true lab, gimbals, base), and the part of
         each due to the foundation's motion (with base minus without; zeros without base)."""
-        omega, force = uut_motion(true, self.lab, self.mount, base=base, gimbals=self.gimbals)
+        omega, force = uut_motion(true, self.lab, self.mount, base=base, gimbals=self.gimbals,
+                                  tilts=tilts)
         if base is None:
             return omega, force, np.zeros_like(omega), np.zeros_like(force)
-        still_omega, still_force = uut_motion(true, self.lab, self.mount, gimbals=self.gimbals)
+        still_omega, still_force = uut_motion(true, self.lab, self.mount, gimbals=self.gimbals,
+                                              tilts=tilts)
         return omega, force, omega - still_omega, force - still_force
 
     def step(self, count: int, base: BaseMotion | None = None) -> None:
         first = self.next_index
         index = first + np.arange(count)
         times = index / self.rate_hz
-        true, measured = self.joints(times, first)
-        motion = self.motion(true, base)
+        true, measured, tilts = self.loaded_joints(times, first)
+        motion = self.motion(true, base, tilts)
         if self.pub_js is not None and not self.hardware:  # else the timer or a driver does
             stamps = rc.sample_stamp_ns(index, self.rate_hz)
             rc.publish_serialized(self.pub_js, self.js_serializer.build(
@@ -266,6 +287,11 @@ class TurntableNode(Node):
             self.done.set_result(0)
 
     # --- services ---------------------------------------------------------------------------
+    def _refusal(self, request: str) -> str | None:
+        """Why the node's state refuses `request` now (request_rules); None if served."""
+        started = self.next_index > 0 or not self.p["use_sim_time"]
+        return request_refusal(request, table_state(self.acl is not None, self.ended, started))
+
     def _axis_error(self, axis: str) -> str | None:
         if axis not in self.servos:
             return f"unknown axis '{axis}': expected one of {', '.join(rc.JOINT_NAMES)}"
@@ -275,8 +301,8 @@ class TurntableNode(Node):
                 ) -> MoveAxes.Response:
         axes = list(request.axes) or list(rc.JOINT_NAMES)
         positions = list(request.positions)
-        reason = None
-        if len(axes) != len(positions):
+        reason = self._refusal("move")
+        if reason is None and len(axes) != len(positions):
             reason = f"{len(axes)} axes but {len(positions)} positions"
         for axis, target in zip(axes, positions):
             reason = reason or self._axis_error(axis)
@@ -290,7 +316,7 @@ class TurntableNode(Node):
 
     def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response
                 ) -> SpinAxis.Response:
-        reason = self._axis_error(request.axis)
+        reason = self._refusal("spin") or self._axis_error(request.axis)
         if reason is None:
             limit = self.servos[request.axis].limits.max_rate
             if not math.isfinite(request.rate) or abs(request.rate) > limit:
@@ -303,7 +329,8 @@ class TurntableNode(Node):
     def on_stop(self, request: StopAxes.Request, response: StopAxes.Response
                 ) -> StopAxes.Response:
         axes = list(request.axes) or list(rc.JOINT_NAMES)
-        reason = next((r for r in map(self._axis_error, axes) if r), None)
+        reason = self._refusal("stop") or next((r for r in map(self._axis_error, axes) if r),
+                                               None)
         if reason is None:
             t0 = self.command_s
             for axis in axes:

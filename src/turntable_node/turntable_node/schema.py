@@ -16,7 +16,7 @@ instead: see turntable_node.acl_server.
 from typing import Any
 
 from labtwin.params import PUBLISHER_QOS, Param, ParameterError, check_mode_block
-from turntable_node.config import build
+from turntable_node.config import build, unbalance
 
 SCHEMA = {
     "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
@@ -102,6 +102,35 @@ def _axis_params(axis: str) -> dict[str, Param]:
 
 SCHEMA.update({name: spec for axis in AXES for name, spec in _axis_params(axis).items()})
 
+# The acentric UUT's load on a compliant table (issue 17; turntable_node.imperfections.
+# Unbalance): the UUT of mass uut.mass_kg at uut.lever_arm_m. Values per axis outer, middle,
+# inner; every default ASSUMED for an AC3350-class table, not from a data sheet.
+SCHEMA.update({
+    "acentric.enabled": Param("bool", False, "the unbalance of an acentric UUT loads the "
+                              "servos and bearings (issue 17)"),
+    "acentric.servo": Param("bool", True, "mechanism a: the servos' angle error under the "
+                            "unbalance torque (seen by the resolver) and the structural twist "
+                            "(unseen)"),
+    "acentric.bearing": Param("bool", True, "mechanism b: the bearings' elastic tilt under "
+                              "the unbalance moment (unseen)"),
+    "acentric.inertia_kgm2": Param("float[]", [8.0, 3.0, 0.8], "axis inertia J with the "
+                                   "payload (kg m^2; ASSUMED)", 1e-3, 1e4, length=3),
+    "acentric.servo_bandwidth_hz": Param("float[]", [10.0, 15.0, 20.0], "position-loop "
+                                         "bandwidth: K_servo = J (2 pi f)^2 (Hz; ASSUMED)",
+                                         1e-2, 1e4, length=3),
+    "acentric.structural_mode_hz": Param("float[]", [60.0, 80.0, 100.0], "first torsional "
+                                         "mode between resolver and payload: K_struct = J "
+                                         "(2 pi f)^2 (Hz; 0 = rigid; ASSUMED)", 0.0, 1e5,
+                                         length=3),
+    "acentric.tilt_stiffness_nm_rad": Param("float[]", [1.0e7, 1.0e7, 5.0e6], "bearing tilt "
+                                            "stiffness (N m/rad; 0 = rigid; ASSUMED from "
+                                            "precision-bearing catalogues)", 0.0, 1e12,
+                                            length=3),
+    "acentric.bearing_offset_m": Param("float[]", [-0.8, 0.0, -0.15], "bearing centre along "
+                                       "each axis from the centre of rotation (m; ASSUMED)",
+                                       -10.0, 10.0, length=3),
+})
+
 HARDWARE = {
     "hardware.enabled": Param("bool", False, "behave like a real table driver (wall time only): "
                               "/joint_states on their own timer, host-clock stamps"),
@@ -176,5 +205,6 @@ def validate_extra(values: dict[str, Any]) -> None:
     the models once so the runner refuses what the node would refuse."""
     check_payload(values)
     build(values)
+    unbalance(values)
     check_hardware(values)
     check_acl_server(values)

@@ -230,7 +230,7 @@ def read_bag(path: str) -> Recording:
     from labtwin.bag import BagError, BagSource
 
     try:
-        source = BagSource(path)
+        source = BagSource(path, warn=False)  # damaged chunks: in the notes
     except BagError as exc:
         p = Path(path)
         looks_like_bag = p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap")))
@@ -254,12 +254,14 @@ def read_bag(path: str) -> Recording:
     stamps, gyro, accel = _in_stamp_order(*imu)
     if len(stamps) < MIN_SAMPLES:
         what = "no" if len(stamps) == 0 else f"only {len(stamps)}"
-        raise AllanError(f"bag {path} has {what} {IMU_TOPIC} messages: need at least "
-                         f"{MIN_SAMPLES} {IMU_TYPE} samples of a static IMU")
+        damaged = f" ({'; '.join(source.damaged)})" if source.damaged else ""
+        raise AllanError(f"bag {path} has {what} {IMU_TOPIC} messages{damaged}: need at "
+                         f"least {MIN_SAMPLES} {IMU_TYPE} samples of a static IMU")
     step = float(np.median(np.diff(stamps)))
     if not step > 0:
         raise AllanError(f"bag {path}: {IMU_TOPIC} stamps do not increase")
     notes = [joint_note] if joint_note else []
+    notes += [f"warning: {line}" for line in source.damaged]
     if not source.complete:
         notes.append(f"note: bag {path} was not closed ({source.problem}); read "
                      f"{source.recovered} messages from its .mcap"

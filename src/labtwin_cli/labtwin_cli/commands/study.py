@@ -27,7 +27,11 @@ SCENARIOS = Path("scenarios")  # the project's, from its root (as the README's c
 # case -> scenario file: the table cases of section 7, then survey and environment cases.
 CASES = {
     "controller_resolver": "controller_resolver.yaml", "uut_offset": "uut_offset.yaml",
+    # the acentric UUT's load on the table alone (issue 17): servos (+ structure), bearings
+    "uut_offset_servo": "uut_offset_servo.yaml", "uut_offset_bearing": "uut_offset_bearing.yaml",
     "wobble": "wobble.yaml", "non_orthogonality": "non_orthogonality.yaml",
+    # the same lab with the axis-compensating schedule and the table's axes estimated
+    "non_orthogonality_compensated": "non_orthogonality_compensated.yaml",
     "non_orthogonality_wobble": "non_orthogonality_wobble.yaml",
     "survey_errors": "survey_errors.yaml", "truck": "truck.yaml", "subway": "subway.yaml",
     "walking": "walking.yaml", "centrifugal": "centrifugal.yaml",
@@ -63,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     check.add_argument("--schedule", default="six_rate_six_position",
                        help="built-in schedule name or schedule file")
     check.add_argument("--json", action="store_true", help="print one JSON document")
+    check.add_argument("--estimate-table-axes", action="store_true",
+                       help="estimate the table's non-orthogonality with the gyro "
+                       "(calibration_node.estimate_table_axes; e.g. --schedule axis_compensating)")
 
 
 def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
@@ -126,6 +133,9 @@ def plot(rows: dict[str, dict], path: Path) -> Path:
             values = np.array([peaks(rows[case]).get((sensor, block), 0.0) for case in cases])
             floor = ref * 1e-6  # zero influence drawn at the floor of the log axis
             ax.bar(range(len(cases)), np.maximum(values, floor), color="tab:blue")
+            for i in np.flatnonzero(values < floor * 10):  # below the axis: its value as text
+                ax.text(i, floor * 1.5, f"{values[i]:.0e}", rotation=90, fontsize=7,
+                        ha="center", va="bottom")
             ax.axhline(ref, color="tab:red", ls="--", label=f"navigation grade {ref:g}")
             ax.set_yscale("log")
             ax.set_ylim(floor, max(values.max(), ref) * 5)
@@ -154,10 +164,21 @@ def sensitivity_main(args: argparse.Namespace) -> int:
     except (ScheduleError, OSError) as exc:
         print(f"labtwin study sensitivity: {exc}", file=sys.stderr)
         return 2
+    axes = getattr(args, "estimate_table_axes", False)
+    try:
+        result = sensitivity(steps, table_axes=axes)
+    except ValueError as exc:  # UnderdeterminedError: the schedule cannot separate the angles
+        print(f"labtwin study sensitivity: {exc}", file=sys.stderr)
+        return 2
     table = {error: {f"{sensor} {block} [{UNITS[(sensor, block)][1]}/arcsec]":
                      float(abs(values[block]).max() * ARCSEC * UNITS[(sensor, block)][0])
-                     for sensor, values in by_sensor.items() for block in BLOCKS}
-             for error, by_sensor in sensitivity(steps).items()}
+                     for sensor, values in by_sensor.items() if sensor != "table"
+                     for block in BLOCKS}
+             for error, by_sensor in result.items()}
+    for error, by_sensor in result.items():  # the estimated angles, arcsec per arcsec
+        if "table" in by_sensor:
+            table[error]["table axes [arcsec/arcsec]"] = float(
+                abs(by_sensor["table"]["non_orthogonality"]).max())
     if args.json:
         print(json.dumps({"schedule": args.schedule, "sensitivity": table}, indent=2))
         return 0

@@ -1,0 +1,203 @@
+"""Issue 18 items 6 and 7 through real `labtwin run` processes: a SIGSTOPped node is named
+by the runner within stall_timeout_s (heartbeats), Ctrl-C ends a run in at most 3 s in every
+phase without a traceback, and a full disk (a small tmpfs in a mount namespace of its own,
+where permitted; else RLIMIT_FSIZE) is reported as such in the output and status.yaml, with
+the bag written so far readable."""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from test_runtime_faults import wait_for
+
+from labtwin.bag import BagSource
+from labtwin.topics import IMU_DATA
+from labtwin_cli import runner
+
+pytestmark = pytest.mark.graph
+
+ROOT = Path(__file__).resolve().parents[2]
+LABTWIN = str(ROOT / ".venv" / "bin" / "labtwin")  # the console script, as a user starts it
+TINY = ROOT / "tests" / "data" / "tiny.yaml"
+STALL_S = 6.0  # calibration_node.stall_timeout_s of these runs: the heartbeat lease is 3 s
+
+
+def tiny_with_stall(tmp_path: Path) -> Path:
+    doc = yaml.safe_load(TINY.read_text())
+    doc["calibration_node"]["ros__parameters"]["stall_timeout_s"] = STALL_S
+    path = tmp_path / "tiny_stall.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def start(scenario: Path, out: Path, **popen: object) -> subprocess.Popen:
+    return subprocess.Popen([LABTWIN, "run", str(scenario), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+
+
+def progressing(out: Path) -> bool:
+    log = out / "logs" / "calibration_node.log"
+    return log.exists() and "PROGRESS" in log.read_text(errors="replace")
+
+
+def node_pid(node: str, out: Path) -> int | None:
+    """The pid of the run's `node` process (its executable, with this run's files)."""
+    for entry in Path("/proc").iterdir():
+        try:
+            argv = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        script = any(arg.endswith(f"/{node}".encode()) for arg in argv[:2])  # python <script>
+        if script and str(out).encode() in b" ".join(argv):
+            return int(entry.name)
+    return None
+
+
+def tracebacks(out: Path) -> list[str]:
+    return [p.name for p in (out / "logs").glob("*.log") if "Traceback" in p.read_text()]
+
+
+def test_a_sigstopped_calibration_node_is_named_within_stall_timeout_and_the_bag_closes(tmp_path):
+    """The case the runner never noticed before (it polled exit codes only): SIGSTOP of the
+    calibration node while the schedule runs. The run fails within stall_timeout_s naming the
+    node, its pid and its stopped state; status.yaml says so; every node is gone; the bag was
+    closed whole (metadata.yaml, indexed)."""
+    out = tmp_path / "run"
+    process = start(tiny_with_stall(tmp_path), out)
+    assert wait_for(lambda: progressing(out), 30.0)
+    pid = node_pid("calibration_node", out)
+    os.kill(pid, signal.SIGSTOP)
+    stopped = time.monotonic()
+    output, _ = process.communicate(timeout=60)
+    assert process.returncode == 1, output
+    assert time.monotonic() - stopped < STALL_S, output
+    assert "calibration_node stopped making progress: stopped for" in output, output
+    assert f"process {pid} is stopped (SIGSTOP / SIGTSTP)" in output, output
+    status = yaml.safe_load((out / "status.yaml").read_text())
+    assert status["status"] == "failed" and "calibration_node stopped" in status["reason"]
+    assert node_pid("calibration_node", out) is None and node_pid("recorder_node", out) is None
+    assert BagSource(out / "bag").problem is None  # closed: metadata and summary written
+
+
+@pytest.mark.parametrize("when", ["importing", "validating", "nodes starting", "running"])
+def test_ctrl_c_ends_a_run_within_3_s_in_every_phase_without_a_traceback(tmp_path, when):
+    """SIGINT (Ctrl-C) to `labtwin run` while the command imports, while it validates (nodes
+    not started), while the node processes import and build their nodes, and while the
+    schedule runs: exit 130 within 3 s, one line, no traceback in the output or any node log,
+    no node left, and status.yaml (once written) says interrupted. Only within the
+    interpreter's own start-up, before labtwin's first line runs, is it Python's
+    KeyboardInterrupt, as fast, with nothing started."""
+    out = tmp_path / "run"
+    process = start(TINY, out)
+    if when == "importing":
+        time.sleep(0.05)
+    elif when == "validating":
+        assert wait_for(lambda: out.exists() or process.poll() is not None, 20.0)
+    elif when == "nodes starting":
+        assert wait_for(lambda: (out / "logs" / "lab_env_node.log").exists(), 20.0)
+        time.sleep(0.3)
+    else:
+        assert wait_for(lambda: progressing(out), 30.0)
+    sent = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    output, _ = process.communicate(timeout=30)
+    took = time.monotonic() - sent
+    assert took <= 3.0, (took, output)
+    if when == "importing" and process.returncode != 130:
+        # Still in the interpreter's own start-up (site, the ROS wheels' .pth bootstrap),
+        # before any labtwin code could take the signal: Python's KeyboardInterrupt, at once.
+        assert "KeyboardInterrupt" in output and not out.exists(), output
+        return
+    assert process.returncode == 130, output
+    assert "Traceback" not in output and "interrupted" in output.lower(), output
+    if (out / "logs").exists():
+        assert tracebacks(out) == []
+        for node in ("recorder_node", "calibration_node", "imu_node", "turntable_node"):
+            assert node_pid(node, out) is None
+    if (out / "status.yaml").exists():
+        assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "interrupted"
+
+
+def tmpfs_permitted() -> bool:
+    probe = subprocess.run(["unshare", "-m", "sh", "-c", "mount -t tmpfs -o size=1m tmpfs /mnt"],
+                           capture_output=True)
+    return probe.returncode == 0
+
+
+FILL = """
+set -u
+mount -t tmpfs -o size={size} tmpfs {mount}
+{labtwin} run {scenario} --out {mount}/run > {mount}/output.txt 2>&1 &
+runner=$!
+if [ {fill} = yes ]; then  # another writer fills the disk while the schedule runs
+  while ! grep -qs PROGRESS {mount}/run/logs/calibration_node.log; do sleep 0.05; done
+  sleep 0.5
+  dd if=/dev/zero of={mount}/filler bs=64k 2>/dev/null
+fi
+wait $runner
+echo "exit=$?" >> {mount}/output.txt
+rm -f {mount}/filler
+cp -r {mount}/output.txt {mount}/run {copy}/
+"""
+
+
+def run_on_small_disk(tmp_path: Path, size: str, fill: bool) -> tuple[str, Path]:
+    """`labtwin run tiny.yaml` on a tmpfs of `size` of its own; the output and the run
+    directory copied out of the namespace before it goes."""
+    script = FILL.format(size=size, mount=tmp_path / "disk", labtwin=LABTWIN, scenario=TINY,
+                         fill="yes" if fill else "no", copy=tmp_path)
+    (tmp_path / "disk").mkdir()
+    subprocess.run(["unshare", "-m", "sh", "-c", script], timeout=120, check=True)
+    return (tmp_path / "output.txt").read_text(), tmp_path / "run"
+
+
+def run_with_file_size_limit(tmp_path: Path, limit: int) -> tuple[str, Path]:
+    """Where no tmpfs can be mounted: every file of the run limited to `limit` bytes
+    (RLIMIT_FSIZE: the recorder's write fails with EFBIG, CPython ignoring SIGXFSZ)."""
+    def limited() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    process = start(TINY, tmp_path / "run", preexec_fn=limited)
+    output, _ = process.communicate(timeout=120)
+    return output + f"exit={process.returncode}\n", tmp_path / "run"
+
+
+def test_a_disk_that_fills_during_the_run_is_reported_and_the_bag_so_far_reads(tmp_path):
+    """The disk fills under the running schedule (another writer takes every free byte):
+    the runner says 'disk full' (the recorder's own log may be empty, being on that disk),
+    status.yaml says so (rewritten in its own blocks), and the bag's whole chunks read back
+    with /imu/data in them."""
+    if tmpfs_permitted():
+        output, out = run_on_small_disk(tmp_path, "48m", fill=True)
+        expected = "disk full"
+    else:
+        output, out = run_with_file_size_limit(tmp_path, 3 * 2**20)
+        expected = "file size limit exceeded"
+    assert "exit=1" in output, output
+    assert "labtwin run: FAILED: disk full" in output and "Traceback" not in output, output
+    status = yaml.safe_load((out / "status.yaml").read_text())
+    assert status["status"] == "failed" and "disk full" in status["reason"], status
+    assert expected in output, output
+    source = BagSource(out / "bag")
+    assert sum(1 for _ in source.messages([IMU_DATA])) > 0
+
+
+def test_a_disk_too_small_for_the_schedule_is_refused_before_anything_starts(tmp_path):
+    """8 MiB free and a schedule whose averaging windows alone need 7.5 s x 400 Hz x 1300
+    bytes (3.72 MiB) plus the 16 MiB reserve = 19.7 MiB: refused at once, naming both
+    figures, no node started. (Without a tmpfs, the same rule on an 8 MiB figure.)"""
+    if tmpfs_permitted():
+        output, out = run_on_small_disk(tmp_path, "8m", fill=False)
+        assert "exit=1" in output and not (out / "logs").exists(), output
+    else:
+        with pytest.raises(runner.RunError) as refused:
+            runner.check_disk_before(tmp_path, runner.validate_scenario(TINY), free=8 * 2**20)
+        output = str(refused.value)
+    assert "disk full: 8.0 MiB free" in output and "needs at least 19.7 MiB" in output, output

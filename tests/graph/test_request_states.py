@@ -1,0 +1,121 @@
+"""Table services and flow credits in the states that refuse them (issue 18, item 10): real
+rclpy in-process; a refused command is answered with its reason, a refused credit moves no
+sample and is counted on /diagnostics."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from test_nodes import collect, zero_batch
+
+from harness import call, overrides
+from lab_env_node.node import LabEnvNode
+from lab_interfaces.msg import FlowCredit, SampleBatch
+from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from labtwin import ros_common as rc
+from labtwin.topics import DIAGNOSTICS
+from turntable_node.node import TurntableNode
+
+pytestmark = pytest.mark.graph
+RATE = 400.0  # the default sample_rate_hz
+
+
+def table_clients(probe):
+    return {"move": probe.create_client(MoveAxes, rc.SRV_MOVE, qos_profile=rc.service_qos()),
+            "spin": probe.create_client(SpinAxis, rc.SRV_SPIN, qos_profile=rc.service_qos()),
+            "stop": probe.create_client(StopAxes, rc.SRV_STOP, qos_profile=rc.service_qos()),
+            "status": probe.create_client(GetAxesStatus, rc.SRV_STATUS,
+                                          qos_profile=rc.service_qos())}
+
+
+def test_commands_after_the_end_of_stream_are_answered_with_the_reason(ros):
+    table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
+    probe = ros.node("probe")
+    joints = collect(ros, rc.JOINT_STATES, JointState)
+    feed = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    srv = table_clients(probe)
+    rate = math.radians(40.0)
+    # before the first batch (clock at sample 0) a command is taken: it acts from sample 0
+    assert call(ros, srv["spin"], SpinAxis.Request(axis="inner", rate=rate)).success
+    for first in range(0, 400, 40):
+        feed.publish(zero_batch(first, 40))
+    assert ros.spin_until(lambda: len(joints) == 400)
+    feed.publish(rc.pack_batch(SampleBatch(), 400, RATE, {}))  # end of stream
+    assert ros.spin_until(table.done.done)
+    want = ("turntable_node is ended (end of stream after 400 samples) (not running): "
+            "no table commands")
+    for name, request in (("move", MoveAxes.Request(axes=["inner"], positions=[1.0])),
+                          ("spin", SpinAxis.Request(axis="outer", rate=0.1)),
+                          ("stop", StopAxes.Request())):
+        response = call(ros, srv[name], request)
+        assert not response.success and response.reason == want, name
+    # status is still answered: the last sample (t = 399/400 s), the inner axis still
+    # spinning at 40 deg/s (ramp of 0.08 s at 500 deg/s^2): the refused stop changed nothing
+    status = call(ros, srv["status"], GetAxesStatus.Request())
+    assert list(status.axes) == ["outer", "middle", "inner"]
+    assert status.modes[2] == "rate" and status.velocity[2] == pytest.approx(rate, abs=1e-12)
+    assert status.position[2] == pytest.approx(math.radians(0.5 * 500 * 0.08**2
+                                                            + 40 * (399 / RATE - 0.08)))
+
+
+def test_a_wall_clock_table_stopping_on_a_signal_refuses_commands_but_answers_status(ros):
+    table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": False})))
+    srv = table_clients(ros.node("probe"))
+    assert call(ros, srv["stop"], StopAxes.Request(axes=["outer"])).success  # running
+    table.on_signal(15)
+    response = call(ros, srv["move"], MoveAxes.Request(axes=["outer"], positions=[0.5]))
+    assert not response.success
+    assert response.reason == ("turntable_node is stopping (signal 15) (not running): "
+                               "no table commands")
+    ros.spin_for(0.3)  # had the move been taken, 0.3 s at 500 deg/s^2 turn it over 10 deg
+    status = call(ros, srv["status"], GetAxesStatus.Request())
+    assert list(status.modes) == ["position"] * 3 and list(status.position) == [0.0] * 3
+
+
+def refused_counts(diagnostics: list[DiagnosticArray]) -> dict[str, int] | None:
+    """lab_env_node's last 'credits_refused' value on /diagnostics, parsed."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.name.startswith("lab_env_node"):
+                values = {kv.key: kv.value for kv in status.values}
+                pairs = (item.split(": ") for item in values["credits_refused"].split(", "))
+                return {kind: int(n) for kind, n in pairs}
+    return None
+
+
+def test_bad_credits_move_no_sample_and_are_counted_on_diagnostics(ros):
+    env = ros.add(LabEnvNode(context=ros.context, **overrides(
+        {"batch_size": 40, "batch_topic_depth": 50, "consumers": ["calibration_node"]})))
+    probe = ros.node("probe")
+    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch)
+    diagnostics: list[DiagnosticArray] = []
+    probe.create_subscription(DiagnosticArray, DIAGNOSTICS, diagnostics.append,
+                              rc.control_qos())
+    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+
+    def produced() -> int:
+        return sum(b.count for b in batches)
+
+    def refuse(msg: FlowCredit, kind: str, before: int) -> None:
+        credit.publish(msg)
+        assert ros.spin_until(lambda: env.credit_log.counts[kind] == 1)
+        ros.spin_for(0.2)
+        assert produced() == before, kind  # production did not move
+
+    refuse(FlowCredit(consumer="intruder", credit=4000), "unknown_consumer", 0)
+    credit.publish(FlowCredit(consumer="calibration_node", credit=100))
+    assert ros.spin_until(lambda: produced() == 100)
+    refuse(FlowCredit(consumer="calibration_node", credit=60, processed=20), "backwards", 100)
+    refuse(FlowCredit(consumer="calibration_node", credit=10**6 + 100, processed=10**6),
+           "ahead_of_production", 100)  # a 100-sample window, but past the 100 produced
+    assert not env.done.done()  # refused, not crashed
+    env.on_signal(2)  # stopping: the end of stream follows, then no credit is taken
+    assert ros.spin_until(lambda: batches[-1].count == 0 and env.done.done())
+    refuse(FlowCredit(consumer="calibration_node", credit=4000), "not_producing", 100)
+    want = {"unknown_consumer": 1, "not_producing": 1, "backwards": 1,
+            "ahead_of_production": 1}
+    assert ros.spin_until(lambda: refused_counts(diagnostics) == want, 5.0)
