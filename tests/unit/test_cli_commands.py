@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from labtwin_cli.cli import main
+from labtwin.bag import BagWarning
+from labtwin_cli.cli import _one_line_warnings, main
 
 DEG_H = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -229,3 +231,14 @@ def test_allan_bad_settings(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
     for argv in (["--grade", "strategic"], ["--rate", "nan"], ["--duration", "0.01"]):
         code, out, err = _run(capsys, "allan", "--out", str(tmp_path), *argv)
         assert code == 2 and out == "" and len(err.strip().splitlines()) == 1, argv
+
+
+def test_a_warning_for_the_user_is_one_line_naming_the_command(capsys):
+    """A BagWarning (a damaged chunk skipped, from any BagSource user: results, report,
+    study) reaches the terminal as `labtwin <command>: warning: ...`, one line."""
+    with warnings.catch_warnings():  # restores Python's own display afterwards
+        warnings.simplefilter("always")
+        _one_line_warnings(" study")
+        warnings.warn("bag.mcap: chunk at byte 42 is damaged: skipped", BagWarning, stacklevel=1)
+    assert capsys.readouterr().err == ("labtwin study: warning: bag.mcap: chunk at byte 42 is "
+                                       "damaged: skipped\n")

@@ -8,6 +8,7 @@ import importlib
 import pkgutil
 import signal
 import sys
+import warnings
 
 from labtwin_cli import commands
 
@@ -31,6 +32,16 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     return parser, handlers
 
 
+def _one_line_warnings(command: str) -> None:
+    """Warnings the commands raise for the user (labtwin.bag.BagWarning: a damaged chunk
+    skipped) as one line each, `labtwin <command>: warning: ...`, not Python's two-line form
+    with the source line."""
+    def show(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+        print(f"labtwin{command}: warning: {message}", file=file or sys.stderr)
+
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     """Ctrl-C in any phase of any command: one line and exit 130, never a traceback (a
     command that has started something, `labtwin run`, stops it first and says so)."""
@@ -40,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         parser, handlers = build_parser()
         args = parser.parse_args(argv)
         command = f" {args.command}"
+        _one_line_warnings(command)
         if args.command == "run":
             from labtwin_cli.runner import main_run
 
