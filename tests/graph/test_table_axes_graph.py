@@ -8,6 +8,8 @@ import pytest
 
 from calibration_node.offline import calibrate_bag, calibration_params
 from harness import SCENARIOS
+from labtwin.bag import open_bag, typestore
+from labtwin.topics import CALIBRATION_RESULT
 from labtwin_cli.commands.study import QUICK, run_case
 
 ARCSEC = np.pi / 180 / 3600
@@ -33,3 +35,19 @@ def test_the_compensating_profile_estimates_the_axes_and_clears_the_misalignment
     assert not warnings
     np.testing.assert_allclose(replay["table"]["non_orthogonality_arcsec"],
                                doc["table"]["non_orthogonality_arcsec"], rtol=0, atol=1e-9)
+    # report.md sets the estimated angles beside the scenario's true ones (5" each)
+    report = (tmp_path / "case" / "report.md").read_text()
+    for pair in ("outer-middle", "middle-inner", "inner-outer"):
+        assert f"| {pair} non-orthogonality | arcsec | 5 | 5 | " in report, report
+    # /calibration/result carries them too, in rad (decoded from the bag with rosbags)
+    reader = open_bag(tmp_path / "case" / "bag")
+    try:
+        [(connection, _, raw)] = list(reader.messages(
+            [c for c in reader.connections if c.topic == CALIBRATION_RESULT]))
+        result = typestore().deserialize_cdr(raw, connection.msgtype)
+    finally:
+        reader.close()
+    np.testing.assert_allclose(np.array(result.table_non_orthogonality) / ARCSEC, INJECTED,
+                               atol=0.1)
+    np.testing.assert_allclose(np.array(result.table_non_orthogonality_sigma) / ARCSEC,
+                               doc["table"]["non_orthogonality_sigma_arcsec"], rtol=1e-12)

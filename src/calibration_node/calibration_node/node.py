@@ -40,6 +40,7 @@ from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
+from labtwin.kinematics import ARCSEC
 from labtwin.params import dump_yaml
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import AXES, Step
@@ -482,12 +483,14 @@ class CalibrationNode(Node):
             doc["run"]["warnings"] = warnings
         if self.p["results_path"]:
             dump_yaml(doc, self.p["results_path"])  # atomic: never half a results.yaml
-        self.pub_result.publish(self.result_message(estimates))
+        self.pub_result.publish(self.result_message(estimates, table))
         self.table["stop"].call_async(StopAxes.Request()).add_done_callback(
             lambda _f: self._exit(0))
         print("CALIBRATION DONE", flush=True)
 
-    def result_message(self, estimates: dict) -> CalibrationResult:
+    def result_message(self, estimates: dict, table: dict | None = None) -> CalibrationResult:
+        """/calibration/result: the estimates and their 1-sigma (SI), the g-sensitivity and
+        the table's non-orthogonality (results.yaml `table`, arcsec -> rad) when estimated."""
         msg = CalibrationResult(success=True)
         for name, est in estimates.items():
             for block, (b, s, m) in ((name, (est.bias, est.scale_factor, est.misalignment)),
@@ -500,6 +503,10 @@ class CalibrationNode(Node):
         if gyro is not None and gyro.g_sensitivity is not None:
             msg.gyro_g_sensitivity = gyro.g_sensitivity.ravel().tolist()
             msg.gyro_g_sensitivity_sigma = gyro.g_sensitivity_sigma.ravel().tolist()
+        if table is not None:
+            msg.table_non_orthogonality = [a * ARCSEC for a in table["non_orthogonality_arcsec"]]
+            msg.table_non_orthogonality_sigma = [
+                a * ARCSEC for a in table["non_orthogonality_sigma_arcsec"]]
         return msg
 
     def fail(self, reason: str) -> None:

@@ -10,3 +10,7 @@ SensorErrors accel_sigma
 # and its 1-sigma, when estimated (calibration_node estimate_g_sensitivity); else empty.
 float64[] gyro_g_sensitivity
 float64[] gyro_g_sensitivity_sigma
+# The table's non-orthogonality (rad: outer-middle, middle-inner, inner-outer) and its
+# 1-sigma, when estimated with the IMU errors (calibration_node estimate_table_axes); else empty.
+float64[] table_non_orthogonality
+float64[] table_non_orthogonality_sigma

@@ -49,6 +49,27 @@ def estimate_table(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def table_axes_table(doc: dict, scenario: Path) -> str:
+    """Markdown table of results.yaml `table` (estimate_table_axes): the non-orthogonality
+    per axis pair beside the twin's true value (turntable_node gimbals.non_orthogonality_arcsec,
+    0 by default; '-' on a real lab, whose scenario has no turntable_node), error and 1-sigma."""
+    table = doc["table"]
+    blocks = load_scenario(scenario)
+    truth = None
+    if "turntable_node" in blocks:
+        truth = blocks["turntable_node"].get("gimbals.non_orthogonality_arcsec", [0.0] * 3)
+    lines = ["| axis pair | unit | estimate | truth | error | 1-sigma |",
+             "|---|---|---|---|---|---|"]
+    for k, pair in enumerate(table["pairs"]):
+        estimate = table["non_orthogonality_arcsec"][k]
+        sigma = table["non_orthogonality_sigma_arcsec"][k]
+        cells = [f"{estimate:.6g}", "-", "-", f"{sigma:.3g}"]
+        if truth is not None:
+            cells[1:3] = [f"{float(truth[k]):.6g}", f"{estimate - float(truth[k]):.3g}"]
+        lines.append(f"| {pair} non-orthogonality | arcsec | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def plot_residuals(doc: dict, path: Path) -> Path | None:
     """Residual per pose and axis (deg/h for gyro poses, ug for static poses)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -185,6 +206,9 @@ def write(out: Path, doc: dict, scenario: Path) -> Path:
              f"{run.get('sample_rate_hz')} Hz; lost samples: "
              f"{sum(run.get('lost_samples', {}).values())}.", "", "## Setup", "",
              *_setup(scenario), "## Estimates", "", estimate_table(doc), ""]
+    if "table" in doc:
+        lines += ["## The table's axes (estimate_table_axes)", "", table_axes_table(doc, scenario),
+                  ""]
     if "environment" in doc:
         env = doc["environment"]
         lines += ["## Lab environment", "",
