@@ -24,7 +24,7 @@ from labtwin.kinematics import (
 )
 from labtwin.params import validate
 from labtwin.schedule import ScheduleError, builtin, load_schedule, rate_step
-from labtwin.table_axes import estimate_with_axes, pose_effect
+from labtwin.table_axes import corrected_force, estimate_with_axes, pose_effect
 from labtwin_cli.cli import main
 from labtwin_cli.sensitivity import sensitivity
 
@@ -266,6 +266,38 @@ def test_the_estimate_sigma_follows_the_noise():
                                [0.5, math.sqrt(0.125), math.sqrt(0.125)], rtol=1e-3)
     assert est.gyro.dof == 48 - 15
     assert np.all(np.abs(est.non_orthogonality - NU) < 5 * est.non_orthogonality_sigma)
+
+
+def test_the_accelerometer_sigma_carries_the_angles_uncertainty():
+    """Monte Carlo over 40 noisy calibrations (seeded): rate-pose noise 1e-6 rad/s makes the
+    angles uncertain by ~0.15" (0.5 / 0.35 x noise / rate), which the accelerometer's xy, xz,
+    yx, yz misalignments take ~1:1; its own static noise (1e-6 m/s^2) alone gives ~0.015"
+    (zx, zy see only that). The reported sigma follows the estimates' scatter element by
+    element: 0.75-1.6 x where the angles dominate (a std of 40 draws is good to ~11%),
+    0.5-2.5 x where the own noise does (its share is estimated from 6 poses whose residuals
+    the angles' misfit dominates; seeds 1, 2, 3, 17: 0.7-2.1 x). The sigma from the
+    accelerometer's residuals alone misses the angles' share: under half the scatter there."""
+    rng = np.random.default_rng(17)
+    steps = builtin("axis_compensating", RATE, 1, 1.0)
+    means = _pose_means(steps, Gimbals.pairwise(*NU))
+    rate, static = means["rate"], means["static"]
+    estimates, reported, conditional = [], [], []
+    for _ in range(40):
+        gyro = np.array(rate[0]) + rng.normal(0.0, 1e-6, (16, 3))
+        accel = np.array(static[0]) + rng.normal(0.0, 1e-6, (6, 3))
+        est = estimate_with_axes(gyro, rate[1], rate[2], LAB, MOUNT, accel, static[1], static[2])
+        estimates.append(est.accel.misalignment)
+        reported.append(est.accel.misalignment_sigma)
+        conditional.append(estimate_triad(accel, corrected_force(
+            static[1], static[2], LAB, MOUNT, est.non_orthogonality)).misalignment_sigma)
+    off = ~np.eye(3, dtype=bool)
+    scatter = np.std(estimates, axis=0, ddof=1)[off]
+    ratio = np.mean(reported, axis=0)[off] / scatter  # xy, xz, yx, yz, zx, zy
+    assert np.all((ratio[:4] > 0.75) & (ratio[:4] < 1.6)) and np.all(
+        (ratio[4:] > 0.5) & (ratio[4:] < 2.5)), ratio
+    residual_only = np.mean(conditional, axis=0)[off] / scatter
+    assert np.any(residual_only[:4] < 0.5), residual_only  # it misses the angles' share
+    assert np.all(scatter[:4] / ARCSEC > 0.08)  # the angles' share in xy, xz, yx, yz
 
 
 def test_the_node_procedure_writes_the_table_block_only_when_asked():

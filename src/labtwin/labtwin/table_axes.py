@@ -37,12 +37,13 @@ middle axis' zero offset: a middle resolver zero error is estimated as part of i
 The accelerometer is then estimated (estimation.estimate_triad) against its reference
 corrected by d_p(nu) of each static pose at the estimated nu; only the rate poses determine
 nu, so a levelling error (which the static poses take 1:1 into the accelerometer
-misalignment) does not leak through nu into the gyro. The accelerometer's sigma is
-conditional on nu (nu's own sigma is given).
+misalignment) does not leak through nu into the gyro. The accelerometer's sigma includes
+nu's uncertainty (estimate_accel: it goes ~1:1 into the accelerometer misalignment).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -209,10 +210,65 @@ def estimate_with_axes(rate_measured: np.ndarray, rate_reference: np.ndarray,
                   force is not None)
     accel = None
     if static_measured is not None and len(static_measured):
-        accel = estimate_triad(static_measured,
-                               corrected_force(static_reference, static_joints, lab, mount, nu),
-                               "accelerometer")
+        nu_cov = s * s * np.linalg.inv(design.T @ design)[3 * p:, 3 * p:]
+        accel = estimate_accel(static_measured, static_reference, static_joints, lab, mount, nu,
+                               nu_cov)
     return AxesEstimate(nu, sigma[3 * p:], gyro, accel, iterations)
+
+
+SIGMA_FIELDS = {"bias": "bias_sigma", "scale_factor": "scale_factor_sigma",
+                "misalignment": "misalignment_sigma"}
+
+
+def estimate_accel(measured: np.ndarray, reference: np.ndarray, joints: Sequence[JointMotion],
+                   lab: Lab, mount: Mount, nu: np.ndarray, nu_cov: np.ndarray) -> TriadEstimate:
+    """The accelerometer against its reference corrected at the estimated angles nu, its
+    1-sigma including nu's own uncertainty (first-order propagation, GUM (JCGM 100:2008)
+    eq (13); two independent inputs, the accelerometer's pose means and the gyro's nu):
+
+        var = (s_own^2 / s^2) var_cond + J cov_nu J^T   per parameter,
+
+    J = d estimate / d nu (central differences). var_cond = s^2 [(D^T D)^-1] uses the residual
+    variance s^2, which an error of nu inflates too (a wrong reference leaves a misfit that K
+    cannot absorb), so the accelerometer's own share s_own^2 is s^2 less the expected misfit,
+    sum_i tr(P G_i cov_nu G_i^T P) / dof (P: the residual projector, G_i: the reference's
+    axis-i slopes per pose and angle); else nu would count twice."""
+    def reference_at(at: np.ndarray) -> np.ndarray:
+        return corrected_force(reference, joints, lab, mount, at)
+
+    accel = estimate_triad(measured, reference_at(nu), "accelerometer")
+    slopes: dict[str, list] = {name: [] for name in SIGMA_FIELDS}
+    reference_slopes = []
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = STEP
+        plus, minus = reference_at(nu + e), reference_at(nu - e)
+        reference_slopes.append((plus - minus) / (2.0 * STEP))
+        fits = [estimate_triad(measured, ref, "accelerometer") for ref in (plus, minus)]
+        for name in SIGMA_FIELDS:
+            slopes[name].append((getattr(fits[0], name) - getattr(fits[1], name))
+                                / (2.0 * STEP))
+    own = _own_variance_share(accel, reference_at(nu), np.array(reference_slopes), nu_cov)
+    total = {}
+    for name, sigma_name in SIGMA_FIELDS.items():
+        jac = np.array(slopes[name])  # (3 angles, *shape)
+        extra = np.einsum("j...,jk,k...->...", jac, nu_cov, jac)
+        total[sigma_name] = np.sqrt(own * getattr(accel, sigma_name) ** 2 + extra)
+    return dataclasses.replace(accel, **total)
+
+
+def _own_variance_share(accel: TriadEstimate, reference: np.ndarray, slopes: np.ndarray,
+                        nu_cov: np.ndarray) -> float:
+    """s_own^2 / s^2 of estimate_accel (0..1): the residual sum of squares less the misfit
+    nu's uncertainty is expected to leave; slopes: (3 angles, poses, 3 axes)."""
+    rss = accel.residual_sigma ** 2 * accel.dof
+    if not rss > 0.0:
+        return 0.0
+    design = design_matrix(reference)
+    projector = np.eye(len(design)) - design @ np.linalg.pinv(design)
+    misfit = sum(float(np.trace(projector @ slopes[:, :, i].T @ nu_cov @ slopes[:, :, i]
+                                @ projector)) for i in range(3))
+    return max(0.0, rss - misfit) / rss
 
 
 def corrected_force(reference: np.ndarray, joints: Sequence[JointMotion], lab: Lab,
