@@ -88,7 +88,10 @@ def test_a_table_that_answers_after_1_5_s_executes_each_command_once(ros, tmp_pa
         ros, tmp_path, table={"hardware.answer_delay_s": 1.5},
         imu={"hardware.rate_hz": 200.0},
         calibration={"schedule": "six_position", "service_timeout_s": 0.5,
-                     "service_retries": 10, "gap_periods": 3.0},  # timer slips: not this test's
+                     "service_retries": 10, "gap_periods": 3.0,  # timer slips: not this test's
+                     # static poses: a slip of the table's 100 Hz timer under load is harmless
+                     # (CI once saw 41 ms), as for a driver's polls (twin_acl.yaml)
+                     "joint_states_gap_periods": 20.0},
         timeout=90.0)
     assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",  # noqa: E501
                                                   "-y up"], doc["run"].get("warnings")

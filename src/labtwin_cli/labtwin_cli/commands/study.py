@@ -133,9 +133,9 @@ def plot(rows: dict[str, dict], path: Path) -> Path:
             values = np.array([peaks(rows[case]).get((sensor, block), 0.0) for case in cases])
             floor = ref * 1e-6  # zero influence drawn at the floor of the log axis
             ax.bar(range(len(cases)), np.maximum(values, floor), color="tab:blue")
-            for i in np.flatnonzero(values < floor * 10):  # below the axis: its value as text
-                ax.text(i, floor * 1.5, f"{values[i]:.0e}", rotation=90, fontsize=7,
-                        ha="center", va="bottom")
+            for i in np.flatnonzero(values < floor * 10):  # (nearly) no bar: its value as text
+                ax.text(i, max(values[i], floor) * 1.5, f"{values[i]:.0e}", rotation=90,
+                        fontsize=7, ha="center", va="bottom")  # above what bar there is
             ax.axhline(ref, color="tab:red", ls="--", label=f"navigation grade {ref:g}")
             ax.set_yscale("log")
             ax.set_ylim(floor, max(values.max(), ref) * 5)
