@@ -520,8 +520,7 @@ class CalibrationNode(Node):
         self._exit(1)
 
     def _exit(self, code: int) -> None:
-        for pub in (self.pub_result, self.pub_credit):
-            pub.wait_for_all_acked(rc.ACK_TIMEOUT)
+        rc.wait_all_acked(self, (self.pub_result, self.pub_credit))
         if not self.done.done():
             self.done.set_result(code)
 

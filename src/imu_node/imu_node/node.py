@@ -151,7 +151,7 @@ class ImuNode(Node):
         if msg.count == 0:
             if self.hardware:
                 self.emit_device_samples()
-            self.pub_imu.wait_for_all_acked(rc.ACK_TIMEOUT)
+            rc.wait_all_acked(self, (self.pub_imu,))
             if not self.done.done():
                 self.done.set_result(0)
             return

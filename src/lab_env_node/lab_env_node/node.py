@@ -251,7 +251,7 @@ class LabEnvNode(Node):
             return
         for pub in (self.pub_ground, self.pub_foundation):
             pub.publish(rc.pack_batch(SampleBatch(), self.next_index, self.rate_hz, {}))
-            pub.wait_for_all_acked(rc.ACK_TIMEOUT)
+        rc.wait_all_acked(self, (self.pub_ground, self.pub_foundation))
         self.get_logger().info(f"end of stream after {self.next_index} samples")
         self.done.set_result(0)
 

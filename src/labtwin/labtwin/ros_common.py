@@ -12,6 +12,7 @@ import signal
 import sys
 import tempfile
 import threading
+import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -43,7 +44,24 @@ from labtwin.sampling import sample_stamp_ns  # noqa: E402, F401  (re-exported f
 from labtwin.topics import *  # noqa: E402, F403  (names of the graph, re-exported)
 
 RCLError = rclpy_implementation.RCLError  # rcl's own failures (e.g. at init)
-ACK_TIMEOUT = Duration(seconds=5.0)  # a publisher's last samples must be acked before exit
+ACK_TIMEOUT_S = 5.0  # a node's last samples must be acked before it exits, within this
+
+
+def wait_all_acked(node: Node, publishers: Sequence[Any], timeout_s: float = ACK_TIMEOUT_S
+                   ) -> bool:
+    """Wait until every RELIABLE subscriber has acknowledged what `publishers` sent, all
+    within one `timeout_s` (a node's end must not take n x the timeout); a publisher still
+    unacknowledged is named in the log (a subscriber stuck or gone without a goodbye)."""
+    deadline = time.monotonic() + timeout_s
+    late = []
+    for pub in publishers:
+        left = max(0.0, deadline - time.monotonic())
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            late.append(pub.topic_name)
+    if late:
+        node.get_logger().warning(f"not acknowledged within {timeout_s:g} s: "
+                                  f"{', '.join(late)}: ending anyway")
+    return not late
 
 
 def message_class(type_name: str) -> Any:
@@ -240,18 +258,23 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         pass
     finally:
         code = int(done.result() or 0) if done.done() else 1
+        report_resources(code)  # the node's work is over: said before the teardown, which
+        exit_guard(code)  # has hung in rclpy (the runner kills a node stuck after this line)
         executor.shutdown()  # now, not in the interpreter's teardown (an exit hung there)
         node.destroy_node()
         rclpy.try_shutdown()
-        usage = resource.getrusage(resource.RUSAGE_SELF)
-        try:
-            print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
-                  f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()} exit={code}",
-                  flush=True)
-        except OSError:  # the log is on a full disk: the exit code must still get out
-            os._exit(code)  # (a failed flush at the interpreter's exit would make it 120)
-        exit_guard(code)
     return code
+
+
+def report_resources(code: int) -> None:
+    """The final `RESOURCES ... exit=N` line the runner reads (labtwin_cli.runner)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    try:
+        print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
+              f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()} exit={code}",
+              flush=True)
+    except OSError:  # the log is on a full disk: the exit code must still get out
+        os._exit(code)  # (a failed flush at the interpreter's exit would make it 120)
 
 
 EXIT_GRACE_S = 5.0  # the interpreter's teardown after RESOURCES: at most this long

@@ -14,7 +14,8 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -263,10 +264,25 @@ def batch_scheduling() -> None:
 
 def _child_setup(batch: bool) -> Callable[[], None]:
     def setup() -> None:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # held by Run.start
         _die_with_parent()
         if batch:
             batch_scheduling()
     return setup
+
+
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT / SIGTERM wait (blocked, then delivered) while the processes start: a Ctrl-C
+    between a fork and its Proc record would leave a node no stop reaches."""
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
 
 
 def flat_out(checked: dict[str, dict], overrides: dict[str, dict[str, str]]) -> bool:
@@ -337,6 +353,10 @@ class Run:
     def start(self, env: dict[str, str]) -> None:
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         extra = self.overrides_file()
+        with signals_held():
+            self._start_all(env, extra)
+
+    def _start_all(self, env: dict[str, str], extra: Path) -> None:
         for package, exe, node in self.graph:
             args = [str(executable(package, exe)), *self.ros_args(node, extra)]
             log_path = self.out / "logs" / f"{node}.log"

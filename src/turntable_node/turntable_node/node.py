@@ -280,9 +280,8 @@ class TurntableNode(Node):
         self.pub_motion.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, motion))
 
     def _finish(self) -> None:
-        for pub in (self.pub_js, self.pub_true_js, self.pub_motion):
-            if pub is not None:
-                pub.wait_for_all_acked(rc.ACK_TIMEOUT)
+        rc.wait_all_acked(self, [p for p in (self.pub_js, self.pub_true_js, self.pub_motion)
+                                 if p is not None])
         if not self.done.done():
             self.done.set_result(0)
 
