@@ -323,6 +323,12 @@ def test_the_node_procedure_writes_the_table_block_only_when_asked():
     assert not warnings and table["pairs"] == ["outer-middle", "middle-inner", "inner-outer"]
     np.testing.assert_allclose(table["non_orthogonality_arcsec"], [5.0] * 3, atol=1e-6)
     np.testing.assert_allclose(estimates["accel"].misalignment, ACCEL[2], atol=1e-6 * ARCSEC)
+    # the node's accelerometer is table_axes' (its sigma carries the angles' uncertainty:
+    # test_the_accelerometer_sigma_carries_the_angles_uncertainty), not a copy of it
+    rate, static = means["rate"], means["static"]
+    own = estimate_with_axes(rate[0], rate[1], rate[2], LAB, MOUNT, static[0], static[1],
+                             static[2]).accel
+    np.testing.assert_array_equal(estimates["accel"].misalignment_sigma, own.misalignment_sigma)
     # the plain estimate is the existing one (estimate_available), unchanged
     np.testing.assert_array_equal(plain["gyro"].misalignment,
                                   procedure.estimate(poses)["gyro"].misalignment)

@@ -16,7 +16,7 @@ from labtwin.angles import wrap_angle
 from labtwin.estimation import TriadEstimate, UnderdeterminedError, estimate_triad
 from labtwin.kinematics import ARCSEC, JointMotion, Lab, Mount, uut_motion
 from labtwin.schedule import AXES, Step
-from labtwin.table_axes import AxesEstimate, corrected_force, estimate_with_axes
+from labtwin.table_axes import AxesEstimate, estimate_accel, estimate_with_axes
 
 PAIRS = ("outer-middle", "middle-inner", "inner-outer")  # order of the `table` block
 
@@ -336,11 +336,10 @@ def estimate_with_table_axes(poses: list[PoseMean], steps: list[Step], lab: Lab,
     out = {"gyro": axes.gyro}
     if static:
         try:
-            reference = corrected_force([p.reference_force for p in static],
-                                        [joints[p.label] for p in static], lab, mount,
-                                        axes.non_orthogonality)
-            out["accel"] = estimate_triad([p.measured_force for p in static], reference,
-                                          "accelerometer")
+            out["accel"] = estimate_accel([p.measured_force for p in static],
+                                          [p.reference_force for p in static],
+                                          [joints[p.label] for p in static], lab, mount,
+                                          axes.non_orthogonality, axes.non_orthogonality_cov)
         except UnderdeterminedError as exc:
             warnings.append(str(exc))
     return out, axes

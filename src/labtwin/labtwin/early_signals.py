@@ -20,18 +20,27 @@ def _hold(signum: int, _frame: object) -> None:
     PENDING.append(signum)
 
 
-def _leave(signum: int, _frame: object) -> None:
-    sys.stderr.write(f"{INSTALLED[0]}: {signal.Signals(signum).name} while starting: "
-                     "ended before anything was started\n")
+def _end_now(message: str, code: int) -> None:
+    """One line and the exit, nothing to clean up (no interpreter teardown either)."""
+    sys.stderr.write(message + "\n")
     sys.stderr.flush()
-    os._exit(128 + signum)
+    os._exit(code)
+
+
+def _leave(signum: int, _frame: object) -> None:
+    _end_now(f"{INSTALLED[0]}: {signal.Signals(signum).name} while starting: ended before "
+             "anything was started", 128 + signum)
+
+
+def _process_of(executable: str) -> bool:
+    """This process runs `executable` (sys.argv[0] ends with it): importing the package
+    elsewhere (pytest) must not take Ctrl-C away."""
+    return bool(sys.argv) and sys.argv[0].endswith(executable)
 
 
 def install(executable: str) -> None:
-    """End at once on SIGINT / SIGTERM from now on, only in the process of `executable`
-    (sys.argv[0] ends with it): importing the package elsewhere (pytest) must not take
-    Ctrl-C away."""
-    if sys.argv and sys.argv[0].endswith(executable) and not INSTALLED:
+    """End at once on SIGINT / SIGTERM from now on, only in the process of `executable`."""
+    if _process_of(executable) and not INSTALLED:
         INSTALLED.append(executable)
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, _leave)
@@ -56,10 +65,5 @@ def exit_quietly(executable: str, message: str) -> None:
     """For a command (not a node): a Ctrl-C while it is still importing prints `message` and
     exits 130 at once, nothing having started yet; the command's main restores Python's own
     handler (KeyboardInterrupt) once it can clean up after itself."""
-    def leave(_signum: int, _frame: object) -> None:
-        sys.stderr.write(message + "\n")
-        sys.stderr.flush()
-        os._exit(130)
-
-    if sys.argv and sys.argv[0].endswith(executable):
-        signal.signal(signal.SIGINT, leave)
+    if _process_of(executable):
+        signal.signal(signal.SIGINT, lambda _signum, _frame: _end_now(message, 130))

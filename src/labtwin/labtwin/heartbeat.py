@@ -61,9 +61,3 @@ def process_state(pid: int) -> str:
         return "gone"
     state = stat[stat.rfind(")") + 2:].split(" ", 1)[0]  # after the (comm) field
     return PROCESS_STATES.get(state, f"in state {state}")
-
-
-def since(beat: float | None, started: float, now: float | None = None) -> float:
-    """Seconds without a beat: from the last beat, or from the process start before one."""
-    now = time.time() if now is None else now
-    return now - (beat if beat is not None else started)

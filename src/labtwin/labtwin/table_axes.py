@@ -68,14 +68,18 @@ TOLERANCE = 1e-15  # rad: Gauss-Newton stops when every delta nu is below it
 
 @dataclass(frozen=True)
 class AxesEstimate:
-    """The non-orthogonality (rad, ANGLES order) with its 1-sigma from the gyro's joint fit,
+    """The non-orthogonality (rad, ANGLES order) with its covariance from the gyro's joint fit,
     the gyro and accelerometer estimates of that fit, and the Gauss-Newton passes."""
 
     non_orthogonality: np.ndarray
-    non_orthogonality_sigma: np.ndarray
+    non_orthogonality_cov: np.ndarray  # 3x3, rad^2
     gyro: TriadEstimate
     accel: TriadEstimate | None
     iterations: int
+
+    @property
+    def non_orthogonality_sigma(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.non_orthogonality_cov))
 
 
 def pose_means(joints: JointMotion, lab: Lab, mount: Mount, nu: np.ndarray
@@ -205,15 +209,16 @@ def estimate_with_axes(rate_measured: np.ndarray, rate_reference: np.ndarray,
     p = coef.shape[0]
     dof = len(residual) - design.shape[1]
     s = math.sqrt(float(residual @ residual) / dof) if dof > 0 else math.nan
-    sigma = s * np.sqrt(np.diag(np.linalg.inv(design.T @ design)))
+    cov = s * s * np.linalg.inv(design.T @ design)
+    sigma = np.sqrt(np.diag(cov))
     gyro = _triad(coef, sigma[:3 * p].reshape(3, p).T, residual.reshape(-1, 3), dof, s,
                   force is not None)
+    nu_cov = cov[3 * p:, 3 * p:]
     accel = None
     if static_measured is not None and len(static_measured):
-        nu_cov = s * s * np.linalg.inv(design.T @ design)[3 * p:, 3 * p:]
         accel = estimate_accel(static_measured, static_reference, static_joints, lab, mount, nu,
                                nu_cov)
-    return AxesEstimate(nu, sigma[3 * p:], gyro, accel, iterations)
+    return AxesEstimate(nu, nu_cov, gyro, accel, iterations)
 
 
 SIGMA_FIELDS = {"bias": "bias_sigma", "scale_factor": "scale_factor_sigma",
@@ -236,7 +241,8 @@ def estimate_accel(measured: np.ndarray, reference: np.ndarray, joints: Sequence
     def reference_at(at: np.ndarray) -> np.ndarray:
         return corrected_force(reference, joints, lab, mount, at)
 
-    accel = estimate_triad(measured, reference_at(nu), "accelerometer")
+    at_nu = reference_at(nu)
+    accel = estimate_triad(measured, at_nu, "accelerometer")
     slopes: dict[str, list] = {name: [] for name in SIGMA_FIELDS}
     reference_slopes = []
     for j in range(3):
@@ -248,7 +254,7 @@ def estimate_accel(measured: np.ndarray, reference: np.ndarray, joints: Sequence
         for name in SIGMA_FIELDS:
             slopes[name].append((getattr(fits[0], name) - getattr(fits[1], name))
                                 / (2.0 * STEP))
-    own = _own_variance_share(accel, reference_at(nu), np.array(reference_slopes), nu_cov)
+    own = _own_variance_share(accel, at_nu, np.array(reference_slopes), nu_cov)
     total = {}
     for name, sigma_name in SIGMA_FIELDS.items():
         jac = np.array(slopes[name])  # (3 angles, *shape)

@@ -101,5 +101,23 @@ def dead_run(out: Path) -> str | None:
               f"(since {doc.get('time', '?')}); the bag holds what was flushed before")
     new = {"status": "interrupted", "reason": reason,
            "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-    path.write_text(yaml.safe_dump(new, sort_keys=False))
+    write_status_file(out, new)
     return f"the previous run in {out} was {reason}"
+
+
+STATUS_BYTES = 4096  # status.yaml keeps this many bytes allocated: rewritable on a full disk
+
+
+def write_status_file(out: Path, doc: dict) -> None:
+    """DIR/status.yaml, overwritten within the blocks it already has (padded to STATUS_BYTES
+    with a comment), so a status still lands when the disk filled during the run."""
+    data = yaml.safe_dump(doc, sort_keys=False).encode()
+    if len(data) < STATUS_BYTES:
+        pad = b"# padding: the file keeps its blocks, so it can be rewritten on a full disk"
+        data += pad + b" " * max(0, STATUS_BYTES - len(data) - len(pad) - 1) + b"\n"
+    fd = os.open(out / "status.yaml", os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, data)
+        os.ftruncate(fd, len(data))
+    finally:
+        os.close(fd)

@@ -525,10 +525,10 @@ class Liveness:
     def check(self, procs: list[Proc]) -> None:
         now = time.time()
         for p in procs:
-            if p.popen.poll() is not None or finished_at(p.log_path) is not None:
+            if p.popen.poll() is not None:
                 continue
             silent, limit, what = self._silence(p, now)
-            if silent > limit:
+            if silent > limit and finished_at(p.log_path) is None:  # not ending: stuck
                 raise RunError(f"{p.node} stopped making progress: {what} for {silent:.1f} s "
                                f"(limit {limit:g} s, from calibration_node.stall_timeout_s / "
                                f"startup_timeout_s); process {p.popen.pid} is "
@@ -600,25 +600,7 @@ def write_status(out: Path, status: str, reason: str = "") -> None:
     completed, failed or interrupted, and why. Only a completed run has a results.yaml."""
     doc = {"status": status, "reason": reason, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
            **rundir.me()}  # the runner's pid: a later command tells a dead run (rundir)
-    write_in_place(out / "status.yaml", yaml.safe_dump(doc, sort_keys=False))
-
-
-STATUS_BYTES = 4096  # status.yaml keeps this many bytes allocated: rewritable on a full disk
-
-
-def write_in_place(path: Path, text: str) -> None:
-    """Overwrite `path` within the blocks it already has (padded to STATUS_BYTES with a
-    comment), so the final status still lands when the disk filled during the run."""
-    data = text.encode()
-    if len(data) < STATUS_BYTES:
-        pad = b"# padding: the file keeps its blocks, so it can be rewritten on a full disk"
-        data += pad + b" " * max(0, STATUS_BYTES - len(data) - len(pad) - 1) + b"\n"
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, data)
-        os.ftruncate(fd, len(data))
-    finally:
-        os.close(fd)
+    rundir.write_status_file(out, doc)
 
 
 def make_out_dir(out: Path) -> None:
@@ -728,7 +710,7 @@ def check_disk_before(out: Path, checked: dict[str, dict], free: int | None = No
 
     calibration = checked["calibration_node"]
     window_s = sum(step.window_s for step in checked_steps(calibration))
-    graph = "real_lab" if "lab_env_node" not in checked and "imu_node" not in checked else "twin"
+    graph = checked[RUN_SECTION]["graph"]
     needed = (window_s * calibration["sample_rate_hz"] * BAG_BYTES_PER_SAMPLE[graph]
               + diskspace.RESERVE_BYTES)
     free = diskspace.free_bytes(out) if free is None else free
