@@ -26,6 +26,13 @@ Model (times in seconds of TRUE time from the start of the recording):
            device clock to host time once, at the start. Values: eq (7)/(8),
            measured = bias + (I + diag(scale_factor) + M) @ true (+ white noise), of the
            true UUT motion at the sample's true time.
+  timer    (`timer_lateness`, optional) both drivers stamp each sample with the host clock
+           when their timer wakes them to read it, which is also when it is taken: the
+           wake-up is late by an exponential amount (mean `mean_s`) and, now and then
+           (`spike_probability`), by up to `spike_max_s`; a timer that woke late fires at
+           once for the deadlines it missed (a catch-up, 10 us apart), as host timers with
+           absolute deadlines and USB/serial drivers do. Nothing is lost: late is not loss.
+           The IMU then has no device clock (drift, offset and phase are not applied).
   recorder log time = true time + receive latency (uniform in `latency_s`), in order per
            stream (a message never overtakes the one before it on the same connection),
            messages written in log-time order; then the injected faults: drops, duplicates
@@ -261,6 +268,26 @@ class Drop:
 
 
 @dataclass(frozen=True)
+class Lateness:
+    """Wake-up lateness of a host timer (the issue's measured host: mean 0.11 ms, p99
+    0.62 ms, max 6.9 ms at 400 Hz)."""
+
+    mean_s: float = 0.11e-3
+    spike_probability: float = 1e-3
+    spike_max_s: float = 7e-3
+
+    def read_times(self, nominal_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """When each sample of a timer with deadlines `nominal_s` is read: late by the
+        lateness, never before the previous read + 10 us (the catch-up)."""
+        late = rng.exponential(self.mean_s, len(nominal_s))
+        spikes = rng.random(len(nominal_s)) < self.spike_probability
+        late[spikes] = rng.uniform(0.5 * self.spike_max_s, self.spike_max_s, spikes.sum())
+        read = nominal_s + late
+        gap = 10e-6 * np.arange(len(read))  # strictly later than the read before it
+        return np.maximum.accumulate(read - gap) + gap
+
+
+@dataclass(frozen=True)
 class HardwareConfig:
     """What the real devices and the recorder do (see the module docstring)."""
 
@@ -282,6 +309,7 @@ class HardwareConfig:
                                                             JOINT_TOPIC: qos()})
     latitude_deg: float = LATITUDE_DEG
     gravity: float = GRAVITY
+    timer_lateness: Lateness | None = None  # host-timer stamps of both streams
     seed: int = 0
 
     @property
@@ -398,10 +426,14 @@ def write_hardware_bag(path: str | Path, steps: Sequence[Step],
     lab = Lab(math.radians(config.latitude_deg), config.gravity)
     mount = Mount(np.eye(3), np.zeros(3))
     rngs = {name: np.random.default_rng([config.seed, i]) for i, name in enumerate(
-        ("imu_jitter", "joint_jitter", "imu_latency", "joint_latency", "gyro", "accel"))}
+        ("imu_jitter", "joint_jitter", "imu_latency", "joint_latency", "gyro", "accel",
+         "imu_timer", "joint_timer"))}
 
     # IMU: device grid, true motion at the true sample times, eq (7)/(8)
     t_dev, t_imu = config.imu_true_times(duration)
+    if config.timer_lateness is not None:  # read (= taken, stamped) when the timer wakes
+        grid = np.arange(math.floor(duration * config.imu_rate_hz) + 1) / config.imu_rate_hz
+        t_dev = t_imu = config.timer_lateness.read_times(grid, rngs["imu_timer"])
     omega, force = uut_motion(motion.state(t_imu), lab, mount)
     gyro = config.gyro.apply(omega, rngs["gyro"])
     accel = config.accel.apply(force, rngs["accel"])
@@ -411,6 +443,8 @@ def write_hardware_bag(path: str | Path, steps: Sequence[Step],
 
     # joints: host timer, true state, jittered stamps
     t_js = config.joint_true_times(duration)
+    if config.timer_lateness is not None:
+        t_js = config.timer_lateness.read_times(t_js, rngs["joint_timer"])
     joints = motion.state(t_js)
     js_stamps = config.epoch_ns + np.rint(
         (t_js + rngs["joint_jitter"].normal(0.0, 1.0, len(t_js)) * config.joint_jitter_s)
@@ -474,6 +508,6 @@ def write_hardware_bag(path: str | Path, steps: Sequence[Step],
 
 
 __all__ = ["AXES", "EPOCH_S", "GRAVITY", "IMU_TOPIC", "JOINT_TOPIC", "LATITUDE_DEG",
-           "BagRecord", "Drop", "HardwareConfig", "Hold", "Motion", "SensorErrors",
+           "BagRecord", "Drop", "HardwareConfig", "Hold", "Lateness", "Motion", "SensorErrors",
            "TableProfile", "imu_message", "joint_message", "plan_motion", "qos",
            "write_hardware_bag"]

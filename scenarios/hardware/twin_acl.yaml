@@ -48,11 +48,7 @@ calibration_node:
     static_window_s: 0.5
     settle_hold_s: 0.2
     settle_timeout_s: 20.0
-    # The driver's polls on a loaded host pause now and then (70 ms in a 27 s run on 2
-    # cores, 140 ms under a load of 10): a joint-state gap inside a window would refuse the
-    # pose, yet the reference motion of a static or constant-rate pose interpolates exactly
-    # across it (up to half a turn). The IMU keeps a tight rule: its device stamps have no
-    # gaps unless samples are lost, and lost IMU samples do bias a mean.
-    gap_periods: 3.0
-    joint_states_gap_periods: 50.0
+    # No gap tuning: a poll the driver makes late and catches up loses nothing, and a
+    # window that really lost samples is averaged, or refused and retried, by what the
+    # loss could do to its mean (docs/streams.md).
     stall_timeout_s: 5.0  # a silent driver fails the run in seconds, not minutes

@@ -62,8 +62,8 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
                "hardware.drop_probability": 0.002, "hardware.seed": 3},
         imu={"hardware.rate_hz": 250.0, "hardware.phase": 0.5, "hardware.clock_drift_ppm": 50.0,
              "hardware.stamp_jitter_s": 50e-6, "hardware.qos": "reliable_volatile"},
-        calibration={"gap_periods": 3.0}, timeout=90.0)  # single drops and timer slips
-    # under load are counted, not refused (a pose lost would not test the streams)
+        calibration={}, timeout=90.0)  # the defaults: single drops and timer slips
+    # under load are counted, averaged or retried (nothing tuned for them)
     assert_within_the_issues_tolerances(doc)
     run = doc["run"]
     imu, joints = run["streams"]["/imu/data"], run["streams"]["/joint_states"]
@@ -88,10 +88,7 @@ def test_a_table_that_answers_after_1_5_s_executes_each_command_once(ros, tmp_pa
         ros, tmp_path, table={"hardware.answer_delay_s": 1.5},
         imu={"hardware.rate_hz": 200.0},
         calibration={"schedule": "six_position", "service_timeout_s": 0.5,
-                     "service_retries": 10, "gap_periods": 3.0,  # timer slips: not this test's
-                     # static poses: a slip of the table's 100 Hz timer under load is harmless
-                     # (CI once saw 41 ms), as for a driver's polls (twin_acl.yaml)
-                     "joint_states_gap_periods": 20.0},
+                     "service_retries": 10},
         timeout=90.0)
     assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",  # noqa: E501
                                                   "-y up"], doc["run"].get("warnings")

@@ -38,9 +38,7 @@ ARCSEC = math.radians(1 / 3600)
 TOLERANCE = {"bias": {"gyro": 0.01 * DEG_H, "accel": 1 * UG}, "scale_factor": 1e-6,
              "misalignment": 0.5 * ARCSEC}
 FAST = {"rate_deg_s": "360.0", "rate_turns": "1", "static_window_s": "0.5",
-        "settle_hold_s": "0.2", "settle_timeout_s": "20.0", "gap_periods": "3.0",
-        "joint_states_gap_periods": "50.0",
-        "stall_timeout_s": "5.0"}
+        "settle_hold_s": "0.2", "settle_timeout_s": "20.0", "stall_timeout_s": "5.0"}
 
 
 def free_port() -> int:

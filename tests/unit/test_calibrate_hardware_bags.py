@@ -27,6 +27,7 @@ from hardware_bags import (
     BagRecord,
     Drop,
     HardwareConfig,
+    Lateness,
     SensorErrors,
     TableProfile,
     plan_motion,
@@ -186,38 +187,96 @@ def test_hardware_bag_recovers_the_injected_errors(tmp_path, case):
         assert warnings == [] and doc["run"]["status"] == "ok"
 
 
-def test_a_hole_inside_a_window_is_named_and_not_averaged_over(tmp_path):
+def test_a_hole_that_could_move_the_mean_is_refused_and_the_retry_given_up_when_the_table_left(
+        tmp_path):
+    """50 ms of /imu/data (10 of 200 samples) in a 1 s static window could move its mean by
+    sqrt(10 x 12 / 400) = 0.55 of its 1-sigma (loss_rule), over the 0.25 allowed: refused.
+    The retry needs 0.3 + 1 s more, but this table holds the pose only 2.1 s: it leaves
+    during the retry's window, which is given up, never averaged over the move."""
     label = "+x up"
-    hole = (mid_window(label) - 0.025, mid_window(label) + 0.025)  # 50 ms of /imu/data
+    hole = (mid_window(label) - 0.025, mid_window(label) + 0.025)
     rec = emulate(tmp_path / "bag", drops=(Drop(IMU_TOPIC, *hole),))
     assert len(rec.dropped[IMU_TOPIC]) == 10
     doc, warnings, _ = offline.calibrate_bag(rec.path, params())
-    assert any(IMU_TOPIC in w for w in warnings), warnings
+    refusals = doc["run"]["refusals"]
+    assert refusals[0] == (f"pose '{label}': /imu/data lost 10 of 200 samples in 1 hole(s) "
+                           "inside the averaging window: they could move its mean by 0.55 of "
+                           "its 1-sigma, more than max_loss_shift_sigma = 0.25: not averaged")
+    assert refusals[1].startswith(f"pose '{label}': the table left the pose after 0.")
+    assert warnings == [refusals[0], f"pose '{label}': retry 1 of 2: a new window at the same "
+                        "pose", refusals[1]]  # given up: every reason stays a warning
+    assert doc["run"]["window_retries"] == 1
     assert doc["run"]["status"] == "partial"
-    assert [p["label"] for p in doc["poses"] if p["label"] != label] == [
-        x for x in LABELS if x != label]
-    lo, hi = hole  # start_time_s counts from the run's first stamp (check_windows)
-    for pose in (p for p in doc["poses"] if p["label"] == label):  # if re-windowed: clear of it
-        start = pose["start_time_s"]
-        end = start + pose["samples"] / rec.config.imu_rate_hz
-        assert end <= lo or start >= hi, (pose, hole)
+    assert [p["label"] for p in doc["poses"]] == [x for x in LABELS if x != label]
     assert errors_of(doc, rec) == []  # five static poses still determine the accelerometer
 
 
-def test_a_table_drivers_pause_is_tolerated_only_under_its_own_gap_rule(tmp_path):
-    """70 ms without /joint_states inside a rate and a static window (a driver's poll that
-    stalled): the default rule (1.5 periods) refuses both poses; joint_states_gap_periods =
-    10 accepts them, the IMU's rule unchanged, and the estimate stays within tolerance
-    (the reference motion of a constant-rate or static pose interpolates across it)."""
+def test_a_refused_window_is_retried_where_the_table_holds_the_pose(tmp_path):
+    """The same hole, a table that holds 3 windows: the retry's window is averaged, clear of
+    the hole, and results.yaml says the pose needed one retry."""
+    label = "+x up"
+    table = replace(TABLE, window_factor=3.0)
+    motion = plan_motion(STEPS, table)
+    middle = 0.5 * sum(motion.hold(label).window)
+    hole = (middle - 0.025, middle + 0.025)
+    rec = write_hardware_bag(tmp_path / "bag", STEPS, HardwareConfig(
+        gyro=GYRO, accel=ACCEL, drops=(Drop(IMU_TOPIC, *hole),)), table)
+    doc, warnings, _ = offline.calibrate_bag(rec.path, params())
+    assert warnings == [] and doc["run"]["status"] == "ok"
+    assert [p["label"] for p in doc["poses"]] == LABELS
+    pose = next(p for p in doc["poses"] if p["label"] == label)
+    assert pose["retries"] == 1 and doc["run"]["window_retries"] == 1
+    assert pose["lost_samples"] == {IMU_TOPIC: 0, JOINT_TOPIC: 0}
+    hold = motion.hold(label)
+    assert pose["start_time_s"] >= hole[1] and pose["start_time_s"] + 1.0 < hold.end_s
+    assert errors_of(doc, rec) == []
+
+
+def test_a_few_lost_samples_are_averaged_and_counted(tmp_path):
+    """One /imu/data sample lost in each of three windows and a 70 ms pause of /joint_states
+    in a rate and a static window (a table driver's poll that stalled): under both limits
+    (shift sqrt(3 / 400) of a 1-sigma; 70 ms < 0.1 of a 4 s turn and of a 1 s window), so
+    every pose is averaged, the losses are in results.yaml, and the estimate is exact: the
+    IMU's values and the reference are taken at the same stamps, and the reference motion
+    of a held or constant-rate pose interpolates exactly across the pause."""
+    singles = tuple(Drop(IMU_TOPIC, mid_window(label)) for label in ("+y rate", "-z up",
+                                                                       "+x up"))
     pauses = tuple(Drop(JOINT_TOPIC, mid_window(label) - 0.035, mid_window(label) + 0.035)
                    for label in ("+y rate", "-z up"))
-    rec = emulate(tmp_path / "bag", drops=pauses)
-    _, warnings, _ = offline.calibrate_bag(rec.path, params())
-    assert sum(JOINT_TOPIC in w for w in warnings) == 2, warnings
-    loose = {**params(), "joint_states_gap_periods": 10.0}
-    doc, warnings, _ = offline.calibrate_bag(rec.path, loose)
-    assert [p["label"] for p in doc["poses"]] == LABELS, warnings
+    rec = emulate(tmp_path / "bag", drops=singles + pauses)
+    doc, warnings, _ = offline.calibrate_bag(rec.path, params())
+    assert warnings == [] and doc["run"]["status"] == "ok", warnings
+    assert [p["label"] for p in doc["poses"]] == LABELS
+    lost = {p["label"]: p["lost_samples"] for p in doc["poses"]}
+    assert lost["+y rate"] == {IMU_TOPIC: 1, JOINT_TOPIC: 7}
+    assert lost["-z up"] == {IMU_TOPIC: 1, JOINT_TOPIC: 7}
+    assert lost["+x up"] == {IMU_TOPIC: 1, JOINT_TOPIC: 0}
+    assert doc["run"]["lost_samples"] == {IMU_TOPIC: 3, JOINT_TOPIC: 14}
     assert errors_of(doc, rec) == []
+
+
+TIMER_CASES = {  # host-timer stamps (late wake-ups, catch-up), nothing lost
+    "imu 400 Hz, joints 100 Hz": {"imu_rate_hz": 400.0},
+    "imu 200 Hz, joints 100 Hz": {},
+    "imu and joints 400 Hz": {"imu_rate_hz": 400.0, "joint_rate_hz": 400.0},
+}
+
+
+@pytest.mark.parametrize("case", list(TIMER_CASES))
+def test_host_timer_jitter_is_not_loss(tmp_path, case):
+    """The issue's host: wake-ups late by 0.11 ms on average, one in 100 by 3.5-7 ms
+    (here more often than it saw, 1 in 1000), each followed by a catch-up: every pose
+    averaged with the defaults, nothing counted as lost, the lateness in jitter_max_s."""
+    late = Lateness(spike_probability=1e-2)
+    rec = emulate(tmp_path / "bag", timer_lateness=late, **TIMER_CASES[case])
+    doc, warnings, _ = offline.calibrate_bag(rec.path, params())
+    assert warnings == [] and doc["run"]["status"] == "ok", warnings
+    assert [p["label"] for p in doc["poses"]] == LABELS
+    assert errors_of(doc, rec) == []
+    for topic, stream in doc["run"]["streams"].items():
+        assert stream["lost_samples"] == 0 and stream["gaps"] == 0, (topic, stream)
+        assert 3.5e-3 < stream["jitter_max_s"] < 7.1e-3, (topic, stream)
+    assert doc["run"]["refusals"] == [] and doc["run"]["window_retries"] == 0
 
 
 def test_labtwin_calibrate_on_a_realistic_bag(tmp_path, capsys):

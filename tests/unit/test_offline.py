@@ -156,7 +156,8 @@ def test_reading_by_chunks_gives_what_reading_one_by_one_gives(tmp_path, monkeyp
     monkeypatch.setattr(offline.BagSource, "batches", _spy(offline.BagSource.batches,
                                                            by_chunks))
     doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
-    assert by_chunks == [True] and len(warnings) == 1 and len(doc["poses"]) == 5
+    assert by_chunks == [True] and warnings == [] and len(doc["poses"]) == 6
+    assert doc["run"]["lost_samples"] == {IMU_DATA: 1, JOINT_STATES: 1}
     monkeypatch.setattr(offline.BagSource, "_chunk_readable_files", lambda self: None)
     assert offline.calibrate_bag(tmp_path / "bag", params())[:2] == (doc, warnings)
     assert by_chunks == [True, False]
@@ -179,18 +180,20 @@ def test_a_stream_logged_after_the_other_is_merged_by_its_stamps(tmp_path):
     assert doc["accel"] == expected["accel"] and doc["poses"] == expected["poses"]
 
 
-def test_gap_in_a_window_refuses_that_pose_with_a_warning(tmp_path):
+def test_one_lost_sample_in_a_window_is_averaged_and_counted(tmp_path):
+    """One /imu/data sample of a 400-sample window: it could move the mean by
+    sqrt(3 / 800) = 0.06 of its 1-sigma (loss_rule), so the pose is averaged and the loss
+    counted; the static IMU values are constant, so the estimate is exact."""
     lo, hi = expected_windows()[2]  # '+x up'
     write_bag(tmp_path / "bag", drop={(IMU_DATA, lo + 10)})
     doc, warnings, _ = offline.calibrate_bag(tmp_path / "bag", params())
-    t0, t1 = (lo + 9) / RATE, (lo + 11) / RATE  # the samples either side of the hole
-    assert warnings == [f"pose '+x up': /imu/data has no samples for 5.0 ms inside the "
-                        f"averaging window (t = {t0:.4f} .. {t1:.4f} s, ~1 samples missing "
-                        "at 400 Hz): not averaged"]
-    assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "-x up", "+y up", "-y up"]
-    assert doc["run"]["status"] == "partial"
+    assert warnings == [] and doc["run"]["status"] == "ok"
+    assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",
+                                                  "-y up"]
+    assert doc["poses"][2]["lost_samples"] == {IMU_DATA: 1, JOINT_STATES: 0}
+    assert doc["poses"][2]["retries"] == 0
     assert doc["run"]["lost_samples"][IMU_DATA] == 1
-    np.testing.assert_allclose(doc["accel"]["bias"], BIAS, rtol=1e-9)  # 5 poses still do
+    np.testing.assert_allclose(doc["accel"]["bias"], BIAS, rtol=1e-9)
 
 
 def test_gap_outside_every_window_is_harmless(tmp_path):

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from labtwin.streams import StreamStats, gaps_in
+from labtwin.streams import CATCHUP_SAMPLES, StreamStats
 
 
 def test_period_gaps_duplicates_and_late_samples_by_hand():
@@ -25,10 +25,66 @@ def test_period_gaps_duplicates_and_late_samples_by_hand():
     assert report["period_s"] == pytest.approx(1 / 400)
     assert report["gaps"] == 2 and report["lost_samples"] == 4
     assert report["rate_hz"] == pytest.approx((len(stamps) - 1) / (999 * 2.5e-3))
-    assert report["jitter_p99_s"] == 0.0  # on a grid
-    gaps = gaps_in(stamps, 1 / 400)
-    assert [(g.end_ns - g.start_ns, g.missing) for g in gaps] == [(2 * period, 1),
+    assert report["jitter_p99_s"] == 0.0 and report["jitter_max_s"] == 0.0  # on a grid
+    holes = stats.holes_between(stamps[0], stamps[-1])
+    assert [(g.end_ns - g.start_ns, g.missing) for g in holes] == [(2 * period, 1),
                                                                    (4 * period, 3)]
+    assert stats.holes_between(stamps[0], stamps[99]) == []  # before the first hole
+    assert stats.holes_between(stamps[99] + 1, stamps[101]) == holes[:1]
+
+
+P_NS = 2_500_000  # 400 Hz
+LATE_NS = 6_900_000  # the host's worst wake-up in the issue's log (2.76 periods)
+
+
+def read_times(skip_missed: bool) -> np.ndarray:
+    """Stamps of a 400 Hz driver that stamps each sample when its timer wakes it: on time,
+    except that sample 100 wakes 6.9 ms late. A catching-up timer then reads samples 101
+    and 102 at once (10 us apart) and 103 on time; an rclpy-like timer skips the missed
+    periods: 101 and 102 are never read."""
+    on_time = P_NS * np.arange(1000)
+    late = on_time[100] + LATE_NS
+    if skip_missed:
+        return np.concatenate([on_time[:100], [late], on_time[103:]])
+    return np.concatenate([on_time[:100], [late, late + 10_000, late + 20_000],
+                           on_time[103:]])
+
+
+def test_a_late_sample_the_stream_catches_up_loses_nothing():
+    """Intervals 9.4, 0.01, 0.01, 0.58 ms, then 2.5 ms: the first is over 1.5 periods, but
+    counted from sample 99, sample 103 is where 4 periods put it: nothing is missing. The
+    jitter max is that interval's 6.9 ms off the period."""
+    stats = StreamStats("/imu/data", period_s=P_NS * 1e-9)
+    for part in np.array_split(read_times(skip_missed=False), 7):  # batches: any cut
+        stats.accept(part)
+    report = stats.report()
+    assert report["lost_samples"] == 0 and report["gaps"] == 0
+    assert report["jitter_max_s"] == pytest.approx(LATE_NS * 1e-9)
+    assert stats.holes_between(0, 1e12) == []
+
+
+def test_periods_a_timer_skipped_are_lost_samples():
+    """The rclpy-like timer: samples 101 and 102 were never taken, 2 lost in one hole
+    from sample 99 (at 99 P) to the late sample 100."""
+    stats = StreamStats("/imu/data")
+    stats.accept(read_times(skip_missed=True))
+    report = stats.report()
+    assert report["lost_samples"] == 2 and report["gaps"] == 1
+    (hole,) = stats.holes_between(0, 1e12)
+    assert (hole.start_ns, hole.end_ns, hole.missing) == (99 * P_NS, 100 * P_NS + LATE_NS, 2)
+
+
+def test_a_hole_still_being_judged_counts_what_it_lost_so_far():
+    """Right after a long interval the loss is provisional (the stream may still catch
+    up); CATCHUP_SAMPLES later it is final."""
+    stamps = read_times(skip_missed=False)
+    stats = StreamStats("/imu/data", period_s=P_NS * 1e-9)
+    stats.accept(stamps[:101])  # up to the late sample: 3 periods' worth look missing
+    assert stats.lost == 3 and stats.gaps == 1
+    stats.accept(stamps[101:104])  # the catch-up
+    assert stats.lost == 0 and stats.gaps == 0
+    stats.accept(stamps[104:104 + CATCHUP_SAMPLES])
+    assert stats.lost == 0 and stats.report()["gaps"] == 0
 
 
 def test_jitter_p99_of_gaussian_stamp_noise():

@@ -385,8 +385,11 @@ class CalibrationNode(Node):
                 self.window_step = self.seq.steps[event.step_index]
                 self.hold = lockstep_hold(event, self.window_step, self.rate_hz)
             self.publish_progress()
-        elif event.kind == "refused":  # the pose is left out; the others may still suffice
-            self.get_logger().error(event.message)
+        elif event.kind == "refused":  # retried, or left out: the others may still suffice
+            self.get_logger().warning(event.message)
+        elif event.kind == "retry":  # the same pose settles again: no table command
+            self.get_logger().warning(event.message)
+            self.publish_progress()
         elif event.kind == "timeout":
             self.fail(event.message)
         elif event.kind == "command":

@@ -70,6 +70,7 @@ class Replay:
     warnings: list[str] = field(default_factory=list)
     truth_raw: bytes | None = None
     hold: int = 0  # lockstep: the open window's first hold (sequencer.lockstep_hold)
+    refused: list[str] = field(default_factory=list)  # this step's, until retried or not
     window_step: Step | None = None
 
     @property
@@ -177,6 +178,8 @@ def run_replay(source: BagSource, replay: Replay) -> None:
         pump(replay)
     except CdrError as exc:
         raise OfflineError(f"bag {source.path}, {exc}") from exc
+    replay.warnings.extend(replay.refused)  # refused as the bag ended: not retried
+    replay.refused.clear()
     if seq.phase not in ("done", "failed"):
         replay.warnings.append(
             f"bag ends at t = {seq.seconds(seq.streams[JOINT_STATES].latest):.3f} s in phase "
@@ -215,9 +218,17 @@ def on_event(replay: Replay, event: Event) -> None:
     if event.kind == "window" and replay.lockstep:
         replay.window_step = seq.steps[event.step_index]
         replay.hold = lockstep_hold(event, replay.window_step, replay.params["sample_rate_hz"])
-    elif event.kind == "command":
+    if event.kind in ("refused", "retry"):  # warnings unless a retry averages the pose
+        replay.refused.append(event.message)
+        return
+    if event.kind == "pose":  # retried and averaged: the lines stay in run.refusals
+        replay.refused.clear()
+    elif event.kind != "window":  # given up
+        replay.warnings.extend(replay.refused)
+        replay.refused.clear()
+    if event.kind == "command":
         seq.command_effective(command_stamp(replay))
-    elif event.kind in ("refused", "timeout"):
+    elif event.kind == "timeout":
         replay.warnings.append(event.message)
 
 

@@ -21,6 +21,10 @@ from labtwin.table_axes import AxesEstimate, estimate_accel, estimate_with_axes
 PAIRS = ("outer-middle", "middle-inner", "inner-outer")  # order of the `table` block
 
 
+LEFT_POSE_FACTOR = 100.0  # x the settle tolerance: the table has left the pose
+LEFT_POSE_MIN = np.radians(0.1)  # rad and rad/s, whatever the settle tolerance
+
+
 @dataclass
 class SettleDetector:
     """'Settled' = every commanded axis within tolerance of its command, continuously for
@@ -32,17 +36,29 @@ class SettleDetector:
     hold_s: float
     run_start_ns: int | None = None  # first stamp of the current run of in-tolerance samples
 
-    def within(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """Per joint sample (rows outer, middle, inner): every commanded axis in tolerance."""
+    def within(self, position: np.ndarray, velocity: np.ndarray, scale: float = 1.0,
+               floor: float = 0.0) -> np.ndarray:
+        """Per joint sample (rows outer, middle, inner): every commanded axis within
+        max(scale x tolerance, floor) (rad, rad/s) of its command."""
+        position_tol = max(scale * self.position_tol, floor)
+        rate_tol = max(scale * self.rate_tol, floor)
         ok = np.ones(len(position), dtype=bool)
         for axis, target in self.step.positions.items():
             i = AXES.index(axis)
-            ok &= np.abs(wrap_angle(position[:, i] - target)) <= self.position_tol
-            ok &= np.abs(velocity[:, i]) <= self.rate_tol
+            ok &= np.abs(wrap_angle(position[:, i] - target)) <= position_tol
+            ok &= np.abs(velocity[:, i]) <= rate_tol
         if self.step.spin_axis is not None:
             spin = velocity[:, AXES.index(self.step.spin_axis)]
-            ok &= np.abs(spin - self.step.spin_rate) <= self.rate_tol
+            ok &= np.abs(spin - self.step.spin_rate) <= rate_tol
         return ok
+
+    def first_off_pose(self, position: np.ndarray, velocity: np.ndarray) -> int | None:
+        """The first joint sample at which the table has left the pose (an axis off its
+        command by LEFT_POSE_FACTOR x the settle tolerance, at least LEFT_POSE_MIN: far
+        beyond what a held pose wobbles, reached at once by a table that moves on), or
+        None."""
+        off = np.flatnonzero(~self.within(position, velocity, LEFT_POSE_FACTOR, LEFT_POSE_MIN))
+        return int(off[0]) if len(off) else None
 
     def first_settled(self, stamps_ns: np.ndarray, position: np.ndarray,
                       velocity: np.ndarray) -> int | None:
@@ -75,6 +91,8 @@ class PoseMean:
     reference_rate: np.ndarray
     reference_force: np.ndarray
     duration_s: float = 0.0
+    retries: int = 0  # windows refused at this pose before this one was averaged
+    lost_samples: Mapping[str, int] | None = None  # per stream, inside this window
 
 
 def reference_motion(stamps_ns: np.ndarray, js_stamps_ns: np.ndarray, js_position: np.ndarray,
@@ -395,6 +413,7 @@ def results_document(estimates: dict[str, TriadEstimate], poses: list[PoseMean],
                          for label, r, rms in zip(labels, est.residuals, est.residual_rms())})
     doc["poses"] = [{"label": p.label, "kind": p.kind, "samples": p.samples,
                      "start_time_s": (p.start_ns - origin_ns) * 1e-9,
-                     "duration_s": p.duration_s, **residual.get(p.label, {})}
+                     "duration_s": p.duration_s, "retries": p.retries,
+                     "lost_samples": dict(p.lost_samples or {}), **residual.get(p.label, {})}
                     for p in poses]
     return doc

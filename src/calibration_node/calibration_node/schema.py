@@ -39,12 +39,18 @@ SCHEMA = {
     "joint_states_rate_hz": Param("float", 0.0, "nominal /joint_states rate (Hz; 0 = estimate "
                                   "it from the stamps)", 0.0, 100000.0),
     "gap_periods": Param("float", 1.5, "an interval over this many nominal periods of a stream "
-                         "is a gap (refuses a window it lies in)", 1.01, 1000.0),
-    "joint_states_gap_periods": Param("float", 0.0, "the gap rule of /joint_states alone "
-                                      "(periods; 0 = gap_periods): a table driver's polls pause "
-                                      "now and then, and the reference motion of a static or "
-                                      "constant-rate pose interpolates exactly across them",
-                                      0.0, 1000.0),
+                         "is examined for lost samples: it lost what the stream does not "
+                         "catch up within the next 64 samples (labtwin.streams)", 1.01, 1000.0),
+    "joint_states_gap_periods": Param("float", 0.0, "gap_periods of /joint_states alone "
+                                      "(periods; 0 = gap_periods)", 0.0, 1000.0),
+    "max_loss_shift_sigma": Param("float", 0.25, "a window is refused when the IMU samples it "
+                                  "lost could move its mean by more than this fraction of its "
+                                  "1-sigma (loss_rule)", 0.0, 1000.0),
+    "max_gap_fraction": Param("float", 0.1, "a window is refused when a stream has a hole "
+                              "longer than this fraction of it (of one turn in a rate pose)",
+                              0.0, 1.0),
+    "window_retries": Param("int", 2, "new windows at the same pose after a refused one, "
+                            "before the pose is given up", 0, 100),
     "stream_qos": Param("str", "auto", "QoS of the /imu/data and /joint_states subscriptions: "
                         "auto (match the discovered publishers, as rosbag2 does) or a profile",
                         choices=SUBSCRIPTION_QOS),

@@ -20,9 +20,14 @@ interleaving. Per step of the schedule (its SettleRule, with the step's own `set
            with each sample's own time weight (procedure.WindowMean: the trapezoid rule of
            the IMU samples over [t_s, t_e], the reference motion from the joint states
            interpolated at the IMU stamps). The window closes once the IMU has a sample at
-           or after t_e and the joint states cover it; the pose is averaged, or refused if
-           a stream has a gap inside it (an interval over `gap_periods` of its period: one
-           warning per gap naming stream, time span and size). Then the next command is due.
+           or after t_e and the joint states cover it; the pose is averaged, or refused when
+           what its streams lost inside it could matter (loss_rule.LossRule: one line per
+           broken limit; a late sample that its stream catches up loses nothing,
+           labtwin.streams). A refused window is retried at the same pose (settle again,
+           a new window) up to `retries` times; then the pose is given up. A rate window or
+           a retry's window is also given up when the table leaves the pose during it
+           (procedure.SettleDetector.first_off_pose; no retry: the table is gone).
+           Then the next command is due.
 Duplicates and late (out-of-order) samples are counted and left out (StreamStats.accept);
 drops outside windows are counted, never fatal. Times in messages and results are durations
 from the first stamp of the run (`origin_ns`), never epoch seconds.
@@ -48,16 +53,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from calibration_node.loss_rule import LossRule
 from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
+from calibration_node.schema import SCHEMA
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.kinematics import Lab, Mount
 from labtwin.schedule import AXES, Step
-from labtwin.streams import GAP_PERIODS, Gap, StreamStats, gaps_in
+from labtwin.streams import GAP_PERIODS, Gap, StreamStats
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
 HISTORY = 16  # joint samples kept from before a window (the IMU's first interval needs them)
 PARSE = 4096  # samples parsed at a time
+SCHEMA_DEFAULTS = {name: param.default for name, param in SCHEMA.items()}
 ImuTransform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
@@ -88,8 +96,9 @@ class SettleRule:
 @dataclass(frozen=True)
 class Event:
     """What feeding samples caused. kind: 'window' (opened), 'pose' (averaged), 'refused'
-    (a gap inside the window: not averaged), 'timeout' (did not settle; terminal),
-    'command' (next step's command due), 'done'."""
+    (not averaged: what it lost could matter, or the table left the pose), 'retry' (after
+    'refused': the same pose settles again for a new window, no command), 'timeout' (did
+    not settle; terminal), 'command' (next step's command due), 'done'."""
 
     kind: str
     message: str = ""
@@ -144,9 +153,10 @@ class _Window:
     spin_last: float | None = None
     imu_end_ns: int | None = None  # the IMU's first sample at or after the end
     js_last_ns: int | None = None
+    imu_first_ns: int | None = None
     imu_last_ns: int | None = None
     imu_started: bool = False
-    gaps: dict[str, list[Gap]] = field(default_factory=lambda: {t: [] for t in STREAMS})
+    left: str | None = None  # why the window ended early: the table left the pose
 
 
 class Sequencer:
@@ -155,11 +165,18 @@ class Sequencer:
 
     def __init__(self, steps: Sequence[Step], rule: SettleRule, lab: Lab, mount: Mount,
                  periods: Mapping[str, float] | None = None,
-                 gap_periods: float | Mapping[str, float] = GAP_PERIODS) -> None:
-        """gap_periods: the gap rule of every stream, or per stream (default GAP_PERIODS)."""
+                 gap_periods: float | Mapping[str, float] = GAP_PERIODS,
+                 loss_rule: LossRule | None = None, retries: int = 2) -> None:
+        """gap_periods: the long-interval threshold of every stream, or per stream (default
+        GAP_PERIODS); loss_rule: when a window that lost samples is refused; retries: new
+        windows at a pose after a refused one."""
         if not steps:
             raise ValueError("empty schedule: expected at least one step")
         self.steps, self.rule, self.lab, self.mount = list(steps), rule, lab, mount
+        self.loss_rule, self.retries = loss_rule or LossRule.from_params(SCHEMA_DEFAULTS), retries
+        self.retried = 0  # refused windows at the current step
+        self.refusals: list[str] = []  # every 'refused' line, in order (results.yaml)
+        self.retries_used = 0  # new windows over the whole run
         periods = periods or {}
         gaps = (gap_periods if isinstance(gap_periods, Mapping)
                 else dict.fromkeys(STREAMS, gap_periods))
@@ -221,6 +238,10 @@ class Sequencer:
             stamp_ns = self.streams[JOINT_STATES].latest
         self.command_ns = stamp_ns
         self._rule = self.rule.for_step(self.step)
+        self._settle_again()
+
+    def _settle_again(self) -> None:
+        """Settle detection of the current step from `command_ns` on."""
         self._detector = SettleDetector(self.step, self._rule.position_tol,
                                         self._rule.rate_tol, self._rule.hold_s)
         self._settle_from = None
@@ -274,6 +295,15 @@ class Sequencer:
         if self._settle_from is None:
             self._settle_from = int(stamps[0])
         hit = self._detector.first_settled(stamps, position, velocity)
+        if self.retried:  # a retry: the table holds the pose, unless it has moved on
+            off = self._detector.first_off_pose(position, velocity)
+            if off is not None and (hit is None or off <= hit):
+                js.pos += off
+                self._refuse(events, f"pose '{self.step.label}': the table left the pose at "
+                             f"t = {self.seconds(stamps[off]):.4f} s before retry "
+                             f"{self.retried} of {self.retries}: given up")
+                self._next_step(events, int(stamps[off - 1]) if off else self.closed_ns)
+                return True
         limit = self._settle_from + self._rule.timeout_s * 1e9
         late = np.flatnonzero(stamps[:len(stamps) if hit is None else hit + 1] > limit)
         if len(late):
@@ -316,6 +346,11 @@ class Sequencer:
     def _window_step(self, events: list[Event]) -> bool:
         w = self.window
         progressed = self._window_joints(w) | self._window_imu(w)
+        if w.left is not None:
+            self._refuse(events, w.left)
+            self.window = None
+            self._next_step(events, w.js_last_ns)
+            return True
         end_covered = (w.imu_end_ns is not None and w.js_last_ns is not None
                        and w.js_last_ns >= w.imu_end_ns)
         if end_covered:
@@ -332,20 +367,39 @@ class Sequencer:
             return False
         end = min(js.pos + PARSE, len(js.stamps))
         stamps, position, velocity = parse_joint_states(js.raws[js.pos:end], JOINT_NAMES)
-        count = len(stamps)
+        # a rate window needs the table's turns, a retry's window may outlast the table's
+        # hold: they give up when the table leaves the pose (it may leave at the end)
+        watch = w.end_ns is None or self.retried > 0
+        off = self._detector.first_off_pose(position, velocity) if watch else None
+        count = limit = len(stamps) if off is None else off + 1
         if need is None:
-            found = self._turns_end(w, stamps, position)
+            found = self._turns_end(w, stamps[:limit], position[:limit])
             if found is not None:
                 count = found + 1
         else:
-            count = min(count, int(np.searchsorted(stamps, need, side="left")) + 1)
-        self._check_gaps(w, JOINT_STATES, stamps[:count], w.js_last_ns)
-        w.mean.add_joints(stamps[:count], position[:count], velocity[:count])
-        for k in range(max(0, count - HISTORY), count):
-            self._history.append((int(stamps[k]), position[k], velocity[k]))
-        w.js_last_ns = int(stamps[count - 1])
-        js.pos += count
+            count = min(count, int(np.searchsorted(stamps[:limit], need, side="left")) + 1)
+        left = (off is not None and count == limit
+                and (w.end_ns is None or stamps[off] < w.end_ns))
+        if left:  # the table has gone before the window's end
+            count = off
+        if count:
+            w.mean.add_joints(stamps[:count], position[:count], velocity[:count])
+            for k in range(max(0, count - HISTORY), count):
+                self._history.append((int(stamps[k]), position[k], velocity[k]))
+            w.js_last_ns = int(stamps[count - 1])
+            js.pos += count
+        if left:
+            w.left = self._left_message(w, int(stamps[off]))
         return True
+
+    def _left_message(self, w: _Window, stamp_ns: int) -> str:
+        step = self.step
+        if w.end_ns is None:
+            done = f"{abs(w.spin_unwrapped) / (2 * math.pi):.2f} turns of the {step.turns}"
+        else:
+            done = f"{(w.js_last_ns - w.start_ns) * 1e-9:.3f} s of the {step.window_s:g} s"
+        return (f"pose '{step.label}': the table left the pose after {done} requested "
+                f"(t = {self.seconds(stamp_ns):.4f} s): not averaged")
 
     def _turns_end(self, w: _Window, stamps: np.ndarray, position: np.ndarray) -> int | None:
         """Track the spinning axis' measured angle; at the first sample past the step's whole
@@ -379,6 +433,7 @@ class Sequencer:
                 return False  # the sample after the start has not come: wait for it
             imu.pos = max(imu.pos, ahead - 1)
             w.imu_started = True
+            w.imu_first_ns = int(imu.stamps[imu.pos])
         stamps = imu.stamps
         if w.end_ns is None:  # a rate window: only as far as the joints tell it goes on
             stop = int(np.searchsorted(stamps, w.js_last_ns, side="right"))
@@ -390,7 +445,6 @@ class Sequencer:
         t, omega, force = parse_imu(imu.raws[imu.pos:stop])
         if self.imu_correction is not None:
             omega, force = self.imu_correction(omega, force)
-        self._check_gaps(w, IMU_DATA, t, w.imu_last_ns)
         w.mean.add_imu(t, omega, force)
         w.imu_last_ns = int(t[-1])
         if w.end_ns is not None and t[-1] >= w.end_ns:
@@ -398,41 +452,55 @@ class Sequencer:
         imu.pos = stop
         return True
 
-    def _check_gaps(self, w: _Window, topic: str, stamps: np.ndarray, before: int | None
-                    ) -> None:
-        """Collect the intervals that are gaps of this stream (its period as known now)."""
-        stats = self.streams[topic].stats
-        period = stats.period_s()
-        if period is None or not len(stamps):
-            return
-        joined = stamps if before is None else np.concatenate([[before], stamps])
-        w.gaps[topic].extend(gaps_in(joined, period, stats.gap_periods))
-
-    def window_problem(self) -> list[str]:
-        """Why the current window cannot be averaged: one line per gap (stream, time span as
-        durations from the run's first stamp, size)."""
-        w, lines = self.window, []
-        for topic in STREAMS:
-            period = self.streams[topic].stats.period_s() or 0.0
-            for gap in w.gaps[topic]:
-                lines.append(
-                    f"pose '{self.step.label}': {topic} has no samples for "
-                    f"{(gap.end_ns - gap.start_ns) * 1e-6:.1f} ms inside the averaging window "
-                    f"(t = {self.seconds(gap.start_ns):.4f} .. {self.seconds(gap.end_ns):.4f} "
-                    f"s, ~{gap.missing} samples missing at {1 / period:.6g} Hz): not averaged")
-        return lines
+    def _window_holes(self, w: _Window) -> dict[str, list[Gap]]:
+        """Each stream's holes in the span it averaged (streams.StreamStats: a period not
+        yet frozen is frozen from the samples up to the window's end)."""
+        imu, js = self.streams[IMU_DATA].stats, self.streams[JOINT_STATES].stats
+        imu.freeze(w.imu_end_ns)
+        js.freeze(w.js_last_ns)
+        return {IMU_DATA: imu.holes_between(w.imu_first_ns, w.imu_end_ns),
+                JOINT_STATES: js.holes_between(w.start_ns, w.js_last_ns)}
 
     def _finish(self, events: list[Event]) -> None:
-        w = self.window
-        problems = self.window_problem()
-        if problems:
-            events.extend(Event("refused", line) for line in problems)
-        else:
-            self.poses.append(w.mean.result())
-            events.append(Event("pose", self.step.label))
-        self.closed_ns = max(w.imu_end_ns, w.js_last_ns)
+        """Average the window, or refuse it (loss_rule) and retry the pose or give it up."""
+        w, step = self.window, self.step
+        holes = self._window_holes(w)
+        period = self.streams[IMU_DATA].stats.period_s() or 1.0
+        samples = max(1, round((w.end_ns - w.start_ns) * 1e-9 / period))
+        problems = self.loss_rule.problems(step, holes, samples, self.seconds)
         self.window = None
-        # the joint samples after the end wait for the next step (its command decides)
+        closed = max(w.imu_end_ns, w.js_last_ns)
+        if not problems:
+            lost = {topic: sum(g.missing for g in holes[topic]) for topic in STREAMS}
+            self.poses.append(replace(w.mean.result(), retries=self.retried,
+                                      lost_samples=lost))
+            events.append(Event("pose", step.label))
+        else:
+            self._refuse(events, *problems)
+            if self.retried < self.retries:
+                self.retried += 1
+                self.retries_used += 1
+                self.closed_ns = self.command_ns = closed
+                events.append(Event("retry", f"pose '{step.label}': retry {self.retried} of "
+                                    f"{self.retries}: a new window at the same pose",
+                                    step_index=self.step_index))
+                self._settle_again()
+                return
+            if self.retries:
+                self._refuse(events, f"pose '{step.label}': given up after {self.retries} "
+                             "retries")
+        self._next_step(events, closed)
+
+    def _refuse(self, events: list[Event], *lines: str) -> None:
+        self.refusals.extend(lines)
+        events.extend(Event("refused", line, step_index=self.step_index) for line in lines)
+
+    def _next_step(self, events: list[Event], closed_ns: int) -> None:
+        """The current step is over (its window closed at `closed_ns`): the joint samples
+        after it wait for the next step (its command decides), or the schedule is done."""
+        self.closed_ns, self.retried = closed_ns, 0
+        for stream in self.streams.values():
+            stream.stats.forget_before(closed_ns)
         if self.step_index + 1 < len(self.steps):
             self.step_index += 1
             self.phase = "command"
@@ -489,7 +557,9 @@ def run_block(p: Mapping, seq: Sequencer) -> dict:
     duration = seq.seconds(seq.closed_ns)
     block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": p["sample_rate_hz"],
              "sim_time_s": duration, "duration_s": duration, "status": "ok",
-             "streams": seq.stream_report(), "imu_clock_drift_ppm": seq.imu_clock_drift_ppm()}
+             "streams": seq.stream_report(), "imu_clock_drift_ppm": seq.imu_clock_drift_ppm(),
+             "window_retries": seq.retries_used,
+             "refusals": list(seq.refusals)}
     if p["estimate_g_sensitivity"]:
         block["estimate_g_sensitivity"] = True
     return block
@@ -507,4 +577,5 @@ def sequencer_from_params(p: Mapping) -> Sequencer:
                               else 0.0)}
     gaps = {IMU_DATA: p["gap_periods"],
             JOINT_STATES: p.get("joint_states_gap_periods") or p["gap_periods"]}
-    return Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods, gaps)
+    return Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods, gaps,
+                     LossRule.from_params(p), p["window_retries"])

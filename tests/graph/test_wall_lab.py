@@ -1,0 +1,127 @@
+"""calibration_node at WALL TIME with its shipped defaults against tests/wall_lab.py, a lab
+that is not the twin: its own process, each stream from its own OS-timer thread, stamps
+from the host clock when a sample is read (late wake-ups followed by a catch-up), service
+answers after 0-200 ms. Jitter is not loss: every pose is averaged and the noise-free
+estimate is within 0.01 deg/h, 1 ug, 1 ppm and 0.5 arcsec; a lab that really drops
+samples (1 in 500, and a 50 ms burst inside a static window) still completes, with the
+losses and retries in results.yaml."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from calibration_node.node import CalibrationNode
+from harness import overrides
+
+WALL_LAB = Path(__file__).parents[1] / "wall_lab.py"
+DEG_H = math.radians(1 / 3600)
+UG = 9.80665e-6
+ARCSEC = math.radians(1 / 3600)
+# fast table rates, one turn, 1 s windows; every stream rule at its default
+SCHEDULE = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 1.0,
+            "settle_hold_s": 0.2, "settle_timeout_s": 20.0}
+LABELS = ["+x rate", "-x rate", "+y rate", "-y rate", "+z rate", "-z rate",
+          "+z up", "-z up", "+x up", "-x up", "+y up", "-y up"]
+
+
+def start_lab(ros, *args: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.context.get_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    lab = subprocess.Popen([sys.executable, str(WALL_LAB), *args], env=env, text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    for line in lab.stdout:  # the event it means: serving
+        if line.strip() == "READY":
+            return lab
+    raise AssertionError(f"wall_lab.py ended before serving (exit {lab.wait()})")
+
+
+def stop_lab(lab: subprocess.Popen) -> dict:
+    lab.terminate()
+    out, _ = lab.communicate(timeout=30)
+    stats = [line for line in out.splitlines() if line.startswith("STATS ")]
+    assert stats, out
+    return json.loads(stats[-1][6:])
+
+
+def calibrate(ros, tmp_path, *lab_args: str) -> tuple[dict, dict, CalibrationNode]:
+    lab = start_lab(ros, *lab_args)
+    try:
+        results = tmp_path / "results.yaml"
+        calib = ros.add(CalibrationNode(context=ros.context, **overrides({
+            "use_sim_time": False, "results_path": str(results), **SCHEDULE})))
+        # bounded by the node's own watchdogs (stall, settle, service timeouts), not here
+        assert ros.spin_until(calib.done.done, timeout=600.0), calib.phase
+        assert calib.done.result() == 0, calib.failure
+        return yaml.safe_load(results.read_text()), stop_lab(lab), calib
+    finally:
+        if lab.poll() is None:
+            lab.kill()
+            lab.wait()
+
+
+def errors(doc: dict) -> list[str]:
+    """Estimates off the injected errors (tests/wall_lab.IMU_ERRORS) beyond the tolerances."""
+    sys.path.insert(0, str(WALL_LAB.parent))
+    from wall_lab import IMU_ERRORS
+
+    out = []
+    for sensor, bias_tol in (("gyro", 0.01 * DEG_H), ("accel", 1 * UG)):
+        truth = IMU_ERRORS[sensor]
+        for key, tol, want in (("bias", bias_tol, truth.bias),
+                               ("scale_factor", 1e-6, truth.scale_factor),
+                               ("misalignment", 0.5 * ARCSEC, truth.misalignment)):
+            err = np.ravel(doc[sensor][key]) - np.ravel(want)
+            if np.abs(err).max() > tol:
+                out.append(f"{sensor} {key}: {err} (tolerance {tol:g})")
+    return out
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize("rates", [("400", "100"), ("200", "200")],
+                         ids=["imu 400 Hz joints 100 Hz", "imu and joints 200 Hz, one tick"])
+def test_host_timer_streams_calibrate_fully_with_the_defaults(ros, tmp_path, rates):
+    doc, lab, calib = calibrate(ros, tmp_path, "--imu-rate", rates[0], "--joint-rate",
+                                rates[1], "--answer-delay", "0.2")
+    assert [p["label"] for p in doc["poses"]] == LABELS, doc["run"].get("warnings")
+    assert doc["run"]["status"] == "ok" and doc["run"]["refusals"] == []
+    assert errors(doc) == []
+    streams = doc["run"]["streams"]
+    assert lab["dropped_imu"] == lab["dropped_joints"] == 0
+    assert streams["/imu/data"]["lost_samples"] == 0, streams
+    assert streams["/joint_states"]["lost_samples"] == 0, streams
+    assert streams["/imu/data"]["jitter_max_s"] > 0.0  # host-timer stamps: not on a grid
+    assert calib.table_requests["move"] >= 12  # every command crossed to the lab's process
+
+
+@pytest.mark.graph
+def test_a_lab_that_drops_samples_completes_with_losses_and_retries_reported(ros, tmp_path):
+    """White noise, 1 in 500 samples of each stream dropped, and 50 ms of /imu/data in the
+    first static window (20 samples of 400: shift 0.74 of a 1-sigma, refused and retried):
+    every pose is averaged, the estimate stays within 5 of its reported sigma."""
+    doc, lab, _ = calibrate(ros, tmp_path, "--imu-rate", "400", "--joint-rate", "100",
+                            "--noise", "--drop-every", "500", "--burst-s", "0.05")
+    run = doc["run"]
+    assert [p["label"] for p in doc["poses"]] == LABELS, run.get("warnings")
+    assert lab["dropped_imu"] >= 20 and run["window_retries"] >= 1
+    burst = [line for line in run["refusals"] if "could move its mean" in line]
+    assert burst, run["refusals"]
+    assert sum(p["retries"] for p in doc["poses"]) == run["window_retries"]
+    assert run["streams"]["/imu/data"]["lost_samples"] >= 20
+    assert sum(p["lost_samples"]["/imu/data"] for p in doc["poses"]) >= 1  # averaged anyway
+    sys.path.insert(0, str(WALL_LAB.parent))
+    from wall_lab import IMU_ERRORS
+
+    for sensor in ("gyro", "accel"):
+        for key in ("bias", "scale_factor"):
+            err = np.asarray(doc[sensor][key]) - np.asarray(getattr(IMU_ERRORS[sensor], key))
+            assert np.all(np.abs(err) <= 5 * np.asarray(doc["sigma"][sensor][key])), (
+                sensor, key, err, doc["sigma"][sensor][key])

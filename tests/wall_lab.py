@@ -1,0 +1,273 @@
+"""A wall-time lab as real drivers present it, run as its own process: a turntable driver
+(the /turntable/* services, /joint_states) and an IMU driver (/imu/data), independent of the
+twin's nodes and of labtwin's stream code.
+
+Why: the twin's hardware-like mode is the twin's own code; a test of what real hardware
+sends must not be produced by the code it tests. Here each stream is published from its own
+OS-timer thread (absolute deadlines with time.sleep: a wake-up that comes late is followed
+by a catch-up, as host timers and USB/serial drivers do), each sample is stamped with the
+host clock when it is read and its value computed at that stamp. Services answer after a
+random delay. Optionally samples are really dropped: each with probability 1/`drop_every`,
+and one burst of `burst_s` of /imu/data starting `burst_after_s` into the first static
+window (from /calibration/progress).
+
+Table: each axis either holds a position (moves there at `move_rate` deg/s, braking a spin
+first at `accel` deg/s^2) or spins at a rate it ramps to at `accel`. IMU: eq (7)/(8)
+errors (tests/hardware_bags.SensorErrors) of the true UUT motion (labtwin.kinematics,
+tested on its own) at the stamp, with optional white noise. Prints `READY` once serving,
+and on exit one JSON line `STATS {...}` with what it published and dropped.
+
+Usage: python wall_lab.py --imu-rate 400 --joint-rate 100 [--answer-delay 0.2]
+       [--noise] [--drop-every 500] [--burst-s 0.05] [--seed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+
+sys.path.insert(0, str(Path(__file__).parent))
+from hardware_bags import GRAVITY, LATITUDE_DEG, SensorErrors  # noqa: E402
+
+from lab_interfaces.msg import CalibrationProgress  # noqa: E402
+from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes  # noqa: E402
+from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion  # noqa: E402
+
+AXES = ("outer", "middle", "inner")
+DEG = math.pi / 180.0
+IMU_ERRORS = {  # the same values as tests/graph/test_nodes.IMU_ERRORS (row-major M)
+    "gyro": SensorErrors((1e-5, -2e-5, 3e-5), (1e-4, -2e-4, 3e-4),
+                         ((0.0, 1e-4, -2e-4), (3e-4, 0.0, -1e-4), (2e-4, -3e-4, 0.0))),
+    "accel": SensorErrors((1e-3, -2e-3, 3e-3), (2e-4, -1e-4, 5e-5),
+                          ((0.0, -1e-4, 2e-4), (1e-4, 0.0, -3e-4), (-2e-4, 3e-4, 0.0))),
+}
+
+
+class Table:
+    """Three axes advanced to each read's host time (thread-safe): position or rate mode."""
+
+    def __init__(self, move_rate: float, accel: float) -> None:
+        self.move_rate, self.accel = move_rate, accel
+        self.mode = ["position"] * 3
+        self.target = [0.0] * 3  # rad (position) or rad/s (rate)
+        self.p, self.v, self.a = [0.0] * 3, [0.0] * 3, [0.0] * 3
+        self.t_ns: int | None = None
+        self.lock = threading.Lock()
+
+    def read(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """(host stamp now, position, velocity, acceleration), the state at that stamp."""
+        with self.lock:
+            now = time.time_ns()
+            if self.t_ns is not None:
+                self._advance((now - self.t_ns) * 1e-9)
+            self.t_ns = now
+            return now, np.array(self.p), np.array(self.v), np.array(self.a)
+
+    def _advance(self, dt: float) -> None:
+        for i in range(3):
+            v0 = self.v[i]
+            if self.mode[i] == "rate":
+                v1 = v0 + float(np.clip(self.target[i] - v0, -self.accel * dt, self.accel * dt))
+                self.p[i] += 0.5 * (v0 + v1) * dt
+            elif abs(v0) > self.move_rate + 1e-9:  # brake a spin before moving
+                v1 = v0 - math.copysign(min(abs(v0), self.accel * dt), v0)
+                self.p[i] += 0.5 * (v0 + v1) * dt
+            else:
+                error = math.remainder(self.target[i] - self.p[i], 2 * math.pi)
+                step = math.copysign(min(abs(error), self.move_rate * dt), error)
+                self.p[i] += step
+                v1 = step / dt if dt > 0 and abs(error) > self.move_rate * dt else 0.0
+            self.a[i] = (v1 - v0) / dt if dt > 0 else 0.0
+            self.v[i] = v1
+
+    def command(self, axis: int, mode: str, target: float) -> None:
+        with self.lock:
+            self.mode[axis], self.target[axis] = mode, target
+
+    def status(self) -> GetAxesStatus.Response:
+        with self.lock:
+            settled = [abs(self.v[i] - (self.target[i] if self.mode[i] == "rate" else 0.0))
+                       < 1e-9 for i in range(3)]
+            return GetAxesStatus.Response(axes=list(AXES), modes=list(self.mode),
+                                          settled=settled, position=list(self.p),
+                                          velocity=list(self.v), all_settled=all(settled))
+
+
+def timer_thread(period_s: float, tick, stop: threading.Event) -> threading.Thread:
+    """Call tick() every period on absolute deadlines (a late wake-up catches up)."""
+    def loop() -> None:
+        deadline = time.monotonic()
+        while not stop.is_set():
+            deadline += period_s
+            delay = deadline - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            tick()
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    return thread
+
+
+class WallLab(Node):
+    def __init__(self, args: argparse.Namespace) -> None:
+        super().__init__("wall_lab")
+        self.args = args
+        self.rng = np.random.default_rng(args.seed)
+        self.delays = random.Random(args.seed)
+        self.table = Table(args.move_rate * DEG, args.accel * DEG)
+        self.lab = Lab(math.radians(LATITUDE_DEG), GRAVITY)
+        self.mount = Mount(np.eye(3), np.zeros(3))
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT
+                         if args.best_effort else ReliabilityPolicy.RELIABLE)
+        self.pub_imu = self.create_publisher(Imu, "/imu/data", qos)
+        self.pub_js = self.create_publisher(JointState, "/joint_states", qos)
+        self.create_service(MoveAxes, "/turntable/move_axes", self.on_move)
+        self.create_service(SpinAxis, "/turntable/spin_axis", self.on_spin)
+        self.create_service(StopAxes, "/turntable/stop", self.on_stop)
+        self.create_service(GetAxesStatus, "/turntable/get_status", self.on_status)
+        self.create_subscription(CalibrationProgress, "/calibration/progress",
+                                 self.on_progress, 10)
+        self.burst: tuple[int, int] | None = None  # host ns span of the IMU burst drop
+        self.stats = {"imu": 0, "joint_states": 0, "dropped_imu": 0, "dropped_joints": 0,
+                      "answers": 0}
+        self.stop_event = threading.Event()
+        if args.joint_rate == args.imu_rate:  # one tick reads both drivers
+            timer_thread(1.0 / args.imu_rate, self.tick_both, self.stop_event)
+        else:
+            timer_thread(1.0 / args.imu_rate, self.tick_imu, self.stop_event)
+            timer_thread(1.0 / args.joint_rate, self.tick_joints, self.stop_event)
+
+    # --- streams ----------------------------------------------------------------------------
+    def dropped(self) -> bool:
+        return self.args.drop_every > 0 and self.rng.random() < 1.0 / self.args.drop_every
+
+    def tick_both(self) -> None:
+        state = self.table.read()
+        self.publish_imu(state)
+        self.publish_joints(state)
+
+    def tick_imu(self) -> None:
+        self.publish_imu(self.table.read())
+
+    def tick_joints(self) -> None:
+        self.publish_joints(self.table.read())
+
+    def publish_imu(self, state: tuple) -> None:
+        stamp, p, v, a = state
+        in_burst = self.burst is not None and self.burst[0] <= stamp < self.burst[1]
+        if in_burst or self.dropped():
+            self.stats["dropped_imu"] += 1
+            return
+        omega, force = uut_motion(JointMotion(p[None], v[None], a[None]), self.lab, self.mount)
+        gyro = IMU_ERRORS["gyro"].apply(omega)[0]
+        accel = IMU_ERRORS["accel"].apply(force)[0]
+        if self.args.noise:
+            gyro = gyro + self.rng.normal(0.0, 2e-5, 3)
+            accel = accel + self.rng.normal(0.0, 2e-4, 3)
+        msg = Imu()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        msg.header.frame_id = "uut"
+        msg.orientation_covariance[0] = -1.0
+        g, f = msg.angular_velocity, msg.linear_acceleration
+        g.x, g.y, g.z = (float(x) for x in gyro)
+        f.x, f.y, f.z = (float(x) for x in accel)
+        self.pub_imu.publish(msg)
+        self.stats["imu"] += 1
+
+    def publish_joints(self, state: tuple) -> None:
+        stamp, p, v, _ = state
+        if self.dropped():
+            self.stats["dropped_joints"] += 1
+            return
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+        msg.name = list(AXES)
+        msg.position = [math.remainder(x, 2 * math.pi) for x in p]
+        msg.velocity = [float(x) for x in v]
+        self.pub_js.publish(msg)
+        self.stats["joint_states"] += 1
+
+    def on_progress(self, msg: CalibrationProgress) -> None:
+        if (self.args.burst_s > 0 and self.burst is None and msg.phase == "window"
+                and "up" in msg.label):
+            start = time.time_ns() + round(self.args.burst_after_s * 1e9)
+            self.burst = (start, start + round(self.args.burst_s * 1e9))
+            self.get_logger().info(f"dropping {self.args.burst_s} s of /imu/data in "
+                                   f"'{msg.label}'")
+
+    # --- services (answered late) -------------------------------------------------------------
+    def answer_late(self) -> None:
+        time.sleep(self.delays.uniform(0.0, self.args.answer_delay))
+        self.stats["answers"] += 1
+
+    def on_move(self, request: MoveAxes.Request, response: MoveAxes.Response):
+        axes = list(request.axes) or list(AXES)
+        for axis, position in zip(axes, request.positions):
+            self.table.command(AXES.index(axis), "position", position)
+        self.answer_late()
+        response.success = True
+        return response
+
+    def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response):
+        self.table.command(AXES.index(request.axis), "rate", request.rate)
+        self.answer_late()
+        response.success = True
+        return response
+
+    def on_stop(self, request: StopAxes.Request, response: StopAxes.Response):
+        for axis in list(request.axes) or list(AXES):
+            self.table.command(AXES.index(axis), "rate", 0.0)
+        response.success = True
+        return response
+
+    def on_status(self, request: GetAxesStatus.Request, response: GetAxesStatus.Response):
+        self.answer_late()
+        return self.table.status()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--imu-rate", type=float, default=400.0)
+    parser.add_argument("--joint-rate", type=float, default=100.0)
+    parser.add_argument("--answer-delay", type=float, default=0.2, help="max (s)")
+    parser.add_argument("--move-rate", type=float, default=360.0, help="deg/s")
+    parser.add_argument("--accel", type=float, default=1000.0, help="deg/s^2")
+    parser.add_argument("--noise", action="store_true")
+    parser.add_argument("--best-effort", action="store_true")
+    parser.add_argument("--drop-every", type=float, default=0.0)
+    parser.add_argument("--burst-s", type=float, default=0.0)
+    parser.add_argument("--burst-after-s", type=float, default=0.1)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    rclpy.init()
+    lab = WallLab(args)
+    executor = SingleThreadedExecutor()
+    executor.add_node(lab)
+    signal.signal(signal.SIGTERM, lambda *_: lab.stop_event.set())
+    print("READY", flush=True)
+    try:
+        while not lab.stop_event.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    lab.stop_event.set()
+    print("STATS " + json.dumps(lab.stats), flush=True)
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
