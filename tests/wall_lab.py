@@ -6,7 +6,8 @@ Why: the twin's hardware-like mode is the twin's own code; a test of what real h
 sends must not be produced by the code it tests. Here each stream is published from its own
 OS-timer thread (absolute deadlines with time.sleep: a wake-up that comes late is followed
 by a catch-up, as host timers and USB/serial drivers do), each sample is stamped with the
-host clock when it is read and its value computed at that stamp. Services answer after a
+host clock when it is read and its value computed at that stamp; a sender thread publishes
+what was read every SEND_PERIOD_S (as a USB driver's transfers). Services answer after a
 random delay. Optionally samples are really dropped: each with probability 1/`drop_every`,
 and one burst of `burst_s` of /imu/data starting `burst_after_s` into the first static
 window (from /calibration/progress).
@@ -31,6 +32,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +51,7 @@ from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion  # noqa: E402
 
 AXES = ("outer", "middle", "inner")
 DEG = math.pi / 180.0
+SEND_PERIOD_S = 0.005  # what was read is sent this often (a USB driver's transfers)
 IMU_ERRORS = {  # the same values as tests/graph/test_nodes.IMU_ERRORS (row-major M)
     "gyro": SensorErrors((1e-5, -2e-5, 3e-5), (1e-4, -2e-4, 3e-4),
                          ((0.0, 1e-4, -2e-4), (3e-4, 0.0, -1e-4), (2e-4, -3e-4, 0.0))),
@@ -107,8 +110,10 @@ class Table:
                                           velocity=list(self.v), all_settled=all(settled))
 
 
-def timer_thread(period_s: float, tick, stop: threading.Event) -> threading.Thread:
-    """Call tick() every period on absolute deadlines (a late wake-up catches up)."""
+def timer_thread(period_s: float, tick, stop: threading.Event, stats: dict
+                 ) -> threading.Thread:
+    """Call tick() every period on absolute deadlines (a late wake-up catches up); the
+    largest lateness goes to stats['max_late_s']."""
     def loop() -> None:
         deadline = time.monotonic()
         while not stop.is_set():
@@ -116,6 +121,8 @@ def timer_thread(period_s: float, tick, stop: threading.Event) -> threading.Thre
             delay = deadline - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+            else:
+                stats["max_late_s"] = max(stats["max_late_s"], -delay)
             tick()
     thread = threading.Thread(target=loop, daemon=True)
     thread.start()
@@ -143,13 +150,17 @@ class WallLab(Node):
                                  self.on_progress, 10)
         self.burst: tuple[int, int] | None = None  # host ns span of the IMU burst drop
         self.stats = {"imu": 0, "joint_states": 0, "dropped_imu": 0, "dropped_joints": 0,
-                      "answers": 0}
+                      "answers": 0, "max_late_s": 0.0}
         self.stop_event = threading.Event()
+        # read by the timers (stamp and state only: cheap), sent by the sender thread
+        self.imu_reads: deque[tuple] = deque()
+        self.joint_reads: deque[tuple] = deque()
         if args.joint_rate == args.imu_rate:  # one tick reads both drivers
-            timer_thread(1.0 / args.imu_rate, self.tick_both, self.stop_event)
+            timer_thread(1.0 / args.imu_rate, self.tick_both, self.stop_event, self.stats)
         else:
-            timer_thread(1.0 / args.imu_rate, self.tick_imu, self.stop_event)
-            timer_thread(1.0 / args.joint_rate, self.tick_joints, self.stop_event)
+            timer_thread(1.0 / args.imu_rate, self.tick_imu, self.stop_event, self.stats)
+            timer_thread(1.0 / args.joint_rate, self.tick_joints, self.stop_event, self.stats)
+        threading.Thread(target=self.sender, daemon=True).start()
 
     # --- streams ----------------------------------------------------------------------------
     def dropped(self) -> bool:
@@ -157,42 +168,63 @@ class WallLab(Node):
 
     def tick_both(self) -> None:
         state = self.table.read()
-        self.publish_imu(state)
-        self.publish_joints(state)
+        self.read_imu(state)
+        self.read_joints(state)
 
     def tick_imu(self) -> None:
-        self.publish_imu(self.table.read())
+        self.read_imu(self.table.read())
 
     def tick_joints(self) -> None:
-        self.publish_joints(self.table.read())
+        self.read_joints(self.table.read())
 
-    def publish_imu(self, state: tuple) -> None:
-        stamp, p, v, a = state
+    def read_imu(self, state: tuple) -> None:
+        """A sample read: its stamp and the state at that stamp (sent by `sender`)."""
+        stamp = state[0]
         in_burst = self.burst is not None and self.burst[0] <= stamp < self.burst[1]
         if in_burst or self.dropped():
             self.stats["dropped_imu"] += 1
-            return
-        omega, force = uut_motion(JointMotion(p[None], v[None], a[None]), self.lab, self.mount)
-        gyro = IMU_ERRORS["gyro"].apply(omega)[0]
-        accel = IMU_ERRORS["accel"].apply(force)[0]
+        else:
+            self.imu_reads.append(state)
+
+    def read_joints(self, state: tuple) -> None:
+        if self.dropped():
+            self.stats["dropped_joints"] += 1
+        else:
+            self.joint_reads.append(state)
+
+    def sender(self) -> None:
+        """Send what was read every SEND_PERIOD_S (the IMU's in bursts, as USB transfers)."""
+        while not self.stop_event.is_set():
+            time.sleep(SEND_PERIOD_S)
+            imu = [self.imu_reads.popleft() for _ in range(len(self.imu_reads))]
+            joints = [self.joint_reads.popleft() for _ in range(len(self.joint_reads))]
+            if imu:
+                self.send_imu(imu)
+            for state in joints:
+                self.publish_joints(state)
+
+    def send_imu(self, reads: list[tuple]) -> None:
+        stamps = [r[0] for r in reads]
+        p, v, a = (np.array([r[k] for r in reads]) for k in (1, 2, 3))
+        omega, force = uut_motion(JointMotion(p, v, a), self.lab, self.mount)
+        gyro = IMU_ERRORS["gyro"].apply(omega)
+        accel = IMU_ERRORS["accel"].apply(force)
         if self.args.noise:
-            gyro = gyro + self.rng.normal(0.0, 2e-5, 3)
-            accel = accel + self.rng.normal(0.0, 2e-4, 3)
-        msg = Imu()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-        msg.header.frame_id = "uut"
-        msg.orientation_covariance[0] = -1.0
-        g, f = msg.angular_velocity, msg.linear_acceleration
-        g.x, g.y, g.z = (float(x) for x in gyro)
-        f.x, f.y, f.z = (float(x) for x in accel)
-        self.pub_imu.publish(msg)
-        self.stats["imu"] += 1
+            gyro = gyro + self.rng.normal(0.0, 2e-5, gyro.shape)
+            accel = accel + self.rng.normal(0.0, 2e-4, accel.shape)
+        for stamp, w, f in zip(stamps, gyro.tolist(), accel.tolist()):
+            msg = Imu()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+            msg.header.frame_id = "uut"
+            msg.orientation_covariance[0] = -1.0
+            g, acc = msg.angular_velocity, msg.linear_acceleration
+            g.x, g.y, g.z = w
+            acc.x, acc.y, acc.z = f
+            self.pub_imu.publish(msg)
+            self.stats["imu"] += 1
 
     def publish_joints(self, state: tuple) -> None:
         stamp, p, v, _ = state
-        if self.dropped():
-            self.stats["dropped_joints"] += 1
-            return
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
         msg.name = list(AXES)

@@ -190,7 +190,7 @@ def test_hardware_bag_recovers_the_injected_errors(tmp_path, case):
 def test_a_hole_that_could_move_the_mean_is_refused_and_the_retry_given_up_when_the_table_left(
         tmp_path):
     """50 ms of /imu/data (10 of 200 samples) in a 1 s static window could move its mean by
-    sqrt(10 x 12 / 400) = 0.55 of its 1-sigma (loss_rule), over the 0.25 allowed: refused.
+    sqrt(10 x 12 / 400) = 0.55 of its 1-sigma (loss_rule), over the 0.5 allowed: refused.
     The retry needs 0.3 + 1 s more, but this table holds the pose only 2.1 s: it leaves
     during the retry's window, which is given up, never averaged over the move."""
     label = "+x up"
@@ -201,7 +201,7 @@ def test_a_hole_that_could_move_the_mean_is_refused_and_the_retry_given_up_when_
     refusals = doc["run"]["refusals"]
     assert refusals[0] == (f"pose '{label}': /imu/data lost 10 of 200 samples in 1 hole(s) "
                            "inside the averaging window: they could move its mean by 0.55 of "
-                           "its 1-sigma, more than max_loss_shift_sigma = 0.25: not averaged")
+                           "its 1-sigma, more than max_loss_shift_sigma = 0.5: not averaged")
     assert refusals[1].startswith(f"pose '{label}': the table left the pose after 0.")
     assert warnings == [refusals[0], f"pose '{label}': retry 1 of 2: a new window at the same "
                         "pose", refusals[1]]  # given up: every reason stays a warning
@@ -235,7 +235,7 @@ def test_a_refused_window_is_retried_where_the_table_holds_the_pose(tmp_path):
 def test_a_few_lost_samples_are_averaged_and_counted(tmp_path):
     """One /imu/data sample lost in each of three windows and a 70 ms pause of /joint_states
     in a rate and a static window (a table driver's poll that stalled): under both limits
-    (shift sqrt(3 / 400) of a 1-sigma; 70 ms < 0.1 of a 4 s turn and of a 1 s window), so
+    (shift sqrt(3 / 400) of a 1-sigma, under 0.5; 70 ms < 0.1 of a 4 s turn and of a 1 s window), so
     every pose is averaged, the losses are in results.yaml, and the estimate is exact: the
     IMU's values and the reference are taken at the same stamps, and the reference motion
     of a held or constant-rate pose interpolates exactly across the pause."""

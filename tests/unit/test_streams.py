@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from labtwin.streams import CATCHUP_SAMPLES, StreamStats
+from labtwin.streams import CATCHUP_S, StreamStats
 
 
 def test_period_gaps_duplicates_and_late_samples_by_hand():
@@ -76,14 +76,16 @@ def test_periods_a_timer_skipped_are_lost_samples():
 
 def test_a_hole_still_being_judged_counts_what_it_lost_so_far():
     """Right after a long interval the loss is provisional (the stream may still catch
-    up); CATCHUP_SAMPLES later it is final."""
+    up); once a sample comes CATCHUP_S after it, it is final."""
     stamps = read_times(skip_missed=False)
     stats = StreamStats("/imu/data", period_s=P_NS * 1e-9)
     stats.accept(stamps[:101])  # up to the late sample: 3 periods' worth look missing
     assert stats.lost == 3 and stats.gaps == 1
     stats.accept(stamps[101:104])  # the catch-up
     assert stats.lost == 0 and stats.gaps == 0
-    stats.accept(stamps[104:104 + CATCHUP_SAMPLES])
+    assert stats.undecided(0, 1e12)
+    stats.accept(stamps[104:104 + round(CATCHUP_S / 2.5e-3) + 3])
+    assert not stats.undecided(0, 1e12)
     assert stats.lost == 0 and stats.report()["gaps"] == 0
 
 

@@ -176,6 +176,9 @@ def run_replay(source: BagSource, replay: Replay) -> None:
         for topic, (stamps, raws, logs) in held.items():
             seq.add_many(topic, stamps, raws, logs)
         pump(replay)
+        for event in seq.end_of_streams():  # judge what waited for samples to come
+            on_event(replay, event)
+        pump(replay)
     except CdrError as exc:
         raise OfflineError(f"bag {source.path}, {exc}") from exc
     replay.warnings.extend(replay.refused)  # refused as the bag ended: not retried

@@ -43,7 +43,7 @@ SCHEMA = {
                          "catch up within the next 64 samples (labtwin.streams)", 1.01, 1000.0),
     "joint_states_gap_periods": Param("float", 0.0, "gap_periods of /joint_states alone "
                                       "(periods; 0 = gap_periods)", 0.0, 1000.0),
-    "max_loss_shift_sigma": Param("float", 0.25, "a window is refused when the IMU samples it "
+    "max_loss_shift_sigma": Param("float", 0.5, "a window is refused when the IMU samples it "
                                   "lost could move its mean by more than this fraction of its "
                                   "1-sigma (loss_rule)", 0.0, 1000.0),
     "max_gap_fraction": Param("float", 0.1, "a window is refused when a stream has a hole "

@@ -174,6 +174,9 @@ class Sequencer:
             raise ValueError("empty schedule: expected at least one step")
         self.steps, self.rule, self.lab, self.mount = list(steps), rule, lab, mount
         self.loss_rule, self.retries = loss_rule or LossRule.from_params(SCHEMA_DEFAULTS), retries
+        # judge a window's long intervals before deciding it (the streams may catch up);
+        # the twin's lockstep holds the clock at the window's end, so it decides at once
+        self.await_judgement = True
         self.retried = 0  # refused windows at the current step
         self.refusals: list[str] = []  # every 'refused' line, in order (results.yaml)
         self.retries_used = 0  # new windows over the whole run
@@ -353,10 +356,23 @@ class Sequencer:
             return True
         end_covered = (w.imu_end_ns is not None and w.js_last_ns is not None
                        and w.js_last_ns >= w.imu_end_ns)
-        if end_covered:
+        if end_covered and not (self.await_judgement and self._undecided(w)):
             self._finish(events)
             return True
         return progressed
+
+    def _undecided(self, w: _Window) -> bool:
+        """A stream may still catch up a long interval inside the window (wait for it:
+        labtwin.streams.CATCHUP_S of its samples)."""
+        imu, js = self._frozen(w)
+        return (imu.undecided(w.imu_first_ns, w.imu_end_ns)
+                or js.undecided(w.start_ns, w.js_last_ns))
+
+    def end_of_streams(self) -> list[Event]:
+        """No sample will follow (a bag's end): judge what is still waiting, advance."""
+        for stream in self.streams.values():
+            stream.stats.finish()
+        return self.advance()
 
     def _window_joints(self, w: _Window) -> bool:
         """Feed joint samples: until the end is known (a rate window's turns), then up to
@@ -452,12 +468,18 @@ class Sequencer:
         imu.pos = stop
         return True
 
-    def _window_holes(self, w: _Window) -> dict[str, list[Gap]]:
-        """Each stream's holes in the span it averaged (streams.StreamStats: a period not
-        yet frozen is frozen from the samples up to the window's end)."""
+    def _frozen(self, w: _Window) -> tuple[StreamStats, StreamStats]:
+        """Both streams' stats, a period not yet frozen frozen from the samples up to the
+        window's end (the same samples online and offline)."""
         imu, js = self.streams[IMU_DATA].stats, self.streams[JOINT_STATES].stats
         imu.freeze(w.imu_end_ns)
         js.freeze(w.js_last_ns)
+        return imu, js
+
+    def _window_holes(self, w: _Window) -> dict[str, list[Gap]]:
+        """Each stream's holes in the span it averaged (streams.StreamStats: a period not
+        yet frozen is frozen from the samples up to the window's end)."""
+        imu, js = self._frozen(w)
         return {IMU_DATA: imu.holes_between(w.imu_first_ns, w.imu_end_ns),
                 JOINT_STATES: js.holes_between(w.start_ns, w.js_last_ns)}
 
@@ -577,5 +599,7 @@ def sequencer_from_params(p: Mapping) -> Sequencer:
                               else 0.0)}
     gaps = {IMU_DATA: p["gap_periods"],
             JOINT_STATES: p.get("joint_states_gap_periods") or p["gap_periods"]}
-    return Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods, gaps,
-                     LossRule.from_params(p), p["window_retries"])
+    seq = Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods, gaps,
+                    LossRule.from_params(p), p["window_retries"])
+    seq.await_judgement = not p["use_sim_time"]
+    return seq

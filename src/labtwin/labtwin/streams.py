@@ -12,12 +12,14 @@ Rules (one place for node, replay and results.yaml; docs/streams.md states them 
            a drop). Frozen then; a window that closes earlier freezes it from the samples
            up to its end (`freeze`).
   loss     judged by count, not by one interval: an interval over `gap_periods` x period
-           is a candidate, anchored at the sample before it (stamp s_a, ordinal a). Each of
-           the next CATCHUP_SAMPLES samples j says how many samples are missing between the
-           anchor and itself, rint((s_j - s_a) / period) - (j - a); the candidate lost the
-           smallest of these (at least 0). A sample read late and followed by a catch-up
-           (any host timer, USB or serial driver) is on time on average: it loses nothing.
-           A candidate that lost samples is a hole (`Gap`), `gaps` counts them.
+           is a candidate, anchored at the sample before it (stamp s_a, ordinal a). Each sample
+           j stamped up to CATCHUP_S after the interval says how many samples are missing
+           between the anchor and itself, rint((s_j - s_a) / period) - (j - a) (samples
+           are read late, never early: lateness only adds to it); the candidate lost the
+           smallest of these (at least 0), judged once a sample past CATCHUP_S came. A
+           sample read late and followed by a catch-up (any host timer, USB or serial
+           driver) is on time on average: it loses nothing. A candidate that lost samples
+           is a hole (`Gap`), `gaps` counts them.
   jitter   |interval - period| of the intervals that lost nothing: the p99 and the max in
            results.yaml (histogram of log-spaced bins, JITTER_BINS_PER_DECADE per decade
            from 1 ns).
@@ -38,7 +40,7 @@ import numpy as np
 
 PERIOD_INTERVALS = 400
 PERIOD_SPAN = 16
-CATCHUP_SAMPLES = 64  # samples after a long interval in which a stream may catch up
+CATCHUP_S = 0.5  # time after a long interval in which a stream may catch up
 DRIFT_BIN_S = 1.0
 GAP_PERIODS = 1.5
 JITTER_BINS_PER_DECADE = 40
@@ -64,21 +66,18 @@ class _Candidate:
     end_ns: int  # stamp of the sample after the long interval
     interval_ns: int
     lost: int | None = None  # smallest count of missing samples so far
-    seen: int = 0  # samples after the anchor judged so far
+    judged: bool = False  # a sample past the catch-up time has come
 
     def update(self, stamps: np.ndarray, ordinals: np.ndarray, period_ns: float) -> None:
-        take = min(len(stamps), CATCHUP_SAMPLES - self.seen)
-        if take <= 0:
+        if self.judged or not len(stamps):
             return
-        missing = (np.rint((stamps[:take] - self.anchor_ns) / period_ns).astype(np.int64)
-                   - (ordinals[:take] - self.anchor))
-        low = int(missing.min())
-        self.lost = low if self.lost is None else min(self.lost, low)
-        self.seen += take
-
-    @property
-    def judged(self) -> bool:
-        return self.seen >= CATCHUP_SAMPLES
+        take = int(np.searchsorted(stamps, self.end_ns + CATCHUP_S * 1e9, side="right"))
+        self.judged = take < len(stamps)
+        if take:
+            missing = (np.rint((stamps[:take] - self.anchor_ns) / period_ns).astype(np.int64)
+                       - (ordinals[:take] - self.anchor))
+            low = int(missing.min())
+            self.lost = low if self.lost is None else min(self.lost, low)
 
     def gap(self) -> Gap | None:
         lost = max(0, self.lost or 0)
@@ -240,6 +239,11 @@ class StreamStats:
         the span [lo_ns, hi_ns] of stamps."""
         return [g for g in (*self._holes, *self._pending_gaps())
                 if g.end_ns > lo_ns and g.start_ns < hi_ns]
+
+    def undecided(self, lo_ns: float, hi_ns: float) -> bool:
+        """Whether a long interval overlapping [lo_ns, hi_ns] is still being judged (the
+        stream may yet catch up within CATCHUP_S)."""
+        return any(c.end_ns > lo_ns and c.anchor_ns < hi_ns for c in self._pending)
 
     def forget_before(self, stamp_ns: float) -> None:
         """Drop the judged holes that end before `stamp_ns` (memory stays bounded)."""
