@@ -384,7 +384,7 @@ class CalibrationNode(Node):
             if self.lockstep:
                 self.window_step = self.seq.steps[event.step_index]
                 self.hold = lockstep_hold(event, self.window_step, self.rate_hz)
-            self.publish_progress()
+            self.publish_progress(self.seq.window.start_ns)
         elif event.kind == "refused":  # retried, or left out: the others may still suffice
             self.get_logger().warning(event.message)
         elif event.kind == "retry":  # the same pose settles again: no table command
@@ -453,14 +453,21 @@ class CalibrationNode(Node):
         else:
             self.seq.command_effective(None)
             self.grant(max(0, self.processed()) + self.window)
+        self.publish_progress(self.seq.command_ns)  # where the command acts: for a replay
         self.next_check = 0
         self.advance()
 
     # --- result -------------------------------------------------------------------------------
-    def publish_progress(self) -> None:
+    def publish_progress(self, stamp_ns: int | None = None) -> None:
+        """/calibration/progress (and the runner's PROGRESS line). `stamp_ns`, the header
+        stamp: in phase 'settle' the joint-state stamp after which the step's command acts,
+        in phase 'window' the window's start, on the streams' clock (offline.py follows
+        them in a bag); zero otherwise."""
         step, number = self.seq.step, self.seq.step_index + 1
         msg = CalibrationProgress(step=number, steps=len(self.steps), label=step.label,
                                   phase=self.phase)
+        if stamp_ns is not None:
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
         self.pub_progress.publish(msg)
         elapsed = self.seq.seconds(self.seq.streams[rc.JOINT_STATES].latest)
         print(f"PROGRESS step={number} steps={len(self.steps)} "

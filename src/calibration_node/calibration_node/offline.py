@@ -2,10 +2,14 @@
 online node, driven by the bag's /imu/data and /joint_states samples by their stamps, and the
 same estimate and results document (`procedure.results_document`).
 
-Commands: step 0 acts from the first joint sample. On the twin's bag (use_sim_time) step
-k + 1 acts where the node's lockstep hold put it (sequencer.lockstep_command_index), so the
-replay averages exactly the online samples; on a real-hardware bag (wall time) the next
-step's settle detection starts right after the window closed (sequencer docstring).
+Commands: on the twin's bag (use_sim_time) step 0 acts from the first joint sample and step
+k + 1 where the node's lockstep hold put it (sequencer.lockstep_command_index), so the
+replay averages exactly the online samples. On a wall-time bag each step acts where the
+online node said it did: the stamp of its /calibration/progress message in phase 'settle'
+(the joint-state stamp after which the command showed), so the replay averages the windows
+the node averaged even when the bag starts late; where the bag has no such message (another
+recorder, an older bag, a truncated bag read in one pass) step 0 acts from the first joint sample and the next step's settle
+detection starts right after the window closed (sequencer docstring).
 
 Reading is streaming, by MCAP chunks: each stream's samples go to the sequencer in stamp
 order (sorted per batch, the newest REORDER_S held back until the next batch, so a bag
@@ -25,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rosbags.serde import SerdeError
 
 from calibration_node import procedure
 from calibration_node.plan import resolve_schedule_file
@@ -39,16 +44,17 @@ from calibration_node.sequencer import (
     run_block,
     sequencer_from_params,
 )
-from labtwin.bag import BagError, BagSource, imu_errors_block
+from labtwin.bag import BagError, BagSource, imu_errors_block, typestore
 from labtwin.cdr import CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import BUILTIN_SCHEDULES, Step
-from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
+from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
 
 NODE = "calibration_node"
 EXPECTED_TYPES = {IMU_DATA: "sensor_msgs/msg/Imu", JOINT_STATES: "sensor_msgs/msg/JointState"}
+PROGRESS_TYPE = "lab_interfaces/msg/CalibrationProgress"
 
 
 class OfflineError(ValueError):
@@ -70,6 +76,7 @@ class Replay:
     warnings: list[str] = field(default_factory=list)
     truth_raw: bytes | None = None
     hold: int = 0  # lockstep: the open window's first hold (sequencer.lockstep_hold)
+    commands: dict[int, int] = field(default_factory=dict)  # step -> stamp it acted after
     refused: list[str] = field(default_factory=list)  # this step's, until retried or not
     window_step: Step | None = None
 
@@ -113,6 +120,8 @@ def calibrate_bag(bag_dir: str | Path, params: Mapping, correct: ImuTransform | 
     replay.seq.imu_correction = correct
     try:
         check_topics(source)
+        if not replay.lockstep:
+            replay.commands = recorded_commands(source, replay.warnings)
         run_replay(source, replay)
         check_streams(source, replay)
         doc = document(replay, params, source)
@@ -156,11 +165,31 @@ def check_streams(source: BagSource, replay: Replay) -> None:
                                "the stream's nominal rate (or 0 to estimate it)")
 
 
+def recorded_commands(source: BagSource, warnings: list[str]) -> dict[int, int]:
+    """Step index -> the stamp after which its command acted online (the node's
+    /calibration/progress in phase 'settle', stamped; CalibrationNode.publish_progress)."""
+    store, commands = typestore(), {}
+    types = source.topic_types()  # None: a truncated bag, streamed once (its own rule)
+    if types is None or CALIBRATION_PROGRESS not in types:
+        return commands  # (rosbags reads every topic for an empty connection list)
+    try:
+        for _, _, raw in source.messages([CALIBRATION_PROGRESS]):
+            msg = store.deserialize_cdr(raw, PROGRESS_TYPE)
+            stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            if msg.phase == "settle" and stamp > 0 and msg.step >= 1:
+                commands.setdefault(int(msg.step) - 1, stamp)
+    except (SerdeError, ValueError, IndexError, KeyError, TypeError, struct.error) as exc:
+        warnings.append(f"{CALIBRATION_PROGRESS} is malformed ({type(exc).__name__}): the "
+                        "replay places the commands by its own rule")
+        return {}
+    return commands
+
+
 def run_replay(source: BagSource, replay: Replay) -> None:
     """Feed the bag's samples to the sequencer by their stamps, each stream in stamp order
     (sorted per batch, REORDER_S held back), keeping the first /imu/injected_errors."""
     seq = replay.seq
-    seq.command_effective(None)  # step 0: from the first joint sample
+    seq.command_effective(replay.commands.get(0))  # else from the first joint sample
     held: dict[str, tuple[np.ndarray, list[bytes], np.ndarray | None]] = {}
     try:
         for batch in source.batches((*STREAMS, IMU_INJECTED_ERRORS)):
@@ -239,7 +268,7 @@ def command_stamp(replay: Replay) -> int:
     """The stamp after which the next command shows (command_effective)."""
     seq = replay.seq
     if not replay.lockstep:
-        return seq.closed_ns
+        return replay.commands.get(seq.step_index, seq.closed_ns)
     rate = replay.params["sample_rate_hz"]
     index = lockstep_command_index(replay.window_step, replay.hold,
                                    sample_index(seq.closed_ns, rate), rate)
