@@ -8,8 +8,9 @@ replay averages exactly the online samples. On a wall-time bag each step acts wh
 online node said it did: the stamp of its /calibration/progress message in phase 'settle'
 (the joint-state stamp after which the command showed), so the replay averages the windows
 the node averaged even when the bag starts late; where the bag has no such message (another
-recorder, an older bag, a truncated bag read in one pass) step 0 acts from the first joint sample and the next step's settle
-detection starts right after the window closed (sequencer docstring).
+recorder, an older bag, a truncated bag read in one pass) step 0 acts from the first joint
+sample and the next step's settle detection starts right after the window closed (sequencer
+docstring).
 
 Reading is streaming, by MCAP chunks: each stream's samples go to the sequencer in stamp
 order (sorted per batch, the newest REORDER_S held back until the next batch, so a bag
