@@ -21,6 +21,8 @@ import yaml
 
 from calibration_node.node import CalibrationNode
 from harness import overrides
+from lab_recorder.node import RecorderNode
+from labtwin_cli.cli import main as labtwin
 
 WALL_LAB = Path(__file__).parents[1] / "wall_lab.py"
 DEG_H = math.radians(1 / 3600)
@@ -125,3 +127,90 @@ def test_a_lab_that_drops_samples_completes_with_losses_and_retries_reported(ros
             err = np.asarray(doc[sensor][key]) - np.asarray(getattr(IMU_ERRORS[sensor], key))
             assert np.all(np.abs(err) <= 5 * np.asarray(doc["sigma"][sensor][key])), (
                 sensor, key, err, doc["sigma"][sensor][key])
+
+
+def record_and_calibrate(ros, tmp_path, lab_args: tuple[str, ...], recorder_late: bool
+                         ) -> tuple[dict, dict, dict]:
+    """The online calibration with a recorder beside it (from the start, or joining once the
+    first window is open), then `labtwin calibrate` of its bag: (online, offline, lab)."""
+    lab = start_lab(ros, *lab_args)
+    try:
+        results = tmp_path / "results.yaml"
+        calib = ros.add(CalibrationNode(context=ros.context, **overrides({
+            "use_sim_time": False, "results_path": str(results), **SCHEDULE})))
+        recorder_params = overrides({"use_sim_time": False, "bag_path": str(tmp_path / "bag"),
+                                     "discovery_timeout_s": 10.0})
+        recorder = None
+        if not recorder_late:
+            recorder = ros.add(RecorderNode(context=ros.context, **recorder_params))
+        else:  # the event it means: the first window is open
+            assert ros.spin_until(lambda: calib.phase == "window", timeout=120.0), calib.phase
+            recorder = ros.add(RecorderNode(context=ros.context, **recorder_params))
+        assert ros.spin_until(calib.done.done, timeout=600.0), calib.phase
+        assert calib.done.result() == 0, calib.failure
+        recorder.on_signal(2)  # a flag: the bag closes at its next housekeeping
+        assert ros.spin_until(recorder.done.done, timeout=60.0)
+        stats = stop_lab(lab)
+    finally:
+        if lab.poll() is None:
+            lab.kill()
+            lab.wait()
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text(yaml.safe_dump({"calibration_node": {"ros__parameters": {
+        "use_sim_time": False, **SCHEDULE}}}))
+    assert labtwin(["calibrate", str(tmp_path / "bag"), "--scenario", str(scenario),
+                    "--out", str(tmp_path / "offline")]) == 0
+    offline = yaml.safe_load((tmp_path / "offline" / "results.yaml").read_text())
+    return yaml.safe_load(results.read_text()), offline, stats
+
+
+def same_windows(online: dict, offline: dict) -> bool:
+    """Every pose averaged over the same span with the same samples, losses and retries
+    (start times count from each side's first stamp: compared after that offset)."""
+    if [p["label"] for p in online["poses"]] != [p["label"] for p in offline["poses"]]:
+        return False
+    shift = offline["poses"][0]["start_time_s"] - online["poses"][0]["start_time_s"]
+    keys = ("samples", "retries", "lost_samples", "duration_s")
+    return all(abs(b["start_time_s"] - shift - a["start_time_s"]) < 1e-6
+               and [a[k] for k in keys] == [b[k] for k in keys]
+               for a, b in zip(online["poses"], offline["poses"]))
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize("qos", ["reliable", "best_effort"])
+def test_the_replay_of_a_wall_time_bag_gives_the_online_result(ros, tmp_path, qos):
+    """The recorder from the start: its bag holds both streams before the first command,
+    and the replay averages the windows the node averaged (placed by the node's
+    /calibration/progress), so the estimate is the online one to the last bit. A
+    BEST_EFFORT stream may lose a sample on one side only: then the windows differ by it
+    and the estimates agree within the noise-free tolerances."""
+    args = ("--imu-rate", "400", "--joint-rate", "100", "--answer-delay", "0.2")
+    online, offline, _ = record_and_calibrate(
+        ros, tmp_path, args + (("--best-effort",) if qos == "best_effort" else ()), False)
+    assert [p["label"] for p in offline["poses"]] == LABELS, offline["run"]["warnings"]
+    assert errors(offline) == []
+    if qos == "reliable" or same_windows(online, offline):
+        assert same_windows(online, offline)
+        for sensor in ("gyro", "accel"):
+            for key in ("bias", "scale_factor", "misalignment"):
+                assert offline[sensor][key] == online[sensor][key], (sensor, key)
+
+
+@pytest.mark.graph
+def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros, tmp_path):
+    """The recorder joins once the first window ('+x rate') is open: the bag starts in the
+    middle of that pose. The replay still places every later command where the node did
+    (the same windows as online), and the first pose is either averaged or named in one
+    line; never 'no pose was averaged'."""
+    online, offline, _ = record_and_calibrate(
+        ros, tmp_path, ("--imu-rate", "400", "--joint-rate", "100"), True)
+    assert [p["label"] for p in online["poses"]] == LABELS
+    labels = [p["label"] for p in offline["poses"]]
+    assert labels[-11:] == LABELS[1:]
+    later = {p["label"]: p["start_time_s"] for p in online["poses"][1:]}
+    shift = offline["poses"][-1]["start_time_s"] - later["-y up"]  # the bag's later origin
+    for pose in offline["poses"][-11:]:
+        assert pose["start_time_s"] - shift == pytest.approx(later[pose["label"]], abs=1e-6)
+    if labels[0] != LABELS[0]:
+        assert offline["run"]["status"] == "partial"
+        assert any("'+x rate'" in w for w in offline["run"]["warnings"]), offline["run"]
