@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SensorErrors.msg"
   "msg/CalibrationProgress.msg"
   "msg/CalibrationResult.msg"
+  "msg/RecorderStatus.msg"
   "srv/MoveAxes.srv"
   "srv/SpinAxis.srv"
   "srv/StopAxes.srv"

@@ -33,7 +33,7 @@ from calibration_node.sequencer import (
     run_block,
     sequencer_from_params,
 )
-from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit
+from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
@@ -213,6 +213,11 @@ class CalibrationNode(Node):
         self.started = time.monotonic()
         if self.p["stream_qos"] != "auto":
             self.subscribe()
+        self.recorder_streams: list[str] = []  # what the recorder has written (wall time)
+        self.recorder_since: float | None = None  # when the wait for it began
+        if self.p["wait_for_recorder"] and not self.lockstep:
+            self.create_subscription(RecorderStatus, rc.RECORDER_STATUS, self.on_recorder,
+                                     rc.latched_qos())
         self.startup_timer = rc.steady_timer(self, 0.05, self.check_startup)
         self.last_progress = (0, time.monotonic())
         rc.steady_timer(self, 1.0, self.check_stall)
@@ -273,16 +278,42 @@ class CalibrationNode(Node):
         missing = [f"service {c.srv_name}" for c in self.table.values()
                    if not c.service_is_ready()]
         missing += [problem for t in STREAM_TYPES if (problem := self.stream_problem(t))]
-        if not missing:
-            self.startup_timer.cancel()
-            if not self.stream_qos:
-                self.subscribe()
-            self.started_schedule = True
-            self.grant(0)
-            self.start_step()
-        elif time.monotonic() - self.started > self.p["startup_timeout_s"]:
-            self.fail(f"timed out after {self.p['startup_timeout_s']} s waiting for "
-                      + ", ".join(missing))
+        if missing:
+            if time.monotonic() - self.started > self.p["startup_timeout_s"]:
+                self.fail(f"timed out after {self.p['startup_timeout_s']} s waiting for "
+                          + ", ".join(missing))
+            return
+        if not self.stream_qos:
+            self.subscribe()
+        if not self.recorder_ready():
+            return
+        self.startup_timer.cancel()
+        self.started_schedule = True
+        self.grant(0)
+        self.start_step()
+
+    def recorder_ready(self) -> bool:
+        """Whether the first command may go: at wall time with `wait_for_recorder`, once the
+        recorder has written both streams (so the bag holds them from before it); in
+        lockstep the clock produces nothing before every consumer's credit, the recorder's
+        included, so the bag holds them from the first sample anyway."""
+        if self.lockstep or not self.p["wait_for_recorder"]:
+            return True
+        written = set(self.recorder_streams)
+        if written >= set(STREAM_TYPES):
+            return True
+        if self.recorder_since is None:
+            self.recorder_since = time.monotonic()
+        elif time.monotonic() - self.recorder_since > self.p["recorder_timeout_s"]:
+            missing = ", ".join(t for t in STREAM_TYPES if t not in written)
+            self.fail(f"timed out after {self.p['recorder_timeout_s']} s waiting for the "
+                      f"recorder to write {missing} ({rc.RECORDER_STATUS}: "
+                      + (f"it has written {', '.join(sorted(written))}" if written else
+                         "no status from a recorder") + "): the bag would miss the start")
+        return False
+
+    def on_recorder(self, msg: RecorderStatus) -> None:
+        self.recorder_streams = list(msg.streams)
 
     def expected_qos(self, topic: str) -> QoSProfile | None:
         """The QoS a publisher must be compatible with (None: auto adapts to any)."""

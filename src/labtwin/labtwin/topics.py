@@ -13,6 +13,7 @@ IMU_INJECTED_ERRORS = "/imu/injected_errors"
 CALIBRATION_PROGRESS = "/calibration/progress"
 CALIBRATION_RESULT = "/calibration/result"
 DIAGNOSTICS = "/diagnostics"
+RECORDER_STATUS = "/recorder/status"  # lab_interfaces/RecorderStatus, latched
 SRV_MOVE = "/turntable/move_axes"
 SRV_SPIN = "/turntable/spin_axis"
 SRV_STOP = "/turntable/stop"
