@@ -244,6 +244,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    early_signals.release()  # where install() did not match: still blocked by the starter
     for signum in early_signals.take():  # arrived while importing / building the node
         on_signal(signum, None)
     steady_timer(node, 0.1, Heartbeat(node.get_name()))  # also hands Python the signals

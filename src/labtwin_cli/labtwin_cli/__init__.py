@@ -2,4 +2,4 @@
 
 from labtwin.early_signals import exit_quietly
 
-exit_quietly("labtwin", "labtwin: interrupted (Ctrl-C) before anything started")
+exit_quietly("labtwin", "labtwin_cli", "labtwin")  # scripts/labtwin starts `-m labtwin_cli`

@@ -10,6 +10,7 @@ import signal
 import sys
 import warnings
 
+from labtwin.early_signals import interrupt
 from labtwin_cli import commands
 
 
@@ -43,9 +44,11 @@ def _one_line_warnings(command: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Ctrl-C in any phase of any command: one line and exit 130, never a traceback (a
-    command that has started something, `labtwin run`, stops it first and says so)."""
+    """Ctrl-C (or a SIGTERM) in any phase of any command: one line and exit 130, never a
+    traceback (a command that has started something, `labtwin run`, stops it first and says
+    so). Before this, labtwin_cli's import ended the command at once (early_signals)."""
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, interrupt)  # a `kill` stops a command as Ctrl-C does
     command = ""
     try:
         parser, handlers = build_parser()

@@ -23,7 +23,7 @@ from typing import IO
 import yaml
 
 from calibration_node.plan import resolve_schedule_file
-from labtwin import diskspace, heartbeat
+from labtwin import diskspace, early_signals, heartbeat
 from labtwin.params import COMMON, Param, ParameterError, load_scenario, validate
 from labtwin.topics import IMU_DATA
 from labtwin_cli import report, results, rundir, shm
@@ -264,14 +264,20 @@ def batch_scheduling() -> None:
 
 def _child_setup(batch: bool) -> Callable[[], None]:
     def setup() -> None:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)  # held by Run.start
+        # SIGINT / SIGTERM stay blocked (Run.start holds them) through the node's python
+        # start-up, which could lose one (labtwin.early_signals): its package's import
+        # unblocks them, and one sent meanwhile ends it then. Default dispositions, not an
+        # ignore inherited from the runner's parent (`&` in sh ignores SIGINT), which exec
+        # keeps and which would discard a stop instead of holding it.
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, signal.SIG_DFL)
         _die_with_parent()
         if batch:
             batch_scheduling()
     return setup
 
 
-STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+STOP_SIGNALS = set(early_signals.STOP_SIGNALS)
 
 
 @contextmanager
@@ -495,8 +501,9 @@ class Run:
 def _stop_signal(p: Proc) -> None:
     """SIGTERM, then SIGCONT: a node ends gracefully on either SIGINT or SIGTERM (run_node;
     from its package's import on, labtwin.early_signals holds it), and a process still in the
-    interpreter's start-up dies of SIGTERM's default at once, where a SIGINT would print a
-    KeyboardInterrupt traceback. SIGCONT wakes a stopped node so that it can end too."""
+    interpreter's start-up has it pending (blocked since its fork: _child_setup) until its
+    package's import, which then ends it at once. SIGCONT wakes a stopped node so that it
+    can end too."""
     if p.popen.poll() is None:
         p.popen.send_signal(signal.SIGTERM)
         p.popen.send_signal(signal.SIGCONT)
@@ -795,10 +802,6 @@ def _run_graph(the_run: Run) -> dict:
                             the_run.seed)
 
 
-def _interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def main_run(scenario: str, out: str | None, seed: int | None) -> int:
     """CLI entry of `labtwin run`: progress on the terminal, one line per error."""
     from labtwin_cli.progress import ProgressView
@@ -807,7 +810,7 @@ def main_run(scenario: str, out: str | None, seed: int | None) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out_path = Path(out) if out else Path("runs") / f"{scenario_path.stem}-{stamp}"
     view = ProgressView()
-    signal.signal(signal.SIGTERM, _interrupt)  # a `kill` stops the run as Ctrl-C does
+    signal.signal(signal.SIGTERM, early_signals.interrupt)  # a `kill` stops it as Ctrl-C
     try:
         with view:
             doc = run(scenario_path, out_path, seed, view.update)
