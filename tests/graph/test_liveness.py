@@ -6,11 +6,14 @@ the bag written so far readable."""
 
 from __future__ import annotations
 
+import errno
 import os
+import re
 import resource
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -18,6 +21,7 @@ import yaml
 from test_runtime_faults import wait_for
 
 from labtwin.bag import BagSource
+from labtwin.sampling import sample_index
 from labtwin.topics import IMU_DATA
 from labtwin_cli import runner
 
@@ -26,7 +30,9 @@ pytestmark = pytest.mark.graph
 ROOT = Path(__file__).resolve().parents[2]
 LABTWIN = str(ROOT / ".venv" / "bin" / "labtwin")  # the console script, as a user starts it
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
+RATE_HZ = 400.0  # tiny.yaml's sample_rate_hz
 STALL_S = 6.0  # calibration_node.stall_timeout_s of these runs: the heartbeat lease is 3 s
+SLOWNESS = float(os.environ.get("LABTWIN_HOST_SLOWNESS", "1.0"))  # wall-clock bounds scale
 
 
 def tiny_with_stall(tmp_path: Path) -> Path:
@@ -62,6 +68,36 @@ def node_pid(node: str, out: Path) -> int | None:
 
 def tracebacks(out: Path) -> list[str]:
     return [p.name for p in (out / "logs").glob("*.log") if "Traceback" in p.read_text()]
+
+
+def assert_ended_starting(code: int, output: str, out: Path, signum: int) -> None:
+    """`labtwin run` got `signum` while starting and ended, never carrying on: exit 130 (a
+    shell's 130 too: killed by the signal, before python's handlers; or CPython's own exit
+    after a KeyboardInterrupt) with at most one line, no traceback, and a run directory, if
+    any, that says interrupted with no node left. Only within the launcher's interpreter
+    start-up, nothing made yet, is it CPython's KeyboardInterrupt instead."""
+    if interpreter_start_up(output):
+        assert code in (1, 130, -signal.SIGINT) and not out.exists(), output
+        return
+    assert code in (130, -signum), output
+    assert "Traceback" not in output and len(output.splitlines()) <= 1, output
+    assert output == "" or "interrupted" in output.lower(), output
+    assert not (out / "results.yaml").exists(), output
+    if (out / "status.yaml").exists():
+        assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "interrupted"
+    if (out / "logs").exists():
+        assert tracebacks(out) == []
+        for node in ("recorder_node", "calibration_node", "imu_node", "turntable_node"):
+            assert node_pid(node, out) is None
+
+
+def interpreter_start_up(output: str) -> bool:
+    """The output of a Ctrl-C CPython itself took in the launcher's own start-up, before
+    its first line (scripts/labtwin): a KeyboardInterrupt whose frames are all the
+    interpreter's (`<frozen ...>`, line 0 of the script). Such a run still ends."""
+    frames = re.findall(r'File "([^"]+)", line (\d+)', output)
+    return "KeyboardInterrupt" in output and all(
+        name.startswith("<frozen") or line == "0" for name, line in frames)
 
 
 def test_a_sigstopped_calibration_node_is_named_within_stall_timeout_and_the_bag_closes(tmp_path):
@@ -109,11 +145,9 @@ def test_ctrl_c_ends_a_run_within_3_s_in_every_phase_without_a_traceback(tmp_pat
     process.send_signal(signal.SIGINT)
     output, _ = process.communicate(timeout=30)
     took = time.monotonic() - sent
-    assert took <= 3.0, (took, output)
-    if when == "importing" and process.returncode != 130:
-        # Still in the interpreter's own start-up (site, the ROS wheels' .pth bootstrap),
-        # before any labtwin code could take the signal: Python's KeyboardInterrupt, at once.
-        assert "KeyboardInterrupt" in output and not out.exists(), output
+    assert took <= 3.0 * SLOWNESS, (took, output)
+    if when == "importing":
+        assert_ended_starting(process.returncode, output, out, signal.SIGINT)
         return
     assert process.returncode == 130, output
     assert "Traceback" not in output and "interrupted" in output.lower(), output
@@ -125,6 +159,26 @@ def test_ctrl_c_ends_a_run_within_3_s_in_every_phase_without_a_traceback(tmp_pat
         assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "interrupted"
 
 
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_at_any_moment_of_the_start_up_ends_the_command(tmp_path, signum):
+    """Ctrl-C or SIGTERM 0 to 0.2 s after `labtwin run` starts (the launcher's and the
+    interpreters' start-up, the ROS wheels' re-exec, the imports, maybe validation): the
+    command ends every time, within 3 s, one line at most (assert_ended_starting); a signal
+    lost there would let the run go on and complete (exit 0, results.yaml)."""
+    for offset in (0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2):
+        out = tmp_path / f"run-{offset}"
+        process = start(TINY, out)
+        deadline = time.monotonic() + offset
+        while time.monotonic() < deadline:  # the offset is the point: no event to wait for
+            pass
+        sent = time.monotonic()
+        process.send_signal(signum)
+        output, _ = process.communicate(timeout=60)
+        took = time.monotonic() - sent
+        assert took <= 3.0 * SLOWNESS, (offset, took, output)
+        assert_ended_starting(process.returncode, output, out, signum)
+
+
 def tmpfs_permitted() -> bool:
     probe = subprocess.run(["unshare", "-m", "sh", "-c", "mount -t tmpfs -o size=1m tmpfs /mnt"],
                            capture_output=True)
@@ -134,28 +188,66 @@ def tmpfs_permitted() -> bool:
 FILL = """
 set -u
 mount -t tmpfs -o size={size} tmpfs {mount}
-{labtwin} run {scenario} --out {mount}/run > {mount}/output.txt 2>&1 &
-runner=$!
-if [ {fill} = yes ]; then  # another writer fills the disk while the schedule runs
-  while ! grep -qs PROGRESS {mount}/run/logs/calibration_node.log; do sleep 0.05; done
-  sleep 0.5
-  dd if=/dev/zero of={mount}/filler bs=64k 2>/dev/null
-fi
-wait $runner
+{labtwin} run {scenario} --out {mount}/run > {mount}/output.txt 2>&1
 echo "exit=$?" >> {mount}/output.txt
 rm -f {mount}/filler
 cp -r {mount}/output.txt {mount}/run {copy}/
 """
 
 
-def run_on_small_disk(tmp_path: Path, size: str, fill: bool) -> tuple[str, Path]:
-    """`labtwin run tiny.yaml` on a tmpfs of `size` of its own; the output and the run
-    directory copied out of the namespace before it goes."""
-    script = FILL.format(size=size, mount=tmp_path / "disk", labtwin=LABTWIN, scenario=TINY,
-                         fill="yes" if fill else "no", copy=tmp_path)
-    (tmp_path / "disk").mkdir()
-    subprocess.run(["unshare", "-m", "sh", "-c", script], timeout=120, check=True)
+def run_on_small_disk(tmp_path: Path, size: str,
+                      during: Callable[[Path, subprocess.Popen], None] | None = None
+                      ) -> tuple[str, Path]:
+    """`labtwin run tiny.yaml` on a tmpfs of `size` of its own; `during(disk, process)` runs
+    meanwhile, `disk` being the tmpfs as this process sees it (/proc/PID/root: the mount
+    namespace's view); the output and the run directory copied out before it goes."""
+    disk = tmp_path / "disk"
+    script = FILL.format(size=size, mount=disk, labtwin=LABTWIN, scenario=TINY, copy=tmp_path)
+    disk.mkdir()
+    process = subprocess.Popen(["unshare", "-m", "sh", "-c", script])
+    try:
+        if during is not None:
+            during(Path(f"/proc/{process.pid}/root{disk}"), process)
+        assert process.wait(timeout=120) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
     return (tmp_path / "output.txt").read_text(), tmp_path / "run"
+
+
+class Filler:
+    """Another writer that takes every free byte of the disk once /imu/data has flowed for
+    FLOWING_S: `before` is then the newest sim time the calibration had reached (its
+    PROGRESS lines, timed as this test first saw them) at least FLOWING_S before the fill."""
+
+    FLOWING_S = 1.0
+
+    def __init__(self) -> None:
+        self.seen: list[tuple[float, float]] = []  # (monotonic, sim_time) per PROGRESS line
+        self.before = 0.0
+
+    def __call__(self, disk: Path, process: subprocess.Popen) -> None:
+        log = disk / "run" / "logs" / "calibration_node.log"
+
+        def flowing() -> bool:
+            text = log.read_text(errors="replace") if log.exists() else ""
+            for sim in re.findall(r"PROGRESS .*sim_time=([\d.]+)", text)[len(self.seen):]:
+                self.seen.append((time.monotonic(), float(sim)))
+            first = next((t for t, sim in self.seen if sim > 0), None)
+            return process.poll() is not None or (
+                first is not None and time.monotonic() - first >= self.FLOWING_S)
+
+        assert wait_for(flowing, 60 * SLOWNESS) and process.poll() is None, self.seen
+        filled = time.monotonic()
+        self.before = max(sim for t, sim in self.seen if t <= filled - self.FLOWING_S)
+        fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)
+        try:
+            while os.write(fd, bytes(2**20)):
+                pass
+        except OSError as exc:
+            assert exc.errno == errno.ENOSPC, exc
+        finally:
+            os.close(fd)
 
 
 def run_with_file_size_limit(tmp_path: Path, limit: int) -> tuple[str, Path]:
@@ -172,10 +264,17 @@ def run_with_file_size_limit(tmp_path: Path, limit: int) -> tuple[str, Path]:
 def test_a_disk_that_fills_during_the_run_is_reported_and_the_bag_so_far_reads(tmp_path):
     """The disk fills under the running schedule (another writer takes every free byte):
     the runner says 'disk full' (the recorder's own log may be empty, being on that disk),
-    status.yaml says so (rewritten in its own blocks), and the bag's whole chunks read back
-    with /imu/data in them."""
+    status.yaml says so (rewritten in its own blocks), and the bag reads back with every
+    /imu/data message from the first one on, none missing, at least up to where the graph
+    was a second before the fill (chunks closed at least once a second; what the recorder
+    held in memory went into the bag's headroom)."""
     if tmpfs_permitted():
-        output, out = run_on_small_disk(tmp_path, "48m", fill=True)
+        filler = Filler()
+        output, out = run_on_small_disk(tmp_path, "48m", filler)
+        indices = [sample_index(stamp, RATE_HZ)
+                   for _, stamp, _ in BagSource(out / "bag").messages([IMU_DATA])]
+        assert indices == list(range(len(indices))), "a gap in /imu/data"
+        assert len(indices) > filler.before * RATE_HZ, (len(indices), filler.before)
         expected = "disk full"
     else:
         output, out = run_with_file_size_limit(tmp_path, 3 * 2**20)
@@ -194,7 +293,7 @@ def test_a_disk_too_small_for_the_schedule_is_refused_before_anything_starts(tmp
     bytes (3.72 MiB) plus the 16 MiB reserve = 19.7 MiB: refused at once, naming both
     figures, no node started. (Without a tmpfs, the same rule on an 8 MiB figure.)"""
     if tmpfs_permitted():
-        output, out = run_on_small_disk(tmp_path, "8m", fill=False)
+        output, out = run_on_small_disk(tmp_path, "8m")
         assert "exit=1" in output and not (out / "logs").exists(), output
     else:
         with pytest.raises(runner.RunError) as refused:

@@ -2,8 +2,9 @@
 with MCAP storage, passing the serialized messages through as they arrive (raw subscriptions:
 no decode/encode). Grants flow credit like any final consumer, so the clock never runs ahead
 of what has been written by more than `credit_window_s`. The bag is flushed every
-`flush_period_s` of wall time, so a SIGKILL loses at most that much (labtwin.bag.BagSource
-reads such a bag back).
+`flush_period_s` of wall time (at least every bag.CHUNK_SECONDS), so a SIGKILL loses at most
+that much (labtwin.bag.BagSource reads such a bag back). A disk that fills loses nothing
+received before: the bag's headroom takes what is in memory (BagWriter.salvage).
 
 Per-sample messages are held in a list per topic and written WRITE_BATCH at a time
 (BagWriter.write_stamped: the MCAP records built with numpy), at each flush and at close: each
@@ -34,7 +35,7 @@ from lab_interfaces.msg import FlowCredit
 from lab_recorder.robot_tf import RobotTf
 from lab_recorder.schema import SCHEMA, credit_window_samples, validate_extra
 from labtwin import ros_common as rc
-from labtwin.bag import BagWriter
+from labtwin.bag import CHUNK_SECONDS, BagWriter
 from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.diskspace import EXIT_DISK_FULL, disk_error
@@ -86,7 +87,7 @@ class RecorderNode(Node):
         self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
         rc.steady_timer(self, 0.1, self.housekeeping)
         # A killed recorder keeps every chunk closed before its death (labtwin.bag.BagWriter).
-        rc.steady_timer(self, self.p["flush_period_s"], self.flush)
+        rc.steady_timer(self, min(self.p["flush_period_s"], CHUNK_SECONDS), self.flush)
         self.batch_samples = dict.fromkeys(BATCH_TOPICS, 0)  # received (diagnostics)
         self.unmatched: list[str] = []  # stream topics whose publishers' QoS matches not
         Diagnostics(self, self.diagnostics)
@@ -260,26 +261,42 @@ class RecorderNode(Node):
             self.done.set_result(code)
 
     def written(self, write: Callable[..., object], *args: object) -> bool:
-        """Run a write; False if it failed for want of room (ENOSPC, EDQUOT, EFBIG): then
-        the recording ends here, the bag keeping its whole chunks (no summary can be
-        written: labtwin.bag.BagSource reads it), and the node exits EXIT_DISK_FULL, which
-        the runner reports as a full disk even when this log cannot be written."""
+        """Run a write; False if the disk is full: then the recording ends here and the
+        node exits EXIT_DISK_FULL, which the runner reports as a full disk even when this
+        log cannot be written. Normally the bag's headroom could not be renewed
+        (writer.disk_full): every message held is written into it (salvage). A write that
+        failed itself (ENOSPC, EDQUOT, EFBIG: no headroom on this filesystem, or a file size
+        limit) leaves the bag its whole chunks. Either way no summary is written
+        (labtwin.bag.BagSource reads such a bag)."""
         try:
             write(*args)
         except OSError as exc:
             reason = disk_error(exc)
             if reason is None:
                 raise
-            self.closing = True
+            self.out_of_room(f"{reason} ({exc}): recording stopped, whole chunks kept")
+            return False
+        if self.writer.disk_full is not None:
+            why = f"{self.writer.disk_full}: recording stopped, every message received written"
             try:
-                self.get_logger().error(f"cannot write the bag {self.p['bag_path']}: {reason}"
-                                        f" ({exc}): recording stopped, whole chunks kept")
-            except Exception:  # noqa: BLE001 (the log may be on the same full disk)
-                pass
-            if not self.done.done():
-                self.done.set_result(EXIT_DISK_FULL)
+                self.write_pending()  # into the headroom, with what the writer holds
+                self.writer.salvage()
+            except OSError as exc:
+                if disk_error(exc) is None:
+                    raise
+                why = f"{disk_error(exc)} ({exc}): recording stopped, whole chunks kept"
+            self.out_of_room(why)
             return False
         return True
+
+    def out_of_room(self, why: str) -> None:
+        self.closing = True
+        try:
+            self.get_logger().error(f"cannot write the bag {self.p['bag_path']}: {why}")
+        except Exception:  # noqa: BLE001 (the log may be on the same full disk)
+            pass
+        if not self.done.done():
+            self.done.set_result(EXIT_DISK_FULL)
 
     def publishers(self, topic: str) -> int:
         """Publishers of `topic` as this node sees it (graph queries do not apply remaps)."""

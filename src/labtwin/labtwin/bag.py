@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import heapq
 import struct
+import time
 import warnings
 import zlib
 from collections import defaultdict
@@ -62,6 +63,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from labtwin.cdr import header_stamp_ns, header_stamps_ns, row_stamps_ns
+from labtwin.diskspace import Headroom, give_back
 from labtwin.sampling import sample_indices
 from labtwin.share import share_candidates
 
@@ -105,6 +107,7 @@ LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurabilit
                   _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
 _MESSAGE = struct.Struct("<BQHIQQ")  # MCAP Message record: opcode, length, channel, seq, 2 times
 CHUNK_BYTES = 256 * 1024  # a chunk is closed at this size (rosbags: 1 MiB)
+CHUNK_SECONDS = 1.0  # or this long (wall time) after its first message, whichever is first
 
 
 @lru_cache(maxsize=8)
@@ -120,15 +123,19 @@ class BagWriter:
 
     Messages go straight into rosbags' pending MCAP chunk with one struct.pack (rosbags
     0.11.9's own write costs ~4x more per message, and the recorder writes every per-sample
-    message). `flush()` closes the pending chunk and flushes the file, so a recorder killed
-    later loses at most what came after its last flush: the chunks before it stay readable
+    message). A chunk is closed, and pushed to the OS, at CHUNK_BYTES or CHUNK_SECONDS after
+    its first message; `flush()` closes the pending chunk at once, so a recorder killed later
+    loses at most what came after its last flush: the chunks before it stay readable
     (read_tolerant). Chunks are closed by `_close_chunk` (rosbags' layout, with the CRC) and
     the data-section and summary CRCs set at close (module docstring). Falls back to
     rosbags' public write (no CRCs) if its MCAP storage ever changes.
+
+    The file keeps a diskspace.Headroom past its end: when the disk fills (another writer),
+    `disk_full` says why, and `salvage()` still writes what is in memory into it.
     """
 
     def __init__(self, path: str | Path, topics: Sequence[tuple[str, str]],
-                 latched: Collection[str] = ()) -> None:
+                 latched: Collection[str] = (), chunk_seconds: float = CHUNK_SECONDS) -> None:
         """`latched`: topics whose QoS metadata says TRANSIENT_LOCAL (players re-send their
         last message on a seek, as they do for a latched publisher's)."""
         path = Path(path)
@@ -147,8 +154,18 @@ class BagWriter:
         fast = all(hasattr(storage, a) for a in ("chunk", "channel_stats", "close_chunk", "bio",
                                                  "chunks", "compressor", "compression", "path"))
         self._storage = storage if fast and hasattr(storage.chunk, "msgs") else None
+        self.chunk_seconds, self._opened = chunk_seconds, 0.0  # when the chunk got its first
+        self._room: Headroom | None = None
         if self._storage is not None:
             _checksummed(storage)
+            self._room = Headroom(storage.bio.fileno())
+            self._room.renew(storage.bio.tell())
+
+    @property
+    def disk_full(self) -> str | None:
+        """Why the headroom could not be renewed ('no space left on device'): the disk is
+        full, what is in memory still fits (salvage); None while there is room."""
+        return None if self._room is None else self._room.full
 
     def _check_open(self) -> None:
         if self._writer is None:
@@ -215,19 +232,39 @@ class BagWriter:
         writer.counts[cid] += len(stamps)
         writer.min_timestamp = min(writer.min_timestamp, lo)  # metadata.yaml's starting_time
         writer.max_timestamp = max(writer.max_timestamp, hi)  # and duration
+        if not chunk.msgs:  # its first message (the first chunk also holds the schemas)
+            self._opened = time.monotonic()
         start = chunk.bio.tell()
         chunk.msgs[cid].extend(zip(stamps, range(start, start + len(stamps) * size, size)))
         chunk.bio.write(records)
-        if chunk.bio.tell() > CHUNK_BYTES:
+        if (chunk.bio.tell() > CHUNK_BYTES
+                or time.monotonic() - self._opened >= self.chunk_seconds):
+            self._end_chunk()
+
+    def _end_chunk(self) -> None:
+        """Close the pending chunk (if any), push the file to the OS, renew the headroom."""
+        storage = self._storage
+        if storage.chunk.bio.tell():
             storage.close_chunk()
+        storage.bio.flush()
+        self._room.renew(storage.bio.tell())
 
     def flush(self) -> None:
         """Close the pending chunk and push the file to the OS: survives a SIGKILL."""
         if self._writer is None or self._storage is None:
             return
-        if self._storage.chunk.bio.tell():
-            self._storage.close_chunk()
-        self._storage.bio.flush()
+        self._end_chunk()
+
+    def salvage(self) -> None:
+        """On a full disk (disk_full): what is in memory into the headroom, as whole chunks,
+        and the rest of the headroom given back; the bag stays without summary (no room for
+        it: BagSource reads such a bag) and takes no more writes."""
+        writer, self._writer = self._writer, None
+        if writer is None or self._storage is None:
+            return
+        self._end_chunk()
+        self._room.give_back()
+        self._storage.bio.close()
 
     def close(self) -> None:
         """Write the index and metadata; a second call (e.g. from a signal) does nothing."""
@@ -241,8 +278,11 @@ class BagWriter:
         if storage.chunk.bio.tell():
             storage.close_chunk()
         data_end = storage.bio.tell(), storage.bio.crc  # the rest: rosbags' Metadata record
-        writer.close()
-        _seal(storage.path, *data_end)
+        try:
+            writer.close()  # the summary lands in the headroom
+            _seal(storage.path, *data_end)
+        finally:  # also when metadata.yaml finds the disk full
+            give_back(storage.path)
 
 
 class _CrcFile:
