@@ -28,7 +28,7 @@ import yaml
 
 from harness import SCENARIOS
 from labtwin import bag as bagio
-from labtwin.topics import IMU_DATA, JOINT_STATES
+from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES
 from labtwin_cli.cli import main as labtwin
 from labtwin_cli.runner import DomainLease, RunError, executable, graph_env, run
 
@@ -90,6 +90,12 @@ def test_the_twin_behind_its_controller_calibrates_over_acl(tmp_path):
     assert requests["move"] >= 6 and requests["spin"] >= 6, requests
     assert requests["move"] <= counts["DEMAND:POSITION"] <= 3 * requests["move"], counts
     assert counts["DEMAND:RATE"] == counts["MODE:RATE"] == requests["spin"], counts
+    # The recording started before the calibration did (wait_for_recorder, set by the runner)
+    first: dict[str, int] = {}
+    for topic, log_ns, _ in bagio.BagSource(out / "bag").messages(
+            [IMU_DATA, JOINT_STATES, CALIBRATION_PROGRESS]):
+        first.setdefault(topic, log_ns)
+    assert max(first[IMU_DATA], first[JOINT_STATES]) < first[CALIBRATION_PROGRESS], first
     # Offline from the bag: the same estimate.
     assert labtwin(["calibrate", str(out / "bag"), "--out", str(tmp_path / "offline")]) == 0
     offline = yaml.safe_load((tmp_path / "offline" / "results.yaml").read_text())

@@ -22,6 +22,8 @@ import yaml
 from calibration_node.node import CalibrationNode
 from harness import overrides
 from lab_recorder.node import RecorderNode
+from labtwin import bag as bagio
+from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES
 from labtwin_cli.cli import main as labtwin
 
 WALL_LAB = Path(__file__).parents[1] / "wall_lab.py"
@@ -214,3 +216,63 @@ def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros, tmp_path):
     if labels[0] != LABELS[0]:
         assert offline["run"]["status"] == "partial"
         assert any("'+x rate'" in w for w in offline["run"]["warnings"]), offline["run"]
+
+
+def first_log_times(bag: Path) -> dict[str, int]:
+    """The log time of each topic's first message in a bag."""
+    first: dict[str, int] = {}
+    for topic, log_ns, _ in bagio.BagSource(bag).messages(
+            [IMU_DATA, JOINT_STATES, CALIBRATION_PROGRESS]):
+        first.setdefault(topic, log_ns)
+    return first
+
+
+@pytest.mark.graph
+def test_the_first_command_waits_until_the_recorder_has_both_streams(ros, tmp_path):
+    """wait_for_recorder (labtwin run sets it): the node holds its first command while no
+    recorder has written the streams, and once one has, the bag's first /imu/data and
+    /joint_states precede the first /calibration/progress (the first command)."""
+    lab = start_lab(ros, "--imu-rate", "200", "--joint-rate", "100", "--best-effort")
+    try:
+        calib = ros.add(CalibrationNode(context=ros.context, **overrides({
+            "use_sim_time": False, "wait_for_recorder": True, **SCHEDULE,
+            "schedule": "six_position", "static_window_s": 0.5})))
+        # the event it means: the drivers are there and the node waits for a recorder
+        assert ros.spin_until(lambda: calib.recorder_since is not None, timeout=60.0)
+        assert calib.phase == "startup" and not calib.table_requests  # nothing commanded
+        recorder = ros.add(RecorderNode(context=ros.context, **overrides({
+            "use_sim_time": False, "bag_path": str(tmp_path / "bag")})))
+        assert ros.spin_until(calib.done.done, timeout=600.0), calib.phase
+        assert calib.done.result() == 0, calib.failure  # the positive control: it went on
+        recorder.on_signal(2)
+        assert ros.spin_until(recorder.done.done, timeout=60.0)
+    finally:
+        stop_lab(lab)
+    first = first_log_times(tmp_path / "bag")
+    assert first[IMU_DATA] < first[CALIBRATION_PROGRESS], first
+    assert first[JOINT_STATES] < first[CALIBRATION_PROGRESS], first
+
+
+@pytest.mark.graph
+def test_without_a_recorder_the_calibration_fails_naming_what_the_bag_would_miss(ros):
+    lab = start_lab(ros, "--imu-rate", "200", "--joint-rate", "100")
+    try:
+        calib = ros.add(CalibrationNode(context=ros.context, **overrides({
+            "use_sim_time": False, "wait_for_recorder": True, "recorder_timeout_s": 1.0,
+            **SCHEDULE})))
+        assert ros.spin_until(calib.done.done, timeout=120.0)
+    finally:
+        stop_lab(lab)
+    assert calib.done.result() == 1 and not calib.table_requests
+    assert calib.failure == (
+        "timed out after 1.0 s waiting for the recorder to write /imu/data, /joint_states "
+        "(/recorder/status: no status from a recorder): the bag would miss the start")
+
+
+@pytest.mark.graph
+def test_the_twins_bag_holds_both_streams_from_before_the_first_command(tiny_run):
+    """In lockstep the clock produces nothing before every consumer's first credit, the
+    recorder's included: the twin's bag starts with both streams at the first sample."""
+    first = first_log_times(tiny_run / "bag")
+    assert first[IMU_DATA] <= first[CALIBRATION_PROGRESS]
+    assert first[JOINT_STATES] <= first[CALIBRATION_PROGRESS]
