@@ -1,11 +1,31 @@
 """Test-wide ROS 2 isolation: logs in a temp dir, and every in-process test on a ROS domain
-leased for this test process only (runner.DomainLease), so parallel runs never meet."""
+leased for this test process only (runner.DomainLease), so parallel runs never meet.
+Also the run's host-speed factor (tests/slowness.py): measured once, before any test."""
 
 from __future__ import annotations
 
 import os
 import tempfile
 
+import pytest
+
+import slowness
+
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
+
+
+def pytest_configure(config) -> None:
+    slowness.factor()  # measured here, in the environment for workers and subprocesses
+
+
+def pytest_report_header(config) -> str:
+    return (f"host slowness: {slowness.factor():.2f} (LABTWIN_HOST_SLOWNESS; 1.0 = the "
+            f"reference machine, wall-clock bounds of the tests are multiplied by it)")
+
+
+@pytest.fixture(scope="session")
+def host_slowness() -> float:
+    """The host-speed factor (>= 1): multiply a wall-clock bound that is a test's point."""
+    return slowness.factor()

@@ -2,45 +2,50 @@
 
 from __future__ import annotations
 
+import fcntl
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import rclpy
 
-from harness import DATA, Harness
-from labtwin_cli.runner import DomainLease, run
+from harness import DATA, Harness, leased_harness
+from labtwin_cli.runner import run
+
+
+def shared_run(tmp_path_factory, name: str, scenario: Path) -> Path:
+    """`labtwin run SCENARIO` once per pytest run, also across pytest-xdist workers: the
+    first worker that asks runs it (under an flock in the run's common temp dir), the others
+    wait for it and read the same directory."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # .../pytest-N/popen-gwK: pytest-N is the run's, shared
+    out, done = base / f"shared-{name}" / "run", base / f"shared-{name}.done"
+    with open(base / f"shared-{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            if out.exists():
+                pytest.fail(f"the shared run {name} failed in another worker: see {out}")
+            out.parent.mkdir(exist_ok=True)
+            run(scenario, out)
+            done.touch()
+    return out
 
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory) -> Path:
     """One `labtwin run tests/data/tiny.yaml` for every test that only reads a finished
     run (its bag, results.yaml, logs): the run directory. Readers must not write into it."""
-    out = tmp_path_factory.mktemp("tiny") / "run"
-    run(DATA / "tiny.yaml", out)
-    return out
+    return shared_run(tmp_path_factory, "tiny", DATA / "tiny.yaml")
 
 
 @pytest.fixture(scope="session")
 def tactical_run(tmp_path_factory) -> Path:
     """The same for tests/data/tiny_tactical.yaml (a graded, noisy IMU)."""
-    out = tmp_path_factory.mktemp("tactical") / "run"
-    run(DATA / "tiny_tactical.yaml", out)
-    return out
+    return shared_run(tmp_path_factory, "tactical", DATA / "tiny_tactical.yaml")
 
 
 @pytest.fixture
 def ros() -> Iterator[Harness]:
-    lease = DomainLease(first=120, last=220)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=lease.domain)
-    harness = Harness(context)
-    try:
+    with leased_harness() as harness:
         yield harness
-    finally:
-        for node in harness.nodes:
-            harness.executor.remove_node(node)
-            node.destroy_node()
-        harness.executor.shutdown()
-        rclpy.try_shutdown(context=context)
-        lease.release()

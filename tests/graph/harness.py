@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -14,6 +15,8 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+
+from labtwin_cli.runner import DomainLease  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -45,6 +48,25 @@ class Harness:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.02)
+
+
+@contextmanager
+def leased_harness() -> Iterator[Harness]:
+    """A Harness on a Context of its own, on a ROS domain leased for it alone (the `ros`
+    fixture; also for a second, isolated graph inside one test); torn down on exit."""
+    lease = DomainLease(first=120, last=220)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=lease.domain)
+    harness = Harness(context)
+    try:
+        yield harness
+    finally:
+        for node in harness.nodes:
+            harness.executor.remove_node(node)
+            node.destroy_node()
+        harness.executor.shutdown()
+        rclpy.try_shutdown(context=context)
+        lease.release()
 
 
 def call(harness: Harness, client, request):

@@ -19,8 +19,9 @@ from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from sensor_msgs.msg import JointState
 
+import slowness
 from acutrol_driver.node import AcutrolDriver
-from harness import call, overrides
+from harness import call, leased_harness, overrides
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
@@ -179,11 +180,28 @@ def test_refusals_name_the_value_and_limit_or_the_controllers_report(ros, emulat
 
 
 def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
+    wait = slowness.scaled(0.5)
+    # positive control, on a domain and controller of its own: the same wait is long enough
+    # for a driver that does autostart to talk to its controller and become active
+    other_controller = AclServer(AclController(
+        {n: AxisServo(AxisLimits(math.radians(RATE_DEG), math.radians(ACCEL_DEG)))
+         for n in JOINTS}), port=0)
+    other_controller.start()
+    try:
+        with leased_harness() as other:
+            started = other.add(AcutrolDriver(context=other.context,
+                                              **overrides(params(other_controller))))
+            other.spin_for(wait)
+            assert started.state_label == "active"
+            assert other_controller.command_counts["*IDN?"] == 1
+    finally:
+        other_controller.stop()
+
     driver = ros.add(AcutrolDriver(context=ros.context, **overrides(
         params(emulator, autostart=False))))
     c = Clients(ros)
     assert c.state() == "unconfigured"
-    ros.spin_for(0.2)
+    ros.spin_for(wait)
     assert driver.state_label == "unconfigured" and emulator.command_counts == {"messages": 0}
     refused = c.call(c.move, MoveAxes.Request(axes=[], positions=[0.0, 0.0, 0.0]))
     assert not refused.success
@@ -201,8 +219,9 @@ def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
     assert c.call(c.spin, SpinAxis.Request(axis="outer", rate=3.0)).success
     assert c.call(c.spin, SpinAxis.Request(axis="middle", rate=-3.0)).success
     assert c.call(c.move, MoveAxes.Request(axes=["inner"], positions=[3.0])).success
-    ros.spin_for(0.1)
-    assert all(abs(s[2]) > 0.1 for s in emulated(emulator).values())  # all three turning
+    # all three turning (ramps of well under 0.1 s; asserted again below)
+    ros.spin_until(lambda: all(abs(s[2]) > 0.1 for s in emulated(emulator).values()), 5.0)
+    assert all(abs(s[2]) > 0.1 for s in emulated(emulator).values())
 
     # deactivate: a controlled stop of every axis, answered once all are at rest
     assert c.transition(Transition.TRANSITION_DEACTIVATE) and c.state() == "inactive"
@@ -268,7 +287,7 @@ def test_the_executable_ends_on_sigint_with_a_controlled_stop(emulator, tmp_path
             assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
             time.sleep(0.05)
         emulator.controller.handle(":DEMAND:RATE 1,150;:MODE:RATE 1")  # the table turning
-        time.sleep(0.2)
+        time.sleep(0.2)  # the ramp: 150 / 2000 = 0.075 s of the emulator's wall-time servo
         assert emulated(emulator)["outer"][2] == pytest.approx(math.radians(150.0))
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=10.0)

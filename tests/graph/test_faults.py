@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+import slowness
 from harness import SCENARIOS
 from labtwin import bag as bagio
 from labtwin.sampling import sample_index
@@ -78,8 +79,10 @@ def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_pat
     runner, pids = start_run(out)
     os.kill(pids["imu_node"], signal.SIGKILL)
     killed = time.monotonic()
+    bound = slowness.scaled(2.0)  # 2 s on the reference machine
     while "imu_node" not in status(out).get("reason", ""):
-        assert time.monotonic() - killed < 2.0, f"not noticed within 2 s: {status(out)}"
+        assert time.monotonic() - killed < bound, f"not noticed within {bound:.1f} s: " \
+            f"{status(out)}"
         time.sleep(0.02)
     _, err = runner.communicate(timeout=60)
     assert runner.returncode == 1

@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
+import slowness
 from harness import Harness, overrides
 from imu_node import schema as imu_schema
 from imu_node.node import ImuNode
@@ -45,8 +46,10 @@ def listen(node, msg_type, topic: str, qos: str = "reliable_volatile", depth: in
 
 
 def until_quiet(spinner, got: list, quiet_s: float = 0.5) -> None:
-    """Spin until `got` has not grown for quiet_s (a burst of reliable messages may need a
-    DDS repair round when it overflows the shared-memory queue)."""
+    """Spin until `got` has not grown for quiet_s on the reference machine (a burst of
+    reliable messages may need a DDS repair round when it overflows the shared-memory
+    queue)."""
+    quiet_s = slowness.scaled(quiet_s)
     seen, since = -1, time.monotonic()
     while time.monotonic() - since < quiet_s:
         if len(got) != seen:
@@ -244,7 +247,7 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
         future = spin.call_async(SpinAxis.Request(axis="inner", rate=rate))
         assert spinner.spin_until(future.done, 5.0) and future.result().success
         answered = time.time_ns()
-    assert 1.0 <= (answered - asked) * 1e-9 < 1.5
+    assert 1.0 <= (answered - asked) * 1e-9 < 1.0 + slowness.scaled(0.5)
     waiting = [m for m in joints if asked < stamp_ns(m) < answered]
     assert len(waiting) > 50  # 100 Hz all along (a loaded machine skips a tick or so)
     # ramp at 500 deg/s^2 from the request's arrival: at 40 deg/s after 0.08 s, long before

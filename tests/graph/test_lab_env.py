@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+import slowness
 from harness import overrides
 from lab_env_node.environment import LabEnvironment
 from lab_env_node.node import LabEnvNode, propagate
@@ -69,7 +70,8 @@ def test_the_unbalance_load_waits_for_the_true_joint_states(ros):
     joints = probe.create_publisher(SampleBatch, rc.TRUE_JOINT_STATES, rc.stream_qos(200))
     grant(ros, probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos()), 4000)
     assert ros.spin_until(lambda: sum(b.count for b in foundation) == 40)
-    ros.spin_for(0.3)
+    wait = slowness.scaled(0.3)
+    ros.spin_for(wait)
     assert sum(b.count for b in foundation) == 40  # no joints for samples 0..39 yet: it waits
     spin = math.radians(400.0)  # inner axis at 400 deg/s
     for first in (0, 40, 80):
@@ -77,12 +79,13 @@ def test_the_unbalance_load_waits_for_the_true_joint_states(ros):
         position = np.zeros((40, 3))
         position[:, 2] = spin * index / RATE
         velocity = np.tile([0.0, 0.0, spin], (40, 1))
-        assert ros.spin_until(lambda f=first: sum(b.count for b in foundation) == f + 40)
+        # positive control: the joints it waited for move it on within the same wait
+        assert ros.spin_until(lambda f=first: sum(b.count for b in foundation) == f + 40, wait)
         joints.publish(rc.pack_batch(SampleBatch(), first, RATE, {
             "position": (position, "rad"), "velocity": (velocity, "rad/s"),
             "acceleration": (np.zeros((40, 3)), "rad/s^2")}))
-    assert ros.spin_until(lambda: sum(b.count for b in foundation) == 160)
-    ros.spin_for(0.3)
+    assert ros.spin_until(lambda: sum(b.count for b in foundation) == 160, wait)
+    ros.spin_for(wait)
     assert sum(b.count for b in foundation) == 160
     # 16 kg at 0.2 m spun at 400 deg/s (156 N) starts rocking the block once the spin is known.
     rate = stacked(foundation, "angular_rate")

@@ -10,6 +10,7 @@ import pytest
 import yaml
 from sensor_msgs.msg import Imu, JointState
 
+import slowness
 from calibration_node.node import CalibrationNode
 from harness import call, overrides
 from imu_node.node import ImuNode
@@ -130,11 +131,13 @@ def test_env_produces_exactly_the_credit_then_ends_the_stream(ros):
     assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
     grant(100, 1000)
     assert ros.spin_until(lambda: produced() == 100)
-    ros.spin_for(0.3)
+    wait = slowness.scaled(0.3)
+    ros.spin_for(wait)
     assert produced() == 100  # never beyond the smallest credit
     assert [b.first_index for b in batches] == [0, 40, 80] and batches[-1].count == 20
     grant(130, 1000)  # credits only grow: the smallest is now 130
-    assert ros.spin_until(lambda: produced() == 130)
+    # positive control: the same wait is long enough for a granted batch to be produced
+    assert ros.spin_until(lambda: produced() == 130, wait)
     env.on_signal(2)
     assert ros.spin_until(env.done.done)
     assert ros.spin_until(lambda: batches[-1].count == 0)
@@ -261,15 +264,20 @@ def test_late_matched_intermediate_subscriptions_lose_nothing(ros, tmp_path):
         probe.create_subscription(msg_type, topic, streams[topic].append,
                                   rc.stream_qos(100_000), raw=True)
     assert ros.spin_until(lambda: sum(b.count for b in foundation) == calib.window)
-    ros.spin_for(0.5)
+    wait = slowness.scaled(0.5)
+    ros.spin_for(wait)
     assert env.next_index == calib.window == 100  # held at the first credit window
     assert all(not s for s in streams.values())
     for subscribe in late:
         subscribe()
+    # positive control: within the same wait, matched subscriptions make both streams flow
+    assert ros.spin_until(lambda: all(streams.values()), wait)
     assert ros.spin_until(calib.done.done, timeout=90.0)
     assert calib.done.result() == 0
     assert_recovers_truth(yaml.safe_load((tmp_path / "results.yaml").read_text()))
-    ros.spin_for(0.3)
+    # the probe's last messages may still be on their way: wait for them (asserted below)
+    ros.spin_until(lambda: all(len(r) >= env.next_index - calib.window
+                               for r in streams.values()))
     for topic, raws in streams.items():
         indices = [sample_index(header_stamp_ns(raw), RATE) for raw in raws]
         assert indices == list(range(len(indices))), topic
@@ -284,10 +292,11 @@ def test_env_refuses_a_credit_window_its_batch_history_cannot_cover(ros):
     credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
     assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
     credit.publish(FlowCredit(consumer="recorder_node", credit=90))  # 9 (+1) batches: fits
-    ros.spin_for(0.3)
+    wait = slowness.scaled(0.3)
+    ros.spin_for(wait)
     assert not env.done.done()
     credit.publish(FlowCredit(consumer="calibration_node", credit=100, processed=0))
-    assert ros.spin_until(env.done.done)
+    assert ros.spin_until(env.done.done, wait)  # positive control: the same wait suffices
     assert env.done.result() == 2 and batches == []  # refused before producing anything
 
 
@@ -295,19 +304,20 @@ def test_recorder_grants_its_first_credit_once_every_stream_has_a_publisher(ros,
     """Data flows only after every consumer's first credit: a recorder that granted before
     its subscriptions matched would lose what came before (CI saw a paced run lose the
     first 545 samples of two truth topics that way)."""
-    recorder = ros.add(RecorderNode(context=ros.context,
-                                    **overrides({"bag_path": str(tmp_path / "bag")})))
+    wait = slowness.scaled(1.0)
+    recorder = ros.add(RecorderNode(context=ros.context, **overrides(
+        {"bag_path": str(tmp_path / "bag"), "discovery_timeout_s": max(10.0, 5 * wait)})))
     probe = ros.node("probe")
     credits: list[FlowCredit] = []
     probe.create_subscription(FlowCredit, rc.FLOW_CREDIT, credits.append, rc.credit_qos())
     streams = [(t, m) for t, m, kind in rc.RECORDED_TOPICS if kind in ("sample", "batch")]
     for topic, msgtype in streams[:-1]:
         probe.create_publisher(rc.message_class(msgtype), topic, rc.stream_qos(10))
-    ros.spin_for(1.0)
+    ros.spin_for(wait)
     assert credits == []  # one stream still without a publisher
     topic, msgtype = streams[-1]
     probe.create_publisher(rc.message_class(msgtype), topic, rc.stream_qos(10))
-    assert ros.spin_until(lambda: credits)
+    assert ros.spin_until(lambda: credits, wait)  # positive control: the same wait suffices
     assert credits[0].consumer == "recorder_node" and credits[0].credit == recorder.window
 
 

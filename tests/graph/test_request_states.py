@@ -11,7 +11,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from test_nodes import collect, zero_batch
 
-from harness import call, overrides
+import slowness
+from harness import call, leased_harness, overrides
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
@@ -62,6 +63,20 @@ def test_commands_after_the_end_of_stream_are_answered_with_the_reason(ros):
 
 
 def test_a_wall_clock_table_stopping_on_a_signal_refuses_commands_but_answers_status(ros):
+    wait = slowness.scaled(0.3)
+    # positive control, on a running table of its own (another domain): the same move, taken,
+    # turns the axis over 10 deg within the same wait
+    with leased_harness() as other:
+        running = other.add(TurntableNode(context=other.context,
+                                          **overrides({"use_sim_time": False})))
+        control = table_clients(other.node("probe"))
+        assert call(other, control["move"], MoveAxes.Request(axes=["outer"],
+                                                            positions=[0.5])).success
+        other.spin_for(wait)
+        moved = call(other, control["status"], GetAxesStatus.Request()).position[0]
+        assert moved > math.radians(10.0), math.degrees(moved)
+        assert not running.done.done()
+
     table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": False})))
     srv = table_clients(ros.node("probe"))
     assert call(ros, srv["stop"], StopAxes.Request(axes=["outer"])).success  # running
@@ -70,7 +85,7 @@ def test_a_wall_clock_table_stopping_on_a_signal_refuses_commands_but_answers_st
     assert not response.success
     assert response.reason == ("turntable_node is stopping (signal 15) (not running): "
                                "no table commands")
-    ros.spin_for(0.3)  # had the move been taken, 0.3 s at 500 deg/s^2 turn it over 10 deg
+    ros.spin_for(wait)  # had the move been taken, 0.3 s at 500 deg/s^2 turn it over 10 deg
     status = call(ros, srv["status"], GetAxesStatus.Request())
     assert list(status.modes) == ["position"] * 3 and list(status.position) == [0.0] * 3
 
@@ -100,15 +115,18 @@ def test_bad_credits_move_no_sample_and_are_counted_on_diagnostics(ros):
     def produced() -> int:
         return sum(b.count for b in batches)
 
+    wait = slowness.scaled(0.2)
+
     def refuse(msg: FlowCredit, kind: str, before: int) -> None:
         credit.publish(msg)
         assert ros.spin_until(lambda: env.credit_log.counts[kind] == 1)
-        ros.spin_for(0.2)
+        ros.spin_for(wait)
         assert produced() == before, kind  # production did not move
 
     refuse(FlowCredit(consumer="intruder", credit=4000), "unknown_consumer", 0)
     credit.publish(FlowCredit(consumer="calibration_node", credit=100))
-    assert ros.spin_until(lambda: produced() == 100)
+    # positive control: a good credit moves production within the same wait
+    assert ros.spin_until(lambda: produced() == 100, wait)
     refuse(FlowCredit(consumer="calibration_node", credit=60, processed=20), "backwards", 100)
     refuse(FlowCredit(consumer="calibration_node", credit=10**6 + 100, processed=10**6),
            "ahead_of_production", 100)  # a 100-sample window, but past the 100 produced

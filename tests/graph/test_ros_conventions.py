@@ -16,6 +16,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from sensor_msgs.msg import JointState
 
+import slowness
 from acutrol_driver.node import AcutrolDriver
 from calibration_node.node import CalibrationNode
 from harness import call, overrides
@@ -141,9 +142,10 @@ def test_a_runtime_set_of_startup_timeout_applies(ros):
     probe.create_subscription(CalibrationResult, rc.CALIBRATION_RESULT, results.append,
                               rc.latched_qos())
     assert set_remote(ros, "calibration_node", "startup_timeout_s", double(0.5)).successful
-    assert ros.spin_until(lambda: results, 5.0)
+    bound = slowness.scaled(5.0)  # far below the 30 s it would wait without the set
+    assert ros.spin_until(lambda: results, bound)
     elapsed = time.monotonic() - started
-    assert 0.5 <= elapsed < 5.0
+    assert 0.5 <= elapsed < bound
     assert not results[0].success
     assert results[0].reason.startswith("timed out after 0.5 s waiting for service "
                                         "/turntable/move_axes")

@@ -22,6 +22,7 @@ from test_acutrol_driver import (
     params,
 )
 
+import slowness
 from acutrol_driver.node import AcutrolDriver
 from harness import overrides
 from lab_interfaces.srv import SpinAxis
@@ -124,7 +125,7 @@ def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_
             popen.send_signal(signal.SIGTERM)  # what the runner sends (runner._stop_signal)
         publish(0.3)  # data still arriving while the recorders close their bags
         for n, popen in procs.items():
-            out, _ = popen.communicate(timeout=5.0)
+            out, _ = popen.communicate(timeout=slowness.scaled(5.0))
             assert "Traceback" not in out and "Error" not in out, out
             if wave == 0 and popen.returncode in (128 + signal.SIGTERM, -signal.SIGTERM):
                 # still importing: nothing started, so it ended at once (in the interpreter's
@@ -215,7 +216,8 @@ def test_a_node_stuck_after_its_final_line_is_killed_and_named_not_failed(tmp_pa
     assert wait_for(lambda: "RESOURCES" in log_path.read_text(), 10.0)
     start = time.monotonic()
     the_run.stop(graceful=True)
-    assert time.monotonic() - start < 3.0 and popen.returncode == -signal.SIGKILL
+    assert time.monotonic() - start < slowness.scaled(3.0)
+    assert popen.returncode == -signal.SIGKILL
     assert the_run.stuck == ["recorder_node"]
     assert the_run.stuck_note() == ("recorder_node did not exit after its bag was closed: "
                                     "killed")

@@ -16,6 +16,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from sensor_msgs.msg import Imu, JointState
 
+import slowness
 from harness import DATA, overrides
 from lab_recorder.node import RecorderNode
 from labtwin import bag as bagio
@@ -132,7 +133,7 @@ def test_a_wall_time_recording_has_tf_at_the_receive_times(ros, tmp_path):
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start + i * 5_000_000, 10**9)
         pub.publish(msg)
         ros.spin_for(0.005)
-    ros.spin_for(0.3)
+    ros.spin_for(slowness.scaled(0.3))  # the last ones on their way (best effort: no count)
     recorder.close(0)
     joints = read(bag, ["/joint_states", "/tf"])["/joint_states"]
     assert len(joints) >= 50  # best effort, in process: hardly any loss

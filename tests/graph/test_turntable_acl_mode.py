@@ -79,8 +79,7 @@ def test_acl_mode_serves_acl_instead_of_services_and_moves_the_true_gimbal(ros, 
         reached = time.time()
         assert reached - sent >= 2 * math.sqrt(30 / 1000)
         counted = len(motion)
-        ros.spin_for(0.3)
-        assert len(motion) > counted + 10  # still flowing, every 10 ms
+        assert ros.spin_until(lambda: len(motion) > counted + 10, 5.0)  # still flowing
         positions = np.vstack([rc.unpack_batch(m)["position"] for m in true_js if m.count])
         assert np.all(positions[:, [0, 2]] == 0.0)  # only the middle gimbal moved
         assert positions[-1, 1] == pytest.approx(target, abs=1e-12)

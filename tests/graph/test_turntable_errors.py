@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
+import slowness
 from harness import call, overrides
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
@@ -38,11 +39,13 @@ def foundation_batch(first: int, count: int, rate=(0.0, 0.0, 0.0)) -> SampleBatc
     return rc.pack_batch(SampleBatch(), first, RATE, channels)
 
 
-def feed(harness, publisher, first, count, done, rate=(0.0, 0.0, 0.0), batch=40):
-    """Publish samples first .. first + count - 1 in batches, spin until done()."""
+def feed(harness, publisher, first, count, done, rate=(0.0, 0.0, 0.0), batch=40,
+         timeout=10.0):
+    """Publish samples first .. first + count - 1 in batches, spin until done() (asserted
+    within `timeout` s)."""
     for start in range(first, first + count, batch):
         publisher.publish(foundation_batch(start, batch, rate))
-    assert harness.spin_until(done)
+    assert harness.spin_until(done, timeout)
 
 
 def true_positions(batches) -> np.ndarray:
@@ -188,9 +191,12 @@ def test_a_corrupt_foundation_batch_stops_the_table_with_a_clear_error(ros):
     probe = ros.node("probe")
     motion = collect(probe, rc.TRUE_UUT_MOTION, SampleBatch, 200)
     pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
-    feed(ros, pub, 0, 40, lambda: len(motion) == 1)
+    assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
+    wait = slowness.scaled(0.2)
+    # positive control: within the wait below, a good batch is computed and arrives
+    feed(ros, pub, 0, 40, lambda: len(motion) == 1, timeout=wait)
     pub.publish(foundation_batch(40, 40, rate=(math.nan, 0.0, 0.0)))
     assert ros.spin_until(table.done.done)
     assert table.done.result() == 1  # the process exits non-zero: the runner names it
-    ros.spin_for(0.2)
+    ros.spin_for(wait)
     assert len(motion) == 1  # nothing computed from the corrupt batch

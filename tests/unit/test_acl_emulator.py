@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 
+import slowness
 from labtwin.kinematics import ARCSEC
 from labtwin_cli.cli import main as labtwin
 from turntable_node.acl_server import AclController, AclServer, resolver_view
@@ -486,7 +487,7 @@ def test_freeze_holds_replies_but_commands_act_on_arrival(acl):
     assert c.query(":READ:RATE? 1") == "100.0"  # it ramped from arrival, not from the reply
     start = time.monotonic()
     c.query("*IDN?")
-    assert time.monotonic() - start < 0.2  # thawed
+    assert time.monotonic() - start < slowness.scaled(0.2)  # thawed
 
 
 def test_a_slow_controller_answers_late_without_queueing_the_delays():
@@ -497,7 +498,8 @@ def test_a_slow_controller_answers_late_without_queueing_the_delays():
         replies = [c.line() for _ in range(3)]
         elapsed = time.monotonic() - start
         assert all(r.startswith(IDN) for r in replies)
-        assert 0.3 <= elapsed < 0.8  # each 0.3 s after its own arrival, not 0.9 s in all
+        # each 0.3 s after its own arrival, not 0.9 s in all (queued: at least 0.9 s)
+        assert 0.3 <= elapsed < min(0.3 + slowness.scaled(0.5), 0.9)
 
 
 def test_several_clients_share_one_controller(acl):
@@ -532,7 +534,7 @@ def test_stop_closes_every_connection_and_the_port():
         c.send("*IDN?")  # a reply held at the stop: dropped, not left pending
         start = time.monotonic()
         server.stop()
-        assert time.monotonic() - start < 1.0 and server.port is None
+        assert time.monotonic() - start < slowness.scaled(1.0) and server.port is None
         assert c.sock.recv(100) == b""  # closed by the emulator
         with pytest.raises(ConnectionRefusedError):
             socket.create_connection(("127.0.0.1", port), timeout=1.0)

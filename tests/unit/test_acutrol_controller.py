@@ -9,6 +9,7 @@ from collections.abc import Iterator
 
 import pytest
 
+import slowness
 from acutrol_driver.controller import (
     Acutrol3000,
     CommandRefused,
@@ -180,7 +181,7 @@ def test_a_stopped_emulator_is_a_transport_error_naming_the_resource(table):
     t0 = time.monotonic()
     with pytest.raises(TransportError, match=rf"^{name}: connection closed by the controller"):
         ctl.read_state()
-    assert time.monotonic() - t0 < 0.1  # seen at once, not after a timeout
+    assert time.monotonic() - t0 < min(slowness.scaled(0.1), TIMEOUT_S)  # at once, not timed out
     with pytest.raises(TransportError, match=rf"^{name}: not connected"):
         ctl.read_state()
     with pytest.raises(TransportError, match=rf"^{name}: cannot open: Connection refused"):
@@ -195,7 +196,8 @@ def test_a_frozen_reply_times_out_within_the_reply_timeout(table):
     with pytest.raises(TransportError, match=r"no reply to ':READ:SVECTOR\? 1;.*' within 0.4 s "
                                              r"\(timeout\)") as lost:
         ctl.read_state()
-    assert TIMEOUT_S <= time.monotonic() - t0 < TIMEOUT_S + 0.2
+    # not the late reply: that comes after the freeze, TIMEOUT_S + 0.3
+    assert TIMEOUT_S <= time.monotonic() - t0 < TIMEOUT_S + min(slowness.scaled(0.2), 0.3)
     assert lost.value.timeout and lost.value.resource == resource(server)
     assert not ctl.transport.is_open  # the late reply must not answer the next query
     time.sleep(0.35)

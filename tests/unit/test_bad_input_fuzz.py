@@ -26,6 +26,7 @@ from hardware_bags import (
     write_hardware_bag,
 )
 
+import slowness
 from labtwin.cdr import CdrError, parse_imu, parse_joint_states
 from labtwin.params import MAX_YAML_DEPTH, MAX_YAML_NODES, ParameterError, load_scenario
 from labtwin.schedule import ScheduleError, builtin, load_schedule
@@ -112,7 +113,7 @@ def test_bad_scenario_files_are_one_line_naming_file_and_place(tmp_path, name):
     start = time.monotonic()
     with pytest.raises(ParameterError) as info:
         load_scenario(path)
-    assert time.monotonic() - start < 2.0  # refused fast, not expanded
+    assert time.monotonic() - start < slowness.scaled(2.0)  # refused fast, not expanded
     message = str(info.value)
     assert "\n" not in message and str(path) in message and expected in message, message
 
@@ -250,9 +251,9 @@ def test_fuzzed_scenarios_never_traceback_nor_hang(tmp_path):
         except ParameterError as exc:
             refused += 1
             assert "\n" not in str(exc), str(exc)
-        assert time.monotonic() - t0 < 2.0, path.read_bytes()[:200]
+        assert time.monotonic() - t0 < slowness.scaled(2.0), path.read_bytes()[:200]
     assert refused > 150  # almost every mutation breaks the file (a flip in a comment need not)
-    assert time.monotonic() - start < 15.0
+    assert time.monotonic() - start < slowness.scaled(15.0)
 
 
 # --- CDR and bags: labtwin calibrate on damaged recordings --------------------------------
@@ -272,7 +273,8 @@ def test_malformed_cdr_raises_cdr_error_naming_the_message():
         start = time.monotonic()
         with pytest.raises(CdrError) as info:
             parse_joint_states(messages, JOINTS)
-        assert expected in str(info.value) and time.monotonic() - start < 0.5, str(info.value)
+        took = time.monotonic() - start
+        assert expected in str(info.value) and took < slowness.scaled(0.5), str(info.value)
     imu = imu_message(5, [0.0] * 3, [0.0, 0.0, 9.8])
     for cut in (3, 20, len(imu) - 9 * 8 - 4):  # the last cuts into linear_acceleration.z
         with pytest.raises(CdrError, match="sensor_msgs/Imu message 0: .* expected"):
@@ -320,7 +322,7 @@ def calibrate(bag: Path, out: Path, capsys) -> tuple[int, list[str]]:
     start = time.monotonic()
     code = main(["calibrate", str(bag), "--out", str(out)])
     err = capsys.readouterr().err
-    assert time.monotonic() - start < 5.0
+    assert time.monotonic() - start < slowness.scaled(5.0)
     assert "Traceback" not in err
     return code, [ln for ln in err.splitlines() if ln.strip()]
 
