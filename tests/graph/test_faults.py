@@ -51,6 +51,14 @@ def alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+def shm_segments(pid: int) -> set[Path]:
+    """The Fast DDS shared-memory segments and ports process `pid` has mapped (this run's
+    own: the ports are its leased domain's, the segments its participants')."""
+    maps = Path(f"/proc/{pid}/maps").read_text().splitlines()
+    return {Path(line.split()[-1]) for line in maps
+            if "/dev/shm/fastrtps_" in line or "/dev/shm/fastdds_" in line}
+
+
 def status(out: Path) -> dict:
     path = out / "status.yaml"
     return yaml.safe_load(path.read_text()) if path.is_file() else {}
@@ -77,6 +85,8 @@ def start_run(out: Path, scenario: Path = SCENARIOS / "ideal.yaml", step: int = 
 def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_path):
     out = tmp_path / "run"
     runner, pids = start_run(out)
+    segments = shm_segments(pids["imu_node"])
+    assert segments, "the IMU node maps no shared-memory segment"
     os.kill(pids["imu_node"], signal.SIGKILL)
     killed = time.monotonic()
     bound = slowness.scaled(2.0)  # 2 s on the reference machine
@@ -90,7 +100,11 @@ def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_pat
     assert status(out)["status"] == "failed" and "imu_node" in status(out)["reason"]
     assert not (out / "results.yaml").exists()  # never a results.yaml that looks valid
     assert not any(alive(pid) for pid in pids.values())
-    assert shm.zombies(min_age_s=0.0) == []  # the killed node's segments were removed
+    # the killed node's segments were removed (no lock of theirs left unheld); only this
+    # run's are looked at: a test in another process (pytest-xdist) may be between a kill and
+    # its cleaning
+    locks = {p.with_name(p.name + "_el") for p in segments}
+    assert [lock for lock in shm.zombies(min_age_s=0.0) if lock in locks] == []
     reader = bagio.open_bag(out / "bag")  # closed with its index by the recorder
     try:
         imu = sum(1 for _ in bagio.iter_raw(reader, ["/imu/data"]))

@@ -155,11 +155,11 @@ def test_invalid_parameters_are_refused_at_start(ros):
         TurntableNode(context=ros.context, **overrides({"uut.mass_kg": 20.0}))
 
 
-def run_calibration(ros, sim_time: bool, tmp_path, extra_env=None):
+def run_calibration(ros, sim_time: bool, tmp_path, extra_env=None, schedule=TINY, table=None):
     common = {"use_sim_time": sim_time}
     calib = CalibrationNode(context=ros.context, **overrides(
-        {**common, **TINY, "results_path": str(tmp_path / "results.yaml")}))
-    nodes = [calib, TurntableNode(context=ros.context, **overrides(common)),
+        {**common, **schedule, "results_path": str(tmp_path / "results.yaml")}))
+    nodes = [calib, TurntableNode(context=ros.context, **overrides({**common, **(table or {})})),
              ImuNode(context=ros.context, **overrides({**common, **IMU_ERRORS}))]
     if sim_time:
         nodes.append(LabEnvNode(context=ros.context, **overrides(
@@ -187,7 +187,10 @@ def test_calibration_in_sim_time_recovers_the_injected_errors(ros, tmp_path):
 
 
 def test_calibration_at_wall_time_without_the_clock_master(ros, tmp_path):
-    doc = run_calibration(ros, False, tmp_path)
+    # wall time is real time: the shortest schedule that still turns and tips the UUT
+    # through every pose (a fast table: ramps and moves of a fraction of a second)
+    doc = run_calibration(ros, False, tmp_path, schedule={**TINY, "rate_deg_s": 720.0},
+                          table={"max_accel_deg_s2": [4000.0] * 3})
     assert_recovers_truth(doc)
 
 
