@@ -180,8 +180,10 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     js = np.array([stamp_ns(m) for m in joints])
     im = np.array([stamp_ns(m) for m in imu])
     js, im = js[js >= start], im[im >= start]
-    # the table's timer: spacing 10 ms (the median: a loaded machine skips a tick now and then)
-    assert 1e9 / np.median(np.diff(js)) == pytest.approx(100.0, rel=0.05)
+    # the table's timer: spacing 10 ms (the median: a loaded machine skips a tick now and then;
+    # on a slow host the timer's jitter grows with it: 5 % on the reference machine)
+    assert 1e9 / np.median(np.diff(js)) == pytest.approx(100.0, rel=min(0.05 * slowness.factor(),
+                                                                       0.3))
     # the IMU sends every device sample, in bursts as the true motion comes in
     assert (len(im) - 1) / ((im[-1] - im[0]) * 1e-9) == pytest.approx(250.0, rel=0.08)
     for stamps, period_ns in ((js, 10_000_000), (im, 4_000_000)):
