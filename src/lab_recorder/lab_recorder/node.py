@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.task import Future
 
-from lab_interfaces.msg import FlowCredit
+from lab_interfaces.msg import FlowCredit, RecorderStatus
 from lab_recorder.robot_tf import RobotTf
 from lab_recorder.schema import SCHEMA, credit_window_samples, validate_extra
 from labtwin import ros_common as rc
@@ -85,6 +85,9 @@ class RecorderNode(Node):
                 self.create_subscription(rc.message_class(msgtype), topic,
                                          self._callback(topic, kind), qos[kind], raw=True)
         self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+        self.pub_status = self.create_publisher(RecorderStatus, rc.RECORDER_STATUS,
+                                                rc.latched_qos())
+        self.status_streams: list[str] = []  # per-sample topics with a message in the bag
         rc.steady_timer(self, 0.1, self.housekeeping)
         # A killed recorder keeps every chunk closed before its death (labtwin.bag.BagWriter).
         rc.steady_timer(self, min(self.p["flush_period_s"], CHUNK_SECONDS), self.flush)
@@ -108,6 +111,14 @@ class RecorderNode(Node):
             "messages_written": sum(self.writer.counts.values()),
             "streams_without_publisher": waiting or "none",
             "qos_mismatches": self.unmatched or "none"}, counts)
+
+    def publish_status(self) -> None:
+        """/recorder/status (latched) whenever another per-sample stream has its first
+        message: the calibration's first command waits for both (wait_for_recorder)."""
+        streams = [t for t in SAMPLE_TOPICS if self.writer.counts[t] or self.pending[t]]
+        if streams != self.status_streams:
+            self.status_streams = streams
+            self.pub_status.publish(RecorderStatus(streams=streams))
 
     def _callback(self, topic: str, kind: str):
         if kind == "sample":
@@ -217,6 +228,7 @@ class RecorderNode(Node):
             self.subscribe_streams(time.monotonic() - self.started >= self.p["discovery_timeout_s"])
         if self.granted >= 0 and not self.closing:
             self.update()  # the last samples after end of stream, fewer than UPDATE_EVERY
+        self.publish_status()
         if self.granted < 0:
             self.announce()
         elif self.drain_deadline is not None and time.monotonic() > self.drain_deadline:

@@ -660,6 +660,9 @@ def _run_in(scenario: Path, out: Path, checked: dict[str, dict], seed: int | Non
             raise RunError(f"{out / stale} exists: choose a new --out directory")
     node_overrides = {"recorder_node": {"bag_path": str(out / "bag")},
                       "calibration_node": {"results_path": str(out / "calibration.yaml"),
+                                           # at wall time: the bag holds the streams from
+                                           # before the first command (calibration_node)
+                                           "wait_for_recorder": "true",
                                            **keep_schedule_file(scenario, checked, out)}}
     for node, values in (overrides or {}).items():
         node_overrides.setdefault(node, {}).update(values)
