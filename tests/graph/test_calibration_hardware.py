@@ -14,6 +14,7 @@ import pytest
 import yaml
 from test_nodes import IMU_ERRORS
 
+import slowness
 from calibration_node.node import CalibrationNode
 from harness import overrides
 from imu_node.node import ImuNode
@@ -68,7 +69,9 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     run = doc["run"]
     imu, joints = run["streams"]["/imu/data"], run["streams"]["/joint_states"]
     assert imu["rate_hz"] == pytest.approx(250.0, rel=2e-3)  # each stream at its own rate
-    assert joints["rate_hz"] == pytest.approx(100.0, rel=2e-2)
+    # the table's 100 Hz timer skips the periods a loaded host misses: 2 % here, more on a
+    # slower host (the host-speed factor), never the stream's period itself (from stamps)
+    assert joints["rate_hz"] == pytest.approx(100.0, rel=min(0.1, 0.02 * slowness.factor()))
     assert joints["jitter_p99_s"] > 1e-6  # host-timer stamps: not on a grid
     assert imu["jitter_p99_s"] > 1e-5  # the 50 us stamp noise
     assert 0 < run["duration_s"] < 300  # a duration, not epoch seconds
