@@ -60,6 +60,16 @@ def assert_within_wall_time_accuracy(doc: dict) -> None:
                                        atol=atol, err_msg=f"{sensor}.{block}")
 
 
+def assert_the_recording_started_first(bag: Path) -> None:
+    """The bag's first /imu/data and /joint_states precede the calibration's first command
+    (its first /calibration/progress): wait_for_recorder, which the runner sets."""
+    first: dict[str, int] = {}
+    for topic, log_ns, _ in bagio.BagSource(bag).messages(
+            [IMU_DATA, JOINT_STATES, CALIBRATION_PROGRESS]):
+        first.setdefault(topic, log_ns)
+    assert max(first[IMU_DATA], first[JOINT_STATES]) < first[CALIBRATION_PROGRESS], first
+
+
 def acl_stats(log: Path) -> dict:
     """The emulator's command counts, printed when turntable_node exits."""
     match = re.search(r"ACL_STATS (\{.*\})", log.read_text())
@@ -90,12 +100,7 @@ def test_the_twin_behind_its_controller_calibrates_over_acl(tmp_path):
     assert requests["move"] >= 6 and requests["spin"] >= 6, requests
     assert requests["move"] <= counts["DEMAND:POSITION"] <= 3 * requests["move"], counts
     assert counts["DEMAND:RATE"] == counts["MODE:RATE"] == requests["spin"], counts
-    # The recording started before the calibration did (wait_for_recorder, set by the runner)
-    first: dict[str, int] = {}
-    for topic, log_ns, _ in bagio.BagSource(out / "bag").messages(
-            [IMU_DATA, JOINT_STATES, CALIBRATION_PROGRESS]):
-        first.setdefault(topic, log_ns)
-    assert max(first[IMU_DATA], first[JOINT_STATES]) < first[CALIBRATION_PROGRESS], first
+    assert_the_recording_started_first(out / "bag")
     # Offline from the bag: the same estimate.
     assert labtwin(["calibrate", str(out / "bag"), "--out", str(tmp_path / "offline")]) == 0
     offline = yaml.safe_load((tmp_path / "offline" / "results.yaml").read_text())
@@ -170,3 +175,4 @@ def test_a_real_lab_run_fails_loudly_when_the_controller_goes_away(tmp_path, mon
         source.close()
     assert counts[JOINT_STATES] > 100 * 3 and counts[IMU_DATA] > 250 * 3, counts
     assert max(done_steps) >= 3
+    assert_the_recording_started_first(out / "bag")  # the real-lab graph too

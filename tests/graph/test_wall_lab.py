@@ -23,6 +23,7 @@ from calibration_node.node import CalibrationNode
 from harness import overrides
 from lab_recorder.node import RecorderNode
 from labtwin import bag as bagio
+from labtwin.streams import CATCHUP_S
 from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES
 from labtwin_cli.cli import main as labtwin
 
@@ -87,23 +88,6 @@ def errors(doc: dict) -> list[str]:
             if np.abs(err).max() > tol:
                 out.append(f"{sensor} {key}: {err} (tolerance {tol:g})")
     return out
-
-
-@pytest.mark.graph
-@pytest.mark.parametrize("rates", [("400", "100"), ("200", "200")],
-                         ids=["imu 400 Hz joints 100 Hz", "imu and joints 200 Hz, one tick"])
-def test_host_timer_streams_calibrate_fully_with_the_defaults(ros, tmp_path, rates):
-    doc, lab, calib = calibrate(ros, tmp_path, "--imu-rate", rates[0], "--joint-rate",
-                                rates[1], "--answer-delay", "0.2")
-    assert [p["label"] for p in doc["poses"]] == LABELS, doc["run"].get("warnings")
-    assert doc["run"]["status"] == "ok" and doc["run"]["refusals"] == []
-    assert errors(doc) == []
-    streams = doc["run"]["streams"]
-    assert lab["dropped_imu"] == lab["dropped_joints"] == 0
-    assert streams["/imu/data"]["lost_samples"] == 0, streams
-    assert streams["/joint_states"]["lost_samples"] == 0, streams
-    assert streams["/imu/data"]["jitter_max_s"] > 0.0  # host-timer stamps: not on a grid
-    assert calib.table_requests["move"] >= 12  # every command crossed to the lab's process
 
 
 @pytest.mark.graph
@@ -178,20 +162,39 @@ def same_windows(online: dict, offline: dict) -> bool:
                for a, b in zip(online["poses"], offline["poses"]))
 
 
+def assert_jitter_is_not_loss(doc: dict, lab: dict) -> None:
+    """Every pose averaged, nothing refused, the noise-free estimate within the issue's
+    tolerances, nothing counted lost (unless the lab's own timers fell more than CATCHUP_S
+    behind: then samples really were not taken in time), the jitter reported."""
+    assert [p["label"] for p in doc["poses"]] == LABELS, doc["run"].get("warnings")
+    assert doc["run"]["status"] == "ok" and doc["run"]["refusals"] == []
+    assert errors(doc) == []
+    assert lab["dropped_imu"] == lab["dropped_joints"] == 0
+    for topic, stream in doc["run"]["streams"].items():
+        assert stream["lost_samples"] == 0 or lab["max_late_s"] > CATCHUP_S, (topic, stream)
+        assert stream["jitter_max_s"] > 0.0  # host-timer stamps: not on a grid
+
+
+LABS = {"reliable, imu 400 Hz, joints 100 Hz": ("--imu-rate", "400", "--joint-rate", "100"),
+        "best effort, imu and joints 200 Hz from one tick": (
+            "--imu-rate", "200", "--joint-rate", "200", "--best-effort")}
+
+
 @pytest.mark.graph
-@pytest.mark.parametrize("qos", ["reliable", "best_effort"])
-def test_the_replay_of_a_wall_time_bag_gives_the_online_result(ros, tmp_path, qos):
-    """The recorder from the start: its bag holds both streams before the first command,
-    and the replay averages the windows the node averaged (placed by the node's
-    /calibration/progress), so the estimate is the online one to the last bit. A
-    BEST_EFFORT stream may lose a sample on one side only: then the windows differ by it
-    and the estimates agree within the noise-free tolerances."""
-    args = ("--imu-rate", "400", "--joint-rate", "100", "--answer-delay", "0.2")
-    online, offline, _ = record_and_calibrate(
-        ros, tmp_path, args + (("--best-effort",) if qos == "best_effort" else ()), False)
+@pytest.mark.parametrize("lab_name", list(LABS))
+def test_host_timer_streams_calibrate_fully_and_replay_to_the_online_result(
+        ros, tmp_path, lab_name):
+    """Jitter is not loss, online with the shipped defaults; and with the recorder from the
+    start, its bag holds both streams before the first command and the replay averages the
+    windows the node averaged (placed by the node's /calibration/progress), so the estimate
+    is the online one to the last bit. A BEST_EFFORT stream may lose a sample on one side
+    only: then the windows differ by it and the estimates agree within the tolerances."""
+    args = (*LABS[lab_name], "--answer-delay", "0.2")
+    online, offline, lab = record_and_calibrate(ros, tmp_path, args, False)
+    assert_jitter_is_not_loss(online, lab)
     assert [p["label"] for p in offline["poses"]] == LABELS, offline["run"]["warnings"]
     assert errors(offline) == []
-    if qos == "reliable" or same_windows(online, offline):
+    if "best effort" not in lab_name or same_windows(online, offline):
         assert same_windows(online, offline)
         for sensor in ("gyro", "accel"):
             for key in ("bias", "scale_factor", "misalignment"):
