@@ -196,13 +196,14 @@ cp -r {mount}/output.txt {mount}/run {copy}/
 
 
 def run_on_small_disk(tmp_path: Path, size: str,
-                      during: Callable[[Path, subprocess.Popen], None] | None = None
-                      ) -> tuple[str, Path]:
+                      during: Callable[[Path, subprocess.Popen], None] | None = None,
+                      scenario: Path = TINY) -> tuple[str, Path]:
     """`labtwin run tiny.yaml` on a tmpfs of `size` of its own; `during(disk, process)` runs
     meanwhile, `disk` being the tmpfs as this process sees it (/proc/PID/root: the mount
     namespace's view); the output and the run directory copied out before it goes."""
     disk = tmp_path / "disk"
-    script = FILL.format(size=size, mount=disk, labtwin=LABTWIN, scenario=TINY, copy=tmp_path)
+    script = FILL.format(size=size, mount=disk, labtwin=LABTWIN, scenario=scenario,
+                         copy=tmp_path)
     disk.mkdir()
     process = subprocess.Popen(["unshare", "-m", "sh", "-c", script])
     try:
@@ -270,7 +271,13 @@ def test_a_disk_that_fills_during_the_run_is_reported_and_the_bag_so_far_reads(t
     held in memory went into the bag's headroom)."""
     if tmpfs_permitted():
         filler = Filler()
-        output, out = run_on_small_disk(tmp_path, "48m", filler)
+        # 5 s static windows: the schedule outlasts the fill (after 1 s of data) at any
+        # speed, rather than ending while the filler writes (tiny.yaml: 2-3 s flat out)
+        doc = yaml.safe_load(TINY.read_text())
+        doc["calibration_node"]["ros__parameters"]["static_window_s"] = 5.0
+        longer = tmp_path / "longer.yaml"
+        longer.write_text(yaml.safe_dump(doc))
+        output, out = run_on_small_disk(tmp_path, "48m", filler, longer)
         indices = [sample_index(stamp, RATE_HZ)
                    for _, stamp, _ in BagSource(out / "bag").messages([IMU_DATA])]
         assert indices == list(range(len(indices))), "a gap in /imu/data"

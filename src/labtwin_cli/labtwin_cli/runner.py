@@ -798,9 +798,10 @@ def _run_graph(the_run: Run) -> dict:
     failed = [p for p in the_run.procs
               if p.popen.returncode != 0 and p.node not in the_run.stuck]
     if failed:
-        raise RunError("; ".join(f"{p.node} exited {p.popen.returncode} while stopping: "
-                                 f"{Run._last_error(p.log_path)}" for p in failed)
-                       + f"; see {out / 'logs'}")
+        raise RunError("; ".join(
+            the_run._death(p) if p.popen.returncode == diskspace.EXIT_DISK_FULL  # the tail
+            else f"{p.node} exited {p.popen.returncode} while stopping: "
+                 f"{Run._last_error(p.log_path)}" for p in failed) + f"; see {out / 'logs'}")
     return results.assemble(out / "calibration.yaml", out / "bag", the_run.scenario,
                             the_run.seed)
 
