@@ -166,14 +166,15 @@ class Sequencer:
     def __init__(self, steps: Sequence[Step], rule: SettleRule, lab: Lab, mount: Mount,
                  periods: Mapping[str, float] | None = None,
                  gap_periods: float | Mapping[str, float] = GAP_PERIODS,
-                 loss_rule: LossRule | None = None, retries: int = 2) -> None:
+                 loss_rule: LossRule | None = None, retries: int | None = None) -> None:
         """gap_periods: the long-interval threshold of every stream, or per stream (default
         GAP_PERIODS); loss_rule: when a window that lost samples is refused; retries: new
-        windows at a pose after a refused one."""
+        windows at a pose after a refused one (both: the schema's defaults if None)."""
         if not steps:
             raise ValueError("empty schedule: expected at least one step")
         self.steps, self.rule, self.lab, self.mount = list(steps), rule, lab, mount
-        self.loss_rule, self.retries = loss_rule or LossRule.from_params(SCHEMA_DEFAULTS), retries
+        self.loss_rule = loss_rule or LossRule.from_params(SCHEMA_DEFAULTS)
+        self.retries = SCHEMA_DEFAULTS["window_retries"] if retries is None else retries
         # judge a window's long intervals before deciding it (the streams may catch up);
         # the twin's lockstep holds the clock at the window's end, so it decides at once
         self.await_judgement = True
