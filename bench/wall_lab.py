@@ -41,7 +41,7 @@ VARIANTS = {
     "imu = joints 400": ["--imu-rate", "400", "--joint-rate", "400"],
     "imu = joints 200": ["--imu-rate", "200", "--joint-rate", "200"],
     "imu 400, joints 100, noise": ["--imu-rate", "400", "--joint-rate", "100", "--noise"],
-    "drops 1/500 + 50 ms burst": ["--imu-rate", "400", "--joint-rate", "100", "--noise",
+    "drops 1/500 + 50 ms burst": ["--imu-rate", "400", "--joint-rate", "100",
                                   "--drop-every", "500", "--burst-s", "0.05"],
 }
 UNITS = {"bias": {"gyro": (math.radians(1 / 3600), "deg/h"), "accel": (9.80665e-6, "ug")},

@@ -10,7 +10,7 @@ host clock when it is read and its value computed at that stamp; a sender thread
 what was read every SEND_PERIOD_S (as a USB driver's transfers). Services answer after a
 random delay. Optionally samples are really dropped: each with probability 1/`drop_every`,
 and one burst of `burst_s` of /imu/data starting `burst_after_s` into the first static
-window (from /calibration/progress).
+window (the start /calibration/progress stamps).
 
 Table: each axis either holds a position (moves there at `move_rate` deg/s, braking a spin
 first at `accel` deg/s^2) or spins at a rate it ramps to at `accel`. IMU: eq (7)/(8)
@@ -234,9 +234,12 @@ class WallLab(Node):
         self.stats["joint_states"] += 1
 
     def on_progress(self, msg: CalibrationProgress) -> None:
+        """The burst: `burst_after_s` after the first static window's start (its stamp, on
+        this host's clock), or at once if that has passed when the message comes."""
         if (self.args.burst_s > 0 and self.burst is None and msg.phase == "window"
                 and "up" in msg.label):
-            start = time.time_ns() + round(self.args.burst_after_s * 1e9)
+            opened = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            start = max(time.time_ns(), opened + round(self.args.burst_after_s * 1e9))
             self.burst = (start, start + round(self.args.burst_s * 1e9))
             self.get_logger().info(f"dropping {self.args.burst_s} s of /imu/data in "
                                    f"'{msg.label}'")
@@ -282,7 +285,7 @@ def main() -> None:
     parser.add_argument("--best-effort", action="store_true")
     parser.add_argument("--drop-every", type=float, default=0.0)
     parser.add_argument("--burst-s", type=float, default=0.0)
-    parser.add_argument("--burst-after-s", type=float, default=0.1)
+    parser.add_argument("--burst-after-s", type=float, default=0.3)
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     rclpy.init()

@@ -92,11 +92,12 @@ def errors(doc: dict) -> list[str]:
 
 @pytest.mark.graph
 def test_a_lab_that_drops_samples_completes_with_losses_and_retries_reported(ros, tmp_path):
-    """White noise, 1 in 500 samples of each stream dropped, and 50 ms of /imu/data in the
-    first static window (20 samples of 400: shift 0.74 of a 1-sigma, refused and retried):
-    every pose is averaged, the estimate stays within 5 of its reported sigma."""
+    """1 in 500 samples of each stream dropped, and 50 ms of /imu/data in the first static
+    window (20 samples of 400: shift 0.74 of a 1-sigma, refused and retried): every pose is
+    averaged, the losses are counted, and (noise-free) the estimate is as exact as without
+    drops: the IMU's values and the reference are taken at the same stamps."""
     doc, lab, _ = calibrate(ros, tmp_path, "--imu-rate", "400", "--joint-rate", "100",
-                            "--noise", "--drop-every", "500", "--burst-s", "0.05")
+                            "--drop-every", "500", "--burst-s", "0.05")
     run = doc["run"]
     assert [p["label"] for p in doc["poses"]] == LABELS, run.get("warnings")
     assert lab["dropped_imu"] >= 20 and run["window_retries"] >= 1
@@ -105,14 +106,7 @@ def test_a_lab_that_drops_samples_completes_with_losses_and_retries_reported(ros
     assert sum(p["retries"] for p in doc["poses"]) == run["window_retries"]
     assert run["streams"]["/imu/data"]["lost_samples"] >= 20
     assert sum(p["lost_samples"]["/imu/data"] for p in doc["poses"]) >= 1  # averaged anyway
-    sys.path.insert(0, str(WALL_LAB.parent))
-    from wall_lab import IMU_ERRORS
-
-    for sensor in ("gyro", "accel"):
-        for key in ("bias", "scale_factor"):
-            err = np.asarray(doc[sensor][key]) - np.asarray(getattr(IMU_ERRORS[sensor], key))
-            assert np.all(np.abs(err) <= 5 * np.asarray(doc["sigma"][sensor][key])), (
-                sensor, key, err, doc["sigma"][sensor][key])
+    assert errors(doc) == []
 
 
 def record_and_calibrate(ros, tmp_path, lab_args: tuple[str, ...], recorder_late: bool
