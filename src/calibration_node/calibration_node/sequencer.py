@@ -154,7 +154,6 @@ class _Window:
     imu_end_ns: int | None = None  # the IMU's first sample at or after the end
     js_last_ns: int | None = None
     imu_first_ns: int | None = None
-    imu_last_ns: int | None = None
     imu_started: bool = False
     left: str | None = None  # why the window ended early: the table left the pose
 
@@ -463,7 +462,6 @@ class Sequencer:
         if self.imu_correction is not None:
             omega, force = self.imu_correction(omega, force)
         w.mean.add_imu(t, omega, force)
-        w.imu_last_ns = int(t[-1])
         if w.end_ns is not None and t[-1] >= w.end_ns:
             w.imu_end_ns = int(t[-1])
         imu.pos = stop
