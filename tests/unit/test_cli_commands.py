@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import time
 import warnings
 from pathlib import Path
 
@@ -242,3 +245,48 @@ def test_a_warning_for_the_user_is_one_line_naming_the_command(capsys):
         warnings.warn("bag.mcap: chunk at byte 42 is damaged: skipped", BagWarning, stacklevel=1)
     assert capsys.readouterr().err == ("labtwin study: warning: bag.mcap: chunk at byte 42 is "
                                        "damaged: skipped\n")
+
+
+@pytest.fixture
+def own_signal_handlers():
+    """main() installs its Ctrl-C handlers in this process: pytest's are put back after."""
+    saved = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for signum, handler in saved.items():
+        signal.signal(signum, handler)
+
+
+def _interrupted_inside_an_extension(signum: int):
+    """A command whose import is interrupted where numpy's C import catches the
+    KeyboardInterrupt and raises its own ImportError (seen in CI: "PyCapsule_Import could not
+    import module datetime")."""
+    def command(_args: object) -> int:
+        try:
+            os.kill(os.getpid(), signum)
+            time.sleep(5.0)  # the handler raises within the sleep; never slept out
+        except KeyboardInterrupt as exc:
+            raise ImportError('PyCapsule_Import could not import module "datetime"') from exc
+        return 0
+
+    return command
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupt_that_comes_out_as_another_error_is_still_an_interrupt(
+        capsys, monkeypatch, own_signal_handlers, signum) -> None:
+    from labtwin_cli.commands import survey
+
+    monkeypatch.setattr(survey, "main", _interrupted_inside_an_extension(signum))
+    code, out, err = _run(capsys, "survey")
+    assert (code, out, err) == (130, "", "labtwin survey: interrupted (Ctrl-C)\n")
+
+
+def test_an_error_with_no_interrupt_is_not_taken_for_one(monkeypatch, own_signal_handlers):
+    from labtwin_cli.commands import survey
+
+    def broken(_args: object) -> int:
+        raise ImportError("no module named nothing")
+
+    monkeypatch.setattr(survey, "main", broken)
+    with pytest.raises(ImportError, match="nothing"):
+        main(["survey"])

@@ -10,7 +10,7 @@ import signal
 import sys
 import warnings
 
-from labtwin.early_signals import interrupt
+from labtwin.early_signals import STOP_SIGNALS
 from labtwin_cli import commands
 
 
@@ -43,26 +43,44 @@ def _one_line_warnings(command: str) -> None:
     warnings.showwarning = show
 
 
+SIGNALLED: list[int] = []  # the stop signals this command received
+
+
+def _interrupt(signum: int, _frame: object) -> None:
+    """Ctrl-C's KeyboardInterrupt for SIGINT and SIGTERM alike, remembered: raised inside an
+    extension module's C code it can come out as another exception (an ImportError), which
+    is then the interrupt too."""
+    SIGNALLED.append(signum)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Ctrl-C (or a SIGTERM) in any phase of any command: one line and exit 130, never a
     traceback (a command that has started something, `labtwin run`, stops it first and says
-    so). Before this, labtwin_cli's import ended the command at once (early_signals)."""
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, interrupt)  # a `kill` stops a command as Ctrl-C does
+    so). Every import happens first, while labtwin_cli's import-time handlers still end the
+    command at once (early_signals): a KeyboardInterrupt raised inside an extension's import
+    comes out as something else (numpy: ImportError "could not import module datetime")."""
+    parser, handlers = build_parser()
+    from labtwin_cli.runner import main_run
+
+    SIGNALLED.clear()
+    for signum in STOP_SIGNALS:  # a `kill` stops a command as Ctrl-C does
+        signal.signal(signum, _interrupt)
     command = ""
     try:
-        parser, handlers = build_parser()
         args = parser.parse_args(argv)
         command = f" {args.command}"
         _one_line_warnings(command)
         if args.command == "run":
-            from labtwin_cli.runner import main_run
-
             return main_run(args.scenario, args.out, args.seed)
         return handlers[args.command](args)
     except KeyboardInterrupt:
-        print(f"labtwin{command}: interrupted (Ctrl-C)", file=sys.stderr)
-        return 130
+        pass
+    except Exception:
+        if not SIGNALLED:  # a real error; else the interrupt in another form (_interrupt)
+            raise
+    print(f"labtwin{command}: interrupted (Ctrl-C)", file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":
