@@ -159,6 +159,44 @@ def test_ctrl_c_ends_a_run_within_3_s_in_every_phase_without_a_traceback(tmp_pat
         assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "interrupted"
 
 
+@pytest.fixture
+def own_signal_handlers():
+    """cli.main installs its Ctrl-C handlers in this process: pytest's are put back after."""
+    saved = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for signum, handler in saved.items():
+        signal.signal(signum, handler)
+
+
+def test_a_ctrl_c_that_a_library_swallowed_while_starting_still_ends_the_run(
+        tmp_path, monkeypatch, capsys, own_signal_handlers):
+    """A Ctrl-C taken inside an extension's import can come out as an ImportError that the
+    library itself catches (numpy's C import of datetime, under a fallback import): the run
+    must not carry on. Here the start of the node processes swallows it so; the runner's
+    watch, which knows the signal came, ends the run as interrupted."""
+    from labtwin_cli import cli
+
+    start_nodes = runner.Run.start
+
+    def start_swallowing(self, env):  # noqa: ANN001
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5.0)  # the handler raises within the sleep
+        except KeyboardInterrupt:
+            pass  # what a library's `except ImportError` did to it
+        start_nodes(self, env)
+
+    monkeypatch.setattr(runner.Run, "start", start_swallowing)
+    out = tmp_path / "run"
+    assert cli.main(["run", str(TINY), "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert "INTERRUPTED" in err and "Traceback" not in err, err
+    assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "interrupted"
+    assert not (out / "results.yaml").exists()
+    for node in ("recorder_node", "calibration_node", "imu_node", "turntable_node"):
+        assert node_pid(node, out) is None
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_at_any_moment_of_the_start_up_ends_the_command(tmp_path, signum):
     """Ctrl-C or SIGTERM 0 to 0.2 s after `labtwin run` starts (the launcher's and the

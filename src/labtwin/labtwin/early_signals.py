@@ -94,9 +94,27 @@ def take() -> list[int]:
     return held
 
 
-def interrupt(_signum: int, _frame: object) -> None:
-    """A command's SIGTERM handler: the same stop as a Ctrl-C (KeyboardInterrupt)."""
+INTERRUPTS: list[int] = []  # the stop signals a command's interrupt() took
+
+
+def interrupt(signum: int, _frame: object) -> None:
+    """A command's SIGINT / SIGTERM handler: the KeyboardInterrupt of a Ctrl-C, remembered.
+    Raised inside an extension module's import it can come out as another exception (numpy:
+    ImportError "could not import module datetime"), which a library's `except ImportError`
+    may even swallow: `interrupted()` and `raise_if_interrupted()` still know."""
+    INTERRUPTS.append(signum)
     raise KeyboardInterrupt
+
+
+def interrupted() -> bool:
+    """interrupt() was called in this process."""
+    return bool(INTERRUPTS)
+
+
+def raise_if_interrupted() -> None:
+    """For a command's long-running loop: a stop that an import swallowed takes effect here."""
+    if INTERRUPTS:
+        raise KeyboardInterrupt
 
 
 def exit_quietly(executable: str, module: str, command: str) -> None:

@@ -10,7 +10,7 @@ import signal
 import sys
 import warnings
 
-from labtwin.early_signals import STOP_SIGNALS
+from labtwin import early_signals
 from labtwin_cli import commands
 
 
@@ -43,17 +43,6 @@ def _one_line_warnings(command: str) -> None:
     warnings.showwarning = show
 
 
-SIGNALLED: list[int] = []  # the stop signals this command received
-
-
-def _interrupt(signum: int, _frame: object) -> None:
-    """Ctrl-C's KeyboardInterrupt for SIGINT and SIGTERM alike, remembered: raised inside an
-    extension module's C code it can come out as another exception (an ImportError), which
-    is then the interrupt too."""
-    SIGNALLED.append(signum)
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
     """Ctrl-C (or a SIGTERM) in any phase of any command: one line and exit 130, never a
     traceback (a command that has started something, `labtwin run`, stops it first and says
@@ -63,9 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     parser, handlers = build_parser()
     from labtwin_cli.runner import main_run
 
-    SIGNALLED.clear()
-    for signum in STOP_SIGNALS:  # a `kill` stops a command as Ctrl-C does
-        signal.signal(signum, _interrupt)
+    early_signals.INTERRUPTS.clear()
+    for signum in early_signals.STOP_SIGNALS:  # a `kill` stops a command as Ctrl-C does
+        signal.signal(signum, early_signals.interrupt)
     command = ""
     try:
         args = parser.parse_args(argv)
@@ -77,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     except Exception:
-        if not SIGNALLED:  # a real error; else the interrupt in another form (_interrupt)
+        if not early_signals.interrupted():  # else the interrupt in another form
             raise
     print(f"labtwin{command}: interrupted (Ctrl-C)", file=sys.stderr)
     return 130

@@ -393,6 +393,7 @@ class Run:
         offset = 0
         disk = DiskWatch(self.out)
         while True:
+            early_signals.raise_if_interrupted()  # one an import swallowed while starting
             offset = self._read_progress(calibration.log_path, offset)
             code = calibration.popen.poll()
             if code is not None:
