@@ -78,7 +78,7 @@ def acl_stats(log: Path) -> dict:
 
 
 @pytest.mark.graph
-def test_the_twin_behind_its_controller_calibrates_over_acl(tmp_path):
+def test_the_twin_behind_its_controller_calibrates_over_acl(tmp_path, host_slowness):
     port = free_port()
     out = tmp_path / "run"
     doc = run(SCENARIOS / "hardware" / "twin_acl.yaml", out, overrides={
@@ -89,9 +89,10 @@ def test_the_twin_behind_its_controller_calibrates_over_acl(tmp_path):
     assert sorted(p.name for p in (out / "logs").glob("*.log")) == [
         "acutrol_driver.log", "calibration_node.log", "imu_node.log", "recorder_node.log",
         "turntable_node.log"]  # no clock master at wall time
-    # The joint states are the driver's polls (100 Hz, host stamps), not the twin's grid.
+    # The joint states are the driver's polls (100 Hz, host stamps), not the twin's 400 Hz
+    # grid; a round trip over TCP per poll, so a slow host polls more slowly (a CI run: 95 Hz).
     joints = doc["run"]["streams"][JOINT_STATES]
-    assert joints["rate_hz"] == pytest.approx(100.0, rel=0.05)
+    assert 100.0 * 0.95 / host_slowness <= joints["rate_hz"] <= 105.0, joints
     assert joints["jitter_p99_s"] > 1e-6
     # Every table command went over TCP (the twin serves no ROS services in ACL mode): one
     # ACL demand per axis spun, one to three per move (a rate step moves two gimbals).
