@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from labtwin.estimation import estimate_triad
-from labtwin.kinematics import ARCSEC, Gimbals, JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import Gimbals, JointMotion, Lab, Mount, uut_motion
 from labtwin.schedule import AXES, Step, builtin
+from labtwin.units import ARCSEC
 from labtwin_cli.runner import validate_scenario
 from turntable_node import config
 from turntable_node.imperfections import (

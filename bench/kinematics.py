@@ -20,8 +20,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "labtwin"))
 
 from labtwin import kinematics as k
+from labtwin.units import ARCSEC
 
-ARCSEC = k.ARCSEC
 TARGET = 1e6
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 import slowness
-from labtwin.kinematics import ARCSEC
+from labtwin.units import ARCSEC
 from labtwin_cli.cli import main as labtwin
 from turntable_node.acl_server import AclController, AclServer, resolver_view
 from turntable_node.imperfections import AxisImperfections, Imperfections, ResolverError

@@ -6,12 +6,11 @@ import math
 
 import numpy as np
 
-from labtwin_cli.environment_report import DPH, MG, environment_block, plot
+from labtwin_cli.environment_report import MG, environment_block, plot
 
 
-def test_units_are_degrees_per_hour_and_milli_standard_gravity():
-    assert math.isclose(DPH * math.radians(1.0) / 3600.0, 1.0)
-    assert math.isclose(MG * 9.80665e-3, 1.0)
+def test_accelerations_are_reported_in_milli_standard_gravity():
+    assert math.isclose(MG * 9.80665e-3, 1.0)  # the CGPM's g: 9.80665 m/s^2
 
 
 def test_peaks_are_of_the_magnitude_and_per_axis():

@@ -24,7 +24,7 @@ from labtwin.angles import wrap_angle
 from labtwin.bag import typestore
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.estimation import UnderdeterminedError, design_matrix, estimate_triad
-from labtwin.kinematics import EARTH_RATE, Lab, Mount
+from labtwin.kinematics import Lab, Mount
 from labtwin.params import ParameterError, validate
 from labtwin.schedule import (
     Defaults,
@@ -35,6 +35,7 @@ from labtwin.schedule import (
     twelve_rate,
 )
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
+from labtwin.units import EARTH_RATE
 
 SCHEDULES = Path(__file__).resolve().parents[2] / "scenarios" / "schedules"
 G = 9.80745

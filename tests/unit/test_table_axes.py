@@ -14,7 +14,6 @@ from calibration_node.plan import check_schedule, nominal_mean, pose_joints
 from calibration_node.schema import SCHEMA
 from labtwin.estimation import UnderdeterminedError, estimate_triad
 from labtwin.kinematics import (
-    ARCSEC,
     AxisErrors,
     Gimbals,
     JointMotion,
@@ -25,6 +24,7 @@ from labtwin.kinematics import (
 from labtwin.params import validate
 from labtwin.schedule import ScheduleError, builtin, load_schedule, rate_step
 from labtwin.table_axes import corrected_force, estimate_with_axes, pose_effect
+from labtwin.units import ARCSEC
 from labtwin_cli.cli import main
 from labtwin_cli.sensitivity import sensitivity
 

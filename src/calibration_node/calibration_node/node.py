@@ -40,10 +40,10 @@ from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
-from labtwin.kinematics import ARCSEC
 from labtwin.params import dump_yaml
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import AXES, Step
+from labtwin.units import ARCSEC
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
 WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait

@@ -30,7 +30,6 @@ import numpy as np
 
 from imu_node.ieee647 import ImuModelParams, SensorParams, quadratic_from_nonlinearity
 from imu_node.noise import (
-    G0,
     accel_noise,
     arcsec_to_si,
     deg_per_h_to_si,
@@ -38,9 +37,9 @@ from imu_node.noise import (
     gyro_noise,
     ug_to_si,
 )
+from labtwin.units import PPM, STANDARD_GRAVITY
 
 MRAD = 1e-3
-PPM = 1e-6
 _T = TypeVar("_T")
 
 
@@ -51,7 +50,7 @@ def _mg(value: float) -> float:
 def _consumer_mems() -> ImuModelParams:
     """InvenSense MPU-6000 class, FS_SEL=1 (+-500 deg/s) and AFS_SEL=1 (+-4 g) [MPU]."""
     gyro_range = deg_per_s_to_si(500.0)  # [MPU] 6.1 full-scale range FS_SEL=1
-    accel_range = 4.0 * G0  # [MPU] 6.2 full-scale range AFS_SEL=1
+    accel_range = 4.0 * STANDARD_GRAVITY  # [MPU] 6.2 full-scale range AFS_SEL=1
     gyro = SensorParams(
         bias=deg_per_s_to_si(np.array([0.8, -1.5, 0.4])),  # assumed, within [MPU] ZRO +-20 deg/s
         turn_on_bias_sigma=deg_per_s_to_si(0.05),  # assumed (no run-to-run figure in [MPU])
@@ -78,7 +77,7 @@ def _consumer_mems() -> ImuModelParams:
         ),
         nonlinearity=np.full(3, quadratic_from_nonlinearity(0.005, accel_range)),  # [MPU] 0.5 %
         measurement_range=accel_range,
-        resolution=G0 / 8192.0,  # [MPU] 8192 LSB/g at AFS_SEL=1
+        resolution=STANDARD_GRAVITY / 8192.0,  # [MPU] 8192 LSB/g at AFS_SEL=1
         noise=accel_noise(
             vrw_ug_per_sqrt_hz=400.0,  # [MPU] power spectral density 400 ug/sqrt(Hz)
             bias_instability_ug=36.0,  # [GRE] bias stability 36 ug
@@ -86,7 +85,8 @@ def _consumer_mems() -> ImuModelParams:
             rrw_ug_per_sqrt_h=20.0,  # assumed acceleration random walk
         ),
     )
-    g_sensitivity = np.eye(3) * deg_per_s_to_si(0.1) / G0  # [MPU] 0.1 deg/s/g; diagonal assumed
+    # [MPU] 0.1 deg/s/g; diagonal assumed
+    g_sensitivity = np.eye(3) * deg_per_s_to_si(0.1) / STANDARD_GRAVITY
     return ImuModelParams(gyro=gyro, accel=accel, g_sensitivity=g_sensitivity)
 
 
@@ -113,7 +113,7 @@ def _tactical() -> ImuModelParams:
         scale_factor=PPM * np.array([-400.0, 300.0, 500.0]),  # assumed
         misalignment=MRAD * np.array([[0.0, -0.3, 0.2], [0.4, 0.0, -0.2], [0.3, -0.5, 0.0]]),
         nonlinearity=np.zeros(3),  # assumed negligible
-        measurement_range=15.0 * G0,  # assumed
+        measurement_range=15.0 * STANDARD_GRAVITY,  # assumed
         resolution=ug_to_si(10.0),  # assumed output LSB
         noise=accel_noise(
             vrw_ug_per_sqrt_hz=50.0,  # assumed
@@ -122,7 +122,8 @@ def _tactical() -> ImuModelParams:
             bias_instability_taus_s=(10.0, 1000.0),  # assumed
         ),
     )
-    g_sensitivity = np.eye(3) * deg_per_h_to_si(1.0) / G0  # assumed 1 deg/h/g, diagonal
+    # assumed 1 deg/h/g, diagonal
+    g_sensitivity = np.eye(3) * deg_per_h_to_si(1.0) / STANDARD_GRAVITY
     return ImuModelParams(gyro=gyro, accel=accel, g_sensitivity=g_sensitivity)
 
 
@@ -153,7 +154,7 @@ def _navigation_rlg() -> ImuModelParams:
             np.array([[0.0, -8.0, 10.0], [12.0, 0.0, -6.0], [5.0, 9.0, 0.0]])
         ),
         nonlinearity=np.zeros(3),  # assumed negligible
-        measurement_range=20.0 * G0,  # assumed
+        measurement_range=20.0 * STANDARD_GRAVITY,  # assumed
         resolution=ug_to_si(1.0),  # assumed output LSB
         noise=accel_noise(
             vrw_ug_per_sqrt_hz=8.0,  # assumed

@@ -43,9 +43,9 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike
 
-DEG = math.pi / 180.0
+from labtwin.units import DEG, STANDARD_GRAVITY
+
 HOUR = 3600.0
-G0 = 9.80665  # standard gravity, m/s^2: the "g" of datasheets (ISO 80000-3)
 BIAS_INSTABILITY_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.664, IEEE 952 Annex C
 TERMS = (
     "quantisation",
@@ -100,12 +100,12 @@ def deg_per_h2_to_si(value: float) -> float:
 
 def ug_to_si(value: float) -> float:
     """Accel bias / bias instability B / Markov sigma: micro-g -> m/s^2."""
-    return value * 1e-6 * G0
+    return value * 1e-6 * STANDARD_GRAVITY
 
 
 def ug_per_sqrt_hz_to_si(value: float) -> float:
     """Velocity random walk N: micro-g/sqrt(Hz) -> m/s^2/sqrt(Hz) (= m/s/sqrt(s))."""
-    return value * 1e-6 * G0
+    return value * 1e-6 * STANDARD_GRAVITY
 
 
 def m_per_s_per_sqrt_h_to_si(value: float) -> float:
@@ -115,12 +115,12 @@ def m_per_s_per_sqrt_h_to_si(value: float) -> float:
 
 def ug_per_sqrt_h_to_si(value: float) -> float:
     """Acceleration random walk K: micro-g/sqrt(h) -> m/s^2/sqrt(s)."""
-    return value * 1e-6 * G0 / 60.0
+    return value * 1e-6 * STANDARD_GRAVITY / 60.0
 
 
 def ug_per_h_to_si(value: float) -> float:
     """Accel rate ramp R: micro-g/h -> m/s^3."""
-    return value * 1e-6 * G0 / HOUR
+    return value * 1e-6 * STANDARD_GRAVITY / HOUR
 
 
 # --- parameters -----------------------------------------------------------------------------

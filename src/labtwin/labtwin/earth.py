@@ -33,8 +33,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from labtwin.kinematics import (
-    ARCSEC,
-    EARTH_RATE,
     SMALL_ANGLE_LIMIT,
     Lab,
     earth_rate_enu,
@@ -42,6 +40,7 @@ from labtwin.kinematics import (
     rot_z,
     rotation_vector,
 )
+from labtwin.units import ARCSEC, ARCSEC_PER_RAD, DEG, EARTH_RATE, STANDARD_GRAVITY
 
 __all__ = [
     "ARCSEC",
@@ -74,7 +73,6 @@ WGS84_GAMMA_E = 9.7803253359  # normal gravity at the equator (m/s^2)
 WGS84_GAMMA_P = 9.8321849378  # normal gravity at the poles (m/s^2)
 WGS84_K = 0.00193185265241  # Somigliana's constant k = b gamma_p / (a gamma_e) - 1
 WGS84_M = 0.00344978650684  # m = w^2 a^2 b / GM
-STANDARD_GRAVITY = 9.80665  # m/s^2: the "g" of the unit mg (milli-g)
 
 SPIRIT_LEVEL = 1.0 * ARCSEC  # levelling accuracy of a precision spirit level (section 4)
 INCLINOMETER = 0.1 * ARCSEC  # levelling accuracy of a digital inclinometer (section 4)
@@ -130,7 +128,6 @@ def _check_range(name: str, value: float, low: float, high: float, unit: str,
     return v
 
 
-_DEG = math.pi / 180.0
 _DEFLECTION_LIMIT = 600.0 * ARCSEC  # EGM2008 deflections stay below ~120" even in the Alps
 
 
@@ -151,8 +148,8 @@ class Site:
     Defaults: Table 1 location and measured gravity, EGM2008 deflection, perfect alignment.
     """
 
-    latitude: float = parse_dms(TABLE1_LATITUDE) * _DEG
-    longitude: float = parse_dms(TABLE1_LONGITUDE) * _DEG
+    latitude: float = parse_dms(TABLE1_LATITUDE) * DEG
+    longitude: float = parse_dms(TABLE1_LONGITUDE) * DEG
     height: float = TABLE1_HEIGHT
     gravity: float | None = TABLE1_GRAVITY
     xi: float = EGM2008_XI
@@ -162,7 +159,7 @@ class Site:
     astronomic_north: bool = False
 
     def __post_init__(self) -> None:
-        deg, asec = 1.0 / _DEG, 1.0 / ARCSEC
+        deg, asec = 1.0 / DEG, 1.0 / ARCSEC
         _check_range("latitude", self.latitude, -math.pi / 2, math.pi / 2, "rad", deg, "deg")
         _check_range("longitude", self.longitude, -math.pi, 2 * math.pi, "rad", deg, "deg")
         _check_range("height", self.height, -1000.0, 20000.0, "m")
@@ -186,7 +183,7 @@ class Site:
     @classmethod
     def from_dms(cls, latitude: str, longitude: str, height: float, **kwargs: object) -> Site:
         """Site from DMS text (see parse_dms), e.g. Site.from_dms(TABLE1_LATITUDE, ...)."""
-        return cls(latitude=parse_dms(latitude) * _DEG, longitude=parse_dms(longitude) * _DEG,
+        return cls(latitude=parse_dms(latitude) * DEG, longitude=parse_dms(longitude) * DEG,
                    height=height, **kwargs)  # type: ignore[arg-type]
 
 
@@ -228,7 +225,7 @@ class Survey:
                          "rad", asec, "arcsec")
         for i, v in enumerate(self.position):
             _check_range(f"Survey.position[{i}]", v, -1.0e5, 1.0e5, "m")
-        _check_range("Survey.north", self.north, -math.pi, math.pi, "rad", 1 / _DEG, "deg")
+        _check_range("Survey.north", self.north, -math.pi, math.pi, "rad", 1 / DEG, "deg")
         _check_range("Survey.gravity", self.gravity, -0.1, 0.1, "m/s^2")
         object.__setattr__(self, "north", float(self.north))
         object.__setattr__(self, "gravity", float(self.gravity))
@@ -341,7 +338,7 @@ def lab(site: Site) -> Lab:
 
 
 def _deg_h(v: np.ndarray) -> list[float]:
-    return [float(x) for x in np.asarray(v) * (180.0 / math.pi * 3600.0)]
+    return [float(x) for x in np.asarray(v) * ARCSEC_PER_RAD]
 
 
 def survey_report(site: Site) -> dict:
@@ -356,8 +353,8 @@ def survey_report(site: Site) -> dict:
     asec = 1.0 / ARCSEC
     return {
         "site": {
-            "latitude_deg": site.latitude / _DEG,
-            "longitude_deg": site.longitude / _DEG,
+            "latitude_deg": site.latitude / DEG,
+            "longitude_deg": site.longitude / DEG,
             "height_m": site.height,
         },
         "gravity": {
@@ -390,6 +387,6 @@ def survey_report(site: Site) -> dict:
             "levelled_degph": _deg_h(w_g),
             "base_degph": _deg_h(r_t0_l @ w_l),
             "direction_error_deg_per_110m": latitude_error(110.0, site.latitude, site.height)
-            / _DEG,
+            / DEG,
         },
     }

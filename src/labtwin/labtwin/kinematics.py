@@ -37,11 +37,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-EARTH_RATE = 7.292115e-5  # rad/s, WGS84 (NIMA TR8350.2)
+from labtwin.gimbals import AXIS_INDEX, TILT_AXES
+from labtwin.units import EARTH_RATE
+
 E_X = np.array([1.0, 0.0, 0.0])
 E_Y = np.array([0.0, 1.0, 0.0])
 E_Z = np.array([0.0, 0.0, 1.0])
-ARCSEC = np.pi / (180.0 * 3600.0)  # rad per arc second
 SMALL_ANGLE_LIMIT = 0.01  # rad (~34'): bound for parameters documented as small angles
 CHUNK = 8192  # samples per internal block: keeps the temporaries in cache (same arithmetic)
 
@@ -469,8 +470,6 @@ def _base(lab: Lab, base: BaseMotion | None, sl: slice
     return r_t0_l, w0, w0_dot
 
 
-_GIMBAL_AXIS = (2, 0, 2)  # outer about z, middle about x, inner about z
-_TILT_AXES = ((0, 1), (1, 2), (0, 1))  # wobble tilt axes (u, v) of each gimbal
 
 
 def _chain(joints: JointMotion, lab: Lab, base: BaseMotion | None, gimbals: Gimbals | None,
@@ -492,19 +491,19 @@ def _chain(joints: JointMotion, lab: Lab, base: BaseMotion | None, gimbals: Gimb
             w_dot = None if w_dot is None else _apply(r_k, w_dot)
         if errors is not None and not errors.wobble.is_ideal:
             tau, d_tau, dd_tau = errors.wobble.tilt(theta)
-            for j, i in enumerate(_TILT_AXES[k]):
+            for j, i in enumerate(TILT_AXES[k]):
                 q_d = d_tau[:, j] * theta_d
                 q_dd = dd_tau[:, j] * theta_d * theta_d + d_tau[:, j] * theta_dd
                 r_e = _ROT[i](tau[:, j])
                 w, w_dot = _step(r_e, i, q_d, q_dd, w, w_dot, zeros)
                 r_k = r_e if r_k is None else r_e @ r_k
         if tilts is not None:
-            for j, i in enumerate(_TILT_AXES[k]):
+            for j, i in enumerate(TILT_AXES[k]):
                 r_e = _ROT[i](tilts.tilt[sl, k, j])
                 w, w_dot = _step(r_e, i, tilts.rate[sl, k, j], tilts.acceleration[sl, k, j], w,
                                  w_dot, zeros)
                 r_k = r_e if r_k is None else r_e @ r_k
-        i = _GIMBAL_AXIS[k]
+        i = AXIS_INDEX[k]
         r_axis = _ROT[i](theta)
         w, w_dot = _step(r_axis, i, theta_d, theta_dd, w, w_dot, zeros)
         mats.append(r_axis if r_k is None else r_axis @ r_k)

@@ -49,9 +49,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from labtwin.gimbals import NAMES as AXES
 from labtwin.params import ParameterError, load_yaml
 
-AXES = ("outer", "middle", "inner")
 MAX_RATE_DEG_S = 1000.0  # the calibration_node's rate_deg_s bound; the table has its own limit
 MAX_WINDOW_S = 1e5
 MAX_TURNS = 100000

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.typesys.store import Typestore
 
+from labtwin import gimbals
 from labtwin.cdr import CdrError, locate_double
 from labtwin.share import share_candidates
 
@@ -35,10 +36,9 @@ WORLD = "l"
 BASE = "t0"
 UUT = "uut"
 # (joint name as in /joint_states, parent frame, child frame, unit axis in the parent)
-JOINTS = (("outer", BASE, "t3", (0.0, 0.0, 1.0)),
-          ("middle", "t3", "t2", (1.0, 0.0, 0.0)),
-          ("inner", "t2", "t1", (0.0, 0.0, 1.0)))
-JOINT_NAMES = tuple(j[0] for j in JOINTS)
+JOINTS = tuple(zip(gimbals.NAMES, (BASE, "t3", "t2"), ("t3", "t2", "t1"), gimbals.UNIT_AXES,
+                   strict=True))
+JOINT_NAMES = gimbals.NAMES
 FRAMES = (WORLD, BASE, *(j[2] for j in JOINTS), UUT)
 BASE_JOINT = "base_mount"  # URDF fixed joint l -> t0
 UUT_JOINT = "uut_mount"  # URDF fixed joint t1 -> uut

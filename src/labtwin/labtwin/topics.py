@@ -1,6 +1,8 @@
 """Topic and service names of the node graph and what the recorder writes (README "Node
 graph"). Pure, so the bag readers share them without importing rclpy."""
 
+from labtwin.gimbals import NAMES as JOINT_NAMES  # noqa: F401 (the names in /joint_states)
+
 CLOCK = "/clock"
 GROUND_MOTION = "/lab/ground_motion"
 FOUNDATION_STATE = "/lab/foundation_state"
@@ -18,7 +20,6 @@ SRV_MOVE = "/turntable/move_axes"
 SRV_SPIN = "/turntable/spin_axis"
 SRV_STOP = "/turntable/stop"
 SRV_STATUS = "/turntable/get_status"
-JOINT_NAMES = ("outer", "middle", "inner")
 
 # Everything the recorder writes: topic, type, QoS kind (stream / latched / control).
 RECORDED_TOPICS = (

@@ -10,17 +10,15 @@ axis); mg is milli standard gravity (9.80665e-3 m/s^2).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from labtwin import bag as bagio
-from labtwin.earth import STANDARD_GRAVITY
 from labtwin.topics import TRUE_UUT_MOTION
+from labtwin.units import DEG_H_PER_RAD_S, STANDARD_GRAVITY
 
 RATE, FORCE = "disturbance_angular_rate", "disturbance_specific_force"
-DPH = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
 MG = 1.0 / (1e-3 * STANDARD_GRAVITY)  # mg per (m/s^2)
 
 
@@ -32,7 +30,7 @@ def read_disturbance(source: bagio.BagSource) -> tuple[np.ndarray, np.ndarray, n
         if RATE not in channels or FORCE not in channels:
             return None
         times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
-        rates.append(channels[RATE] * DPH)
+        rates.append(channels[RATE] * DEG_H_PER_RAD_S)
         forces.append(channels[FORCE] * MG)
     if not times:
         return None

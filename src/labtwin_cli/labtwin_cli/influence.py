@@ -12,21 +12,19 @@ ideal lab gives an influence of zero (to rounding).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from labtwin import bag as bagio
 from labtwin.cdr import parse_imu
-from labtwin.earth import STANDARD_GRAVITY
 from labtwin.estimation import estimate_triad
 from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
+from labtwin.units import ARCSEC, DEG_H_PER_RAD_S, STANDARD_GRAVITY
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
-ARCSEC = math.pi / (180.0 * 3600.0)
 # Display units per sensor and block: (factor from SI, unit).
-UNITS = {("gyro", "bias"): (180.0 / math.pi * 3600.0, "deg/h"),
+UNITS = {("gyro", "bias"): (DEG_H_PER_RAD_S, "deg/h"),
          ("accel", "bias"): (1e6 / STANDARD_GRAVITY, "ug"),
          ("gyro", "scale_factor"): (1e6, "ppm"), ("accel", "scale_factor"): (1e6, "ppm"),
          ("gyro", "misalignment"): (1.0 / ARCSEC, "arcsec"),

@@ -22,7 +22,6 @@ import math
 from calibration_node.plan import pose_joints
 from labtwin.estimation import estimate_triad
 from labtwin.kinematics import (
-    ARCSEC,
     AxisErrors,
     Gimbals,
     Lab,
@@ -32,6 +31,7 @@ from labtwin.kinematics import (
 )
 from labtwin.schedule import Step
 from labtwin.table_axes import estimate_with_axes
+from labtwin.units import ARCSEC
 
 DELTA = 1.0 * ARCSEC  # the size of each error: small enough for the linear regime
 BLOCKS = ("bias", "scale_factor", "misalignment")

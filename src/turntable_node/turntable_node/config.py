@@ -14,8 +14,10 @@ from typing import Any
 import numpy as np
 
 from labtwin import earth
-from labtwin.kinematics import ARCSEC, AxisErrors, BaseMotion, Gimbals, Lab, Wobble
+from labtwin.gimbals import NAMES as AXES
+from labtwin.kinematics import AxisErrors, BaseMotion, Gimbals, Lab, Wobble
 from labtwin.params import ParameterError
+from labtwin.units import ARCSEC, PPM
 from turntable_node.imperfections import (
     AxisCompliance,
     AxisImperfections,
@@ -27,8 +29,6 @@ from turntable_node.imperfections import (
 )
 
 NODE = "turntable_node"
-AXES = ("outer", "middle", "inner")
-PPM = 1e-6
 
 
 def _fail(name: str, message: str) -> ParameterError:

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from labtwin.kinematics import ARCSEC, AxisTilts, JointMotion, Lab, Mount, rot_x, rot_z, uut_motion
+from labtwin.gimbals import TILT_AXES
+from labtwin.kinematics import AxisTilts, JointMotion, Lab, Mount, rot_x, rot_z, uut_motion
+from labtwin.units import ARCSEC
 
 __all__ = [
     "AxisCompliance",
@@ -366,7 +368,6 @@ def turn_rate_error(time: np.ndarray, angle: np.ndarray, rate: float) -> np.ndar
 
 # --- the acentric UUT: unbalance torques and moments on a compliant table (issue 17) ---------
 
-_PARENT_TILT_AXES = ((0, 1), (1, 2), (0, 1))  # = kinematics' wobble (u, v) axes per gimbal
 
 
 @dataclass(frozen=True)
@@ -503,7 +504,7 @@ class Unbalance:
                 continue
             m_k = moment - axis.bearing_offset * np.cross(axes[:, k], force)
             m_parent = np.einsum("nji,nj->ni", to_parent[k], m_k)  # R^T M: t1 -> parent
-            tilts[:, k] = m_parent[:, list(_PARENT_TILT_AXES[k])] / axis.tilt
+            tilts[:, k] = m_parent[:, list(TILT_AXES[k])] / axis.tilt
         return seen, unseen, tilts
 
     @staticmethod

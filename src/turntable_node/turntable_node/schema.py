@@ -15,6 +15,7 @@ instead: see turntable_node.acl_server.
 
 from typing import Any
 
+from labtwin.gimbals import NAMES as AXES
 from labtwin.params import PUBLISHER_QOS, Param, ParameterError, check_mode_block
 from turntable_node.config import build, unbalance
 
@@ -58,7 +59,6 @@ SCHEMA = {
         "inner-outer (arcsec; typ. < 5)", -2000.0, 2000.0, length=3),
 }
 
-AXES = ("outer", "middle", "inner")
 
 
 def _axis_params(axis: str) -> dict[str, Param]:

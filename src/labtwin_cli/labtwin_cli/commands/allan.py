@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from labtwin.units import DEG, DEG_H_PER_RAD_S, UG
+
 NAME = "allan"
 HELP = "Allan deviation of a bag's /imu/data or of synthetic static data (Figure 10 analogue)"
 DEFAULT_GRADE = "tactical"
@@ -59,9 +61,7 @@ IMU_TOPIC, IMU_TYPE = "/imu/data", "sensor_msgs/msg/Imu"
 JOINT_TOPIC, JOINT_TYPE = "/joint_states", "sensor_msgs/msg/JointState"
 STOP_RATIO = 4  # largest tau = record / 4 (Stable32, oadev)
 TAUS_PER_DECADE = 10
-DEG_PER_H = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
-UG = 1e-6 * 9.80665  # m/s^2 per micro-g (standard gravity, as imu_node.noise.G0)
-STATIC_LIMIT = 0.1 * math.pi / 180.0  # rad/s: 1 s means varying more than this = moving
+STATIC_LIMIT = 0.1 * DEG  # rad/s: 1 s means varying more than this = moving
 TERM_LABELS = {
     "gyro": {"random_walk": "angle random walk N", "rate_random_walk": "rate random walk K"},
     "accel": {"random_walk": "velocity random walk N",
@@ -528,7 +528,7 @@ def sensor_block(sensor: str, data: np.ndarray | list[np.ndarray], rate_hz: floa
 
     segments = data if isinstance(data, list) else [data]
     used, adev, rel = pooled_adev(segments, rate_hz, taus)
-    unit, scale = ("deg/h", 1.0 / DEG_PER_H) if sensor == "gyro" else accel_unit(adev)
+    unit, scale = ("deg/h", 1.0 / DEG_H_PER_RAD_S) if sensor == "gyro" else accel_unit(adev)
     terms = expected_adev(noise, used) if noise is not None else {}
     expected = {t: (c / scale).tolist() for t, c in terms.items()}
     if terms:

@@ -153,8 +153,8 @@ def sensitivity_main(args: argparse.Namespace) -> int:
     import json
     import math
 
-    from labtwin.kinematics import ARCSEC
     from labtwin.schedule import BUILTIN_SCHEDULES, ScheduleError, builtin, load_schedule
+    from labtwin.units import ARCSEC
     from labtwin_cli.influence import BLOCKS, UNITS
     from labtwin_cli.sensitivity import sensitivity
 

@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from typing import Any
 
 from labtwin import earth
+from labtwin.units import DEG
 
 NAME = "survey"
 HELP = "gravity, gravity gradient, deflection of the vertical and Earth rate of the lab site"
-_DEG = math.pi / 180.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,8 +52,8 @@ def site_from_args(args: argparse.Namespace) -> earth.Site:
     if args.lat is None and args.lon is None and args.height is None:
         return earth.Site()
     table1 = earth.Site()
-    lat = table1.latitude if args.lat is None else _angle("--lat", args.lat) * _DEG
-    lon = table1.longitude if args.lon is None else _angle("--lon", args.lon) * _DEG
+    lat = table1.latitude if args.lat is None else _angle("--lat", args.lat) * DEG
+    lon = table1.longitude if args.lon is None else _angle("--lon", args.lon) * DEG
     try:
         height = table1.height if args.height is None else float(args.height)
     except ValueError:
