@@ -23,11 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from labtwin.estimation import SENSORS
 from labtwin.kinematics import rows_times
 from labtwin.params import ParameterError, load_yaml
 
-SENSORS = ("gyro", "accel")
-BLOCKS = ("bias", "scale_factor", "misalignment")
 CONDITION_LIMIT = 1e6  # (I + S + M) worse conditioned than this cannot be a calibration
 
 

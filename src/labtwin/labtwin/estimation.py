@@ -39,6 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 
 RANK_TOL = 1e-6
+SENSORS = ("gyro", "accel")  # the two triads a calibration estimates
+BLOCKS = ("bias", "scale_factor", "misalignment")  # each triad's estimated blocks
 
 
 class UnderdeterminedError(ValueError):

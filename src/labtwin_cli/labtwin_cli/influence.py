@@ -18,11 +18,10 @@ import numpy as np
 
 from labtwin import bag as bagio
 from labtwin.cdr import parse_imu
-from labtwin.estimation import estimate_triad
+from labtwin.estimation import BLOCKS, estimate_triad
 from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
 from labtwin.units import ARCSEC, DEG_H_PER_RAD_S, STANDARD_GRAVITY
 
-BLOCKS = ("bias", "scale_factor", "misalignment")
 # Display units per sensor and block: (factor from SI, unit).
 UNITS = {("gyro", "bias"): (DEG_H_PER_RAD_S, "deg/h"),
          ("accel", "bias"): (1e6 / STANDARD_GRAVITY, "ug"),

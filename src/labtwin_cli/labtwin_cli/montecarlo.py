@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from labtwin.estimation import BLOCKS
+
 # Lab errors drawn per run: turntable parameter -> (values, bound, unit) with each value
 # uniform in [-bound, bound]: axis non-orthogonality (< 5", AC3350 typical), spirit-level
 # levelling (1"), north alignment (10", ASSUMED).
 LAB_ERRORS = {"gimbals.non_orthogonality_arcsec": (3, 5.0),
               "lab.levelling_error_arcsec": (2, 1.0),
               "lab.north_error_arcsec": (1, 10.0)}
-BLOCKS = ("bias", "scale_factor", "misalignment")
 OFF_DIAGONAL = [1, 2, 3, 5, 6, 7]  # the misalignment parameters of a row-major 3x3
 
 

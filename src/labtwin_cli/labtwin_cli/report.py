@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from labtwin import bag as bagio
+from labtwin.estimation import BLOCKS
 from labtwin.params import load_scenario
 from labtwin.topics import TRUE_UUT_MOTION
-from labtwin_cli.influence import BLOCKS, UNITS
+from labtwin_cli.influence import UNITS
 
 MOTION_POINTS = 4000  # samples drawn of the UUT motion (the run is decimated to this many)
 

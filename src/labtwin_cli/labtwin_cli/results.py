@@ -17,11 +17,10 @@ import yaml
 
 from labtwin import bag as bagio
 from labtwin.cdr import parse_batch_header
+from labtwin.estimation import BLOCKS
 from labtwin.sampling import IndexCount
 from labtwin.topics import BATCH_TOPICS, IMU_INJECTED_ERRORS, SAMPLE_TOPICS
 from labtwin_cli import environment_report
-
-BLOCKS = ("bias", "scale_factor", "misalignment")
 
 
 class ResultsError(RuntimeError):

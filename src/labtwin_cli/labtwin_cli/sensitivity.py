@@ -34,7 +34,6 @@ from labtwin.table_axes import estimate_with_axes
 from labtwin.units import ARCSEC
 
 DELTA = 1.0 * ARCSEC  # the size of each error: small enough for the linear regime
-BLOCKS = ("bias", "scale_factor", "misalignment")
 
 
 def _errors(delta: float) -> dict[str, tuple[Gimbals | None, tuple[float, float, float]]]:

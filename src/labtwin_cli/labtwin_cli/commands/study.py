@@ -89,7 +89,8 @@ def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
 def write_tables(rows: dict[str, dict], out: Path) -> None:
     """influence.csv (every parameter: xyz, or xy.. for misalignment; SI and display units)
     and influence.md (peaks)."""
-    from labtwin_cli.influence import BLOCKS, UNITS, peaks
+    from labtwin.estimation import BLOCKS
+    from labtwin_cli.influence import UNITS, peaks
     from labtwin_cli.report import components
 
     with open(out / "influence.csv", "w", newline="") as fh:
@@ -120,7 +121,8 @@ def plot(rows: dict[str, dict], path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from labtwin_cli.influence import BLOCKS, NAV_GRADE, UNITS, peaks
+    from labtwin.estimation import BLOCKS
+    from labtwin_cli.influence import NAV_GRADE, UNITS, peaks
 
     cases = list(rows)
     fig = Figure(figsize=(14, 7.5), layout="constrained")
@@ -153,9 +155,10 @@ def sensitivity_main(args: argparse.Namespace) -> int:
     import json
     import math
 
+    from labtwin.estimation import BLOCKS
     from labtwin.schedule import BUILTIN_SCHEDULES, ScheduleError, builtin, load_schedule
     from labtwin.units import ARCSEC
-    from labtwin_cli.influence import BLOCKS, UNITS
+    from labtwin_cli.influence import UNITS
     from labtwin_cli.sensitivity import sensitivity
 
     try:
@@ -193,8 +196,9 @@ def sensitivity_main(args: argparse.Namespace) -> int:
 
 def montecarlo_main(args: argparse.Namespace) -> int:
     """Run, gather, and write montecarlo.yaml / .md / .png."""
+    from labtwin.estimation import BLOCKS
     from labtwin_cli import montecarlo
-    from labtwin_cli.influence import BLOCKS, UNITS
+    from labtwin_cli.influence import UNITS
 
     if args.runs < 1 or args.workers < 1:
         print(f"labtwin study montecarlo: --runs {args.runs} and --workers {args.workers}: "

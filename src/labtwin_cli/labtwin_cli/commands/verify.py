@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from labtwin.estimation import SENSORS
 from labtwin.params import dump_yaml
 from labtwin_cli.commands.calibrate import out_dir, scenario_path
 
@@ -39,7 +40,6 @@ if TYPE_CHECKING:
 NAME = "verify"
 HELP = ("apply a calibration to a bag's IMU data and calibrate again: the residual errors "
         "(ideally zero)")
-SENSORS = ("gyro", "accel")
 COVERAGE = 0.9973  # the probability of 3 sigma of a normal
 
 
