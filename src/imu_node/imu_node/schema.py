@@ -20,7 +20,13 @@ from typing import Any
 
 from imu_node.grades import PRESET_NAMES, preset
 from imu_node.ieee647 import ImuModelParams
-from labtwin.params import PUBLISHER_QOS, Param, ParameterError, check_mode_block
+from labtwin.params import (
+    PUBLISHER_QOS,
+    Param,
+    ParameterError,
+    check_mode_block,
+    refuse_unknown,
+)
 
 ZERO9 = [0.0] * 9
 MODEL_PREFIX = "model."
@@ -118,14 +124,7 @@ def model_field_names(cls: type = ImuModelParams, prefix: str = "") -> list[str]
 def check_model_names(overrides: dict[str, Any]) -> None:
     """Unknown `model.*` names refused with a "did you mean", whatever the grade (the open
     prefix bypasses params.validate's own check)."""
-    import difflib
-
-    known = model_field_names()
-    for key in sorted(set(overrides) - set(known)):
-        close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-        hint = f" (did you mean '{MODEL_PREFIX}{close[0]}'?)" if close else ""
-        raise ParameterError(f"imu_node: unknown parameter '{MODEL_PREFIX}{key}'{hint}; "
-                             f"known: {', '.join(MODEL_PREFIX + k for k in known)}")
+    refuse_unknown("imu_node", MODEL_PREFIX, overrides, model_field_names())
 
 
 MATRIX_FIELDS = ("misalignment", "g_sensitivity")

@@ -8,10 +8,9 @@ ground.<source>.*, loads.walking.*, loads.unbalance.*); the graph's `seed` seeds
 
 from __future__ import annotations
 
-import difflib
 from typing import Any
 
-from labtwin.params import Param, ParameterError
+from labtwin.params import Param, ParameterError, refuse_unknown
 
 ENV_PREFIX = "environment."
 OPEN_PREFIXES = (ENV_PREFIX,)
@@ -44,15 +43,8 @@ def check_names(values: dict[str, Any]) -> None:
     if given:  # the model (and scipy) only when there is something to check
         from lab_env_node.environment import DEFAULTS
 
-        _refuse_unknown([name[len(ENV_PREFIX):] for name in given], [*DEFAULTS, "enabled"])
-
-
-def _refuse_unknown(keys: list[str], known: list[str]) -> None:
-    for key in sorted(set(keys) - set(known)):
-        close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
-        hint = f" (did you mean '{ENV_PREFIX}{close[0]}'?)" if close else ""
-        raise ParameterError(f"lab_env_node: unknown parameter '{ENV_PREFIX}{key}'{hint}; "
-                             f"known: {', '.join(ENV_PREFIX + k for k in sorted(known))}")
+        refuse_unknown("lab_env_node", ENV_PREFIX, [name[len(ENV_PREFIX):] for name in given],
+                       sorted([*DEFAULTS, "enabled"]))
 
 
 def checked_config(values: dict[str, Any]) -> dict[str, Any]:
@@ -62,7 +54,7 @@ def checked_config(values: dict[str, Any]) -> dict[str, Any]:
 
     config = {name[len(ENV_PREFIX):]: value for name, value in values.items()
               if name.startswith(ENV_PREFIX) and name != "environment.enabled"}
-    _refuse_unknown(list(config), [*DEFAULTS, "enabled"])
+    refuse_unknown("lab_env_node", ENV_PREFIX, list(config), sorted([*DEFAULTS, "enabled"]))
     config.setdefault("seed", values.get("seed", 0))
     try:
         return validate_config(config)

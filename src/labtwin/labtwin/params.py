@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -125,9 +125,7 @@ def validate(node: str, schema: Mapping[str, Param], given: Mapping[str, Any],
     full = {**COMMON, **schema}
     unknown = sorted(k for k in set(given) - set(full) if not k.startswith(open_prefixes))
     if unknown:
-        close = {u: closest(u, full) for u in unknown}
-        hints = "; ".join(f"'{u}'" + (f" (did you mean '{c}'?)" if c else "")
-                          for u, c in close.items())
+        hints = "; ".join(f"'{u}'{did_you_mean(u, full)}" for u in unknown)
         raise ParameterError(f"{node}: unknown parameter {hints}; known: {', '.join(sorted(full))}")
     out = {name: spec.default for name, spec in full.items()}
     for name, value in given.items():
@@ -135,12 +133,29 @@ def validate(node: str, schema: Mapping[str, Param], given: Mapping[str, Any],
     return out
 
 
-def closest(name: str, known: Mapping[str, Param]) -> str | None:
+def closest(name: str, known: Iterable[str]) -> str | None:
     """The known name a misspelt one most probably means (difflib), or None."""
     import difflib
 
-    match = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    match = difflib.get_close_matches(str(name), list(known), n=1, cutoff=0.6)
     return match[0] if match else None
+
+
+def did_you_mean(name: str, known: Iterable[str], prefix: str = "") -> str:
+    """The one wording of every "did you mean" labtwin prints: ` (did you mean
+    '<prefix><closest>'?)` after a misspelt name, or "" when nothing known is close."""
+    close = closest(name, known)
+    return f" (did you mean '{prefix}{close}'?)" if close else ""
+
+
+def refuse_unknown(node: str, prefix: str, keys: Iterable[str], known: Sequence[str]) -> None:
+    """Names under an open prefix (`model.`, `environment.`: validate() passes them through
+    for the node's model): the first one the model does not know is refused, with its "did
+    you mean" and the known names."""
+    for key in sorted(set(keys) - set(known)):
+        raise ParameterError(f"{node}: unknown parameter '{prefix}{key}'"
+                             f"{did_you_mean(key, known, prefix)}; "
+                             f"known: {', '.join(prefix + k for k in known)}")
 
 
 def flatten(block: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -25,7 +25,7 @@ from rcl_interfaces.srv import ListParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from labtwin.params import COMMON, Param, ParameterError, check_value, closest, validate
+from labtwin.params import COMMON, Param, ParameterError, check_value, did_you_mean, validate
 
 # Declared by rclpy itself (TimeSource, TypeDescriptionService): never re-declared here.
 RCLPY_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -163,10 +163,8 @@ def hint_unknown_sets(node: Node, known: Mapping[str, Param]) -> None:
     def hint(parameters: list[Parameter]) -> list[Parameter]:
         for p in parameters:
             if not node.has_parameter(p.name):
-                close = closest(p.name, known)
-                node.get_logger().warning(
-                    f"refused a set of the unknown parameter '{p.name}'"
-                    + (f" (did you mean '{close}'?)" if close else ""))
+                node.get_logger().warning(f"refused a set of the unknown parameter "
+                                          f"'{p.name}'{did_you_mean(p.name, known)}")
         return parameters
 
     node.add_pre_set_parameters_callback(hint)

@@ -42,7 +42,6 @@ changes u. Built in:
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -50,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from labtwin.gimbals import NAMES as AXES
-from labtwin.params import ParameterError, load_yaml
+from labtwin.params import ParameterError, did_you_mean, load_yaml
 
 MAX_RATE_DEG_S = 1000.0  # the calibration_node's rate_deg_s bound; the table has its own limit
 MAX_WINDOW_S = 1e5
@@ -227,8 +226,7 @@ class Defaults:
 
 
 def _closest(word: str, known: tuple[str, ...] | list[str]) -> str:
-    match = difflib.get_close_matches(str(word), list(known), n=1, cutoff=0.6)
-    return f" (did you mean '{match[0]}'?)" if match else ""
+    return did_you_mean(word, known)
 
 
 class _Where:
