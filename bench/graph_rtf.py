@@ -139,6 +139,7 @@ def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400
 
 
 def graph_rtf(scenario: Path) -> tuple[float, dict]:
+    from labtwin import log_lines
     from labtwin_cli.runner import run
 
     marks: list[tuple[float, float]] = []
@@ -147,9 +148,9 @@ def graph_rtf(scenario: Path) -> tuple[float, dict]:
     (t0, s0), (t1, s1) = marks[0], marks[-1]
     usage = {}
     for log in sorted((out / "logs").glob("*.log")):
-        for line in log.read_text().splitlines():
-            if line.startswith("RESOURCES"):
-                usage[log.stem] = line.removeprefix("RESOURCES ")
+        fields = log_lines.resources_fields(log.read_text())
+        if fields is not None:
+            usage[log.stem] = " ".join(f"{k}={v}" for k, v in fields.items())
     lost = sum(doc["run"]["lost_samples"].values())
     if lost:
         raise RuntimeError(f"the graph lost {lost} samples")

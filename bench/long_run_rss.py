@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from labtwin import log_lines
+
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_MB = 300.0
 POSES = 6  # six_position
@@ -85,10 +87,8 @@ class RssSampler(threading.Thread):
 
 def resources(log: Path) -> dict[str, float]:
     """The fields of the node's `RESOURCES k=v ...` exit line."""
-    for line in log.read_text(errors="replace").splitlines():
-        if line.startswith("RESOURCES "):
-            return {k: float(v) for k, v in (f.split("=") for f in line.split()[1:])}
-    return {}
+    fields = log_lines.resources_fields(log.read_text(errors="replace")) or {}
+    return {k: float(v) for k, v in fields.items() if k != "sched"}  # sched: a policy name
 
 
 def growth_mb_per_sim_h(samples: list[tuple[float, float]], t0: float, t1: float,

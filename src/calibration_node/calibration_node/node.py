@@ -35,6 +35,7 @@ from calibration_node.sequencer import (
 )
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from labtwin import log_lines
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
@@ -501,8 +502,8 @@ class CalibrationNode(Node):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
         self.pub_progress.publish(msg)
         elapsed = self.seq.seconds(self.seq.streams[rc.JOINT_STATES].latest)
-        print(f"PROGRESS step={number} steps={len(self.steps)} "
-              f"sim_time={elapsed:.3f} phase={self.phase} label={step.label}", flush=True)
+        print(log_lines.progress_line(number, len(self.steps), elapsed, self.phase, step.label),
+              flush=True)
 
     def complete(self) -> None:
         warnings: list[str] = []

@@ -32,7 +32,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
-from labtwin import early_signals  # noqa: E402
+from labtwin import early_signals, log_lines  # noqa: E402
 from labtwin.heartbeat import Heartbeat  # noqa: E402
 from labtwin.params import (  # noqa: E402
     SUBSCRIPTION_QOS,
@@ -271,9 +271,8 @@ def report_resources(code: int) -> None:
     """The final `RESOURCES ... exit=N` line the runner reads (labtwin_cli.runner)."""
     usage = resource.getrusage(resource.RUSAGE_SELF)
     try:
-        print(f"RESOURCES cpu_user_s={usage.ru_utime:.3f} cpu_sys_s={usage.ru_stime:.3f} "
-              f"peak_rss_mb={peak_rss_mb():.1f} sched={scheduling_policy()} exit={code}",
-              flush=True)
+        print(log_lines.resources_line(usage.ru_utime, usage.ru_stime, peak_rss_mb(),
+                                       scheduling_policy(), code), flush=True)
     except OSError:  # the log is on a full disk: the exit code must still get out
         os._exit(code)  # (a failed flush at the interpreter's exit would make it 120)
 

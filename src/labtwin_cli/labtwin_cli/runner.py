@@ -8,7 +8,6 @@ from __future__ import annotations
 import ctypes
 import fcntl
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -23,7 +22,7 @@ from typing import IO
 import yaml
 
 from calibration_node.plan import resolve_schedule_file
-from labtwin import diskspace, early_signals, heartbeat
+from labtwin import diskspace, early_signals, heartbeat, log_lines
 from labtwin.params import COMMON, Param, ParameterError, load_scenario, validate
 from labtwin.topics import IMU_DATA
 from labtwin_cli import report, results, rundir, shm
@@ -52,7 +51,6 @@ RUN_SCHEMA = {
                        "calibration and recorder are remapped to it"),
 }
 ENCLAVE_ROOT = "/labtwin"  # each node's SROS2 enclave: /labtwin/<node name>
-PROGRESS = re.compile(r"PROGRESS step=(\d+) steps=(\d+) sim_time=([\d.]+) phase=(\w+) label=(.*)")
 DOMAIN_LOCK_DIR = Path(os.environ.get("LABTWIN_LOCK_DIR", "/tmp"))
 # In the pip venv the venv itself is the ROS prefix; a sourced apt install sets its own.
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
@@ -428,11 +426,9 @@ class Run:
             text = fh.read()
         end = text.rfind("\n") + 1
         for line in text[:end].splitlines():
-            match = PROGRESS.search(line)
-            if match and self.on_progress:
-                step, steps, sim_time, phase, label = match.groups()
-                self.on_progress({"step": int(step), "steps": int(steps),
-                                  "sim_time": float(sim_time), "phase": phase, "label": label})
+            progress = log_lines.parse_progress(line)
+            if progress and self.on_progress:
+                self.on_progress(progress)
         return offset + len(text[:end].encode())
 
     def _driver_report(self) -> str:
@@ -597,7 +593,7 @@ def finished_at(log_path: Path) -> float | None:
             tail = fh.read().decode(errors="replace")
     except OSError:
         return None
-    if re.search(r"^RESOURCES .* exit=0\s*$", tail, re.MULTILINE):
+    if log_lines.finished_cleanly(tail):
         _FINISHED[log_path] = time.monotonic()
         return _FINISHED[log_path]
     return None
