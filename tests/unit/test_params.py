@@ -58,3 +58,18 @@ def test_exponent_floats_without_a_dot_read_as_numbers_as_ros_2_does(tmp_path):
     assert block["a"] == 1.0e7 and isinstance(block["a"], float)
     assert block["b"] == 2.5e-3 and block["c"] == 7 and isinstance(block["c"], int)
     assert block["d"] == "10e6"  # quoted stays a string
+
+
+def test_the_parameters_a_running_node_honours_are_the_ones_the_readme_names():
+    """Param.runtime is the one place that makes a parameter writable (README "Parameters as
+    ROS sees them"); everything else is read-only."""
+    from acutrol_driver.schema import SCHEMA as DRIVER
+    from calibration_node.schema import SCHEMA as CALIBRATION
+    from lab_recorder.schema import SCHEMA as RECORDER
+    from labtwin.ros_params import runtime_changes
+
+    assert set(runtime_changes(CALIBRATION)) == {"stall_timeout_s", "startup_timeout_s",
+                                                 "service_timeout_s", "service_retries"}
+    assert set(runtime_changes(RECORDER)) == {"discovery_timeout_s", "drain_timeout_s"}
+    assert set(runtime_changes(DRIVER)) == {"poll_rate_hz", "stop_timeout_s"}
+    assert all(when for when in runtime_changes(CALIBRATION).values())

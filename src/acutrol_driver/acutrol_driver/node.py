@@ -40,9 +40,6 @@ from labtwin.params import ParameterError
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 INACTIVE_WATCH_S = 1.0  # while inactive the link is still checked, this often
-# Changeable at runtime (the rest are read-only): name -> when a change takes effect.
-MUTABLE = {"poll_rate_hz": "at once (the poll timer restarts)",
-           "stop_timeout_s": "at the next controlled stop"}
 
 
 # The lifecycle state a transition callback leads to: (on SUCCESS, on FAILURE; None = stay),
@@ -77,8 +74,7 @@ class AcutrolDriver(LifecycleNode):
                          **node_options)
         self.lifecycle_state = "unconfigured"  # kept by the transition callbacks
         try:
-            self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE,
-                                        on_change=self.on_parameter)
+            self.p = rc.read_parameters(self, SCHEMA, on_change=self.on_parameter)
             validate_extra(self.p)
         except ParameterError:
             LifecycleNode.destroy_node(self)  # frees the name for a corrected retry in-process

@@ -20,7 +20,8 @@ SCHEMA = {
                             "outer, middle, inner, below the controller's (deg/s; 0 = the "
                             "controller's limit alone)", 0.0, 1e5, length=3),
     "poll_rate_hz": Param("float", 100.0, "rate of the state polls, each one /joint_states "
-                          "message (Hz)", 1.0, 1000.0),
+                          "message (Hz)", 1.0, 1000.0,
+                          runtime="at once (the poll timer restarts)"),
     "reply_timeout_s": Param("float", 1.0, "wall time a reply may take before the link counts "
                              "as lost (s)", 0.01, 60.0),
     "reconnect_backoff_s": Param("float[]", [0.5, 10.0], "first and longest wait between "
@@ -36,7 +37,8 @@ SCHEMA = {
     "settle_rate_tol_deg_s": Param("float", 0.01, "rate tolerance of 'settled' and 'at rest' "
                                    "(deg/s)", 0.0, 10.0),
     "stop_timeout_s": Param("float", 30.0, "wall time the axes may take to come to rest on "
-                            "deactivate (s)", 0.1, 600.0),
+                            "deactivate (s)", 0.1, 600.0,
+                            runtime="at the next controlled stop"),
     "frame_id": Param("str", "turntable_base", "header.frame_id of /joint_states"),
 }
 

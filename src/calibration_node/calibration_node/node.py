@@ -48,11 +48,6 @@ from labtwin.units import ARCSEC
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
 WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait
-# Changeable at runtime (the rest are read-only): name -> when a change takes effect.
-MUTABLE = {"stall_timeout_s": "at the next watchdog check (1 s)",
-           "startup_timeout_s": "at once, while waiting for the table and the IMU",
-           "service_timeout_s": "from the next table command on",
-           "service_retries": "at the next service timeout"}
 STREAM_TYPES = {rc.IMU_DATA: "sensor_msgs/msg/Imu", rc.JOINT_STATES: "sensor_msgs/msg/JointState"}
 
 
@@ -176,7 +171,7 @@ class CalibrationNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("calibration_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE)
+        self.p = rc.read_parameters(self, SCHEMA)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]  # the twin's clock (lockstep credit only)
         self.lockstep = bool(self.p["use_sim_time"])

@@ -36,9 +36,10 @@ SCHEMA = {
     "recorder_timeout_s": Param("float", 30.0, "wall time to wait for the recorder's first "
                                 "samples of both streams (s)", 0.1, 3600.0),
     "startup_timeout_s": Param("float", 30.0, "wall time to wait for the table and the IMU (s)",
-                               0.1, 3600.0),
+                               0.1, 3600.0,
+                               runtime="at once, while waiting for the table and the IMU"),
     "stall_timeout_s": Param("float", 30.0, "wall time without new samples before giving up (s)",
-                             0.1, 86400.0),
+                             0.1, 86400.0, runtime="at the next watchdog check (1 s)"),
     "imu_rate_hz": Param("float", 0.0, "nominal /imu/data rate (Hz; 0 = estimate it from the "
                          "stamps)", 0.0, 100000.0),
     "joint_states_rate_hz": Param("float", 0.0, "nominal /joint_states rate (Hz; 0 = estimate "
@@ -60,9 +61,11 @@ SCHEMA = {
                         "auto (match the discovered publishers, as rosbag2 does) or a profile",
                         choices=SUBSCRIPTION_QOS),
     "service_timeout_s": Param("float", 5.0, "wall time to wait for the table's answer before "
-                               "its status is read (s)", 0.05, 3600.0),
+                               "its status is read (s)", 0.05, 3600.0,
+                               runtime="from the next table command on"),
     "service_retries": Param("int", 5, "status reads (and, where the command did not take "
-                             "effect, resends) before giving up on a table command", 0, 1000),
+                             "effect, resends) before giving up on a table command", 0, 1000,
+                             runtime="at the next service timeout"),
     "sample_topic_depth": Param("int", 4000, "queue depth of /imu/data and /joint_states", 10,
                                 1000000),
     "results_path": Param("str", "", "results.yaml to write ('' = publish only)"),

@@ -44,9 +44,6 @@ from labtwin.topics import BATCH_TOPICS, DERIVED_TOPICS, JOINT_STATES, SAMPLE_TO
 
 UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
 WRITE_BATCH = 256  # per-sample messages held before they are written
-# Changeable at runtime (the rest are read-only): name -> when a change takes effect.
-MUTABLE = {"discovery_timeout_s": "at once, while waiting for the publishers",
-           "drain_timeout_s": "from the end of stream on (a deadline set keeps its time)"}
 
 
 class RecorderNode(Node):
@@ -54,7 +51,7 @@ class RecorderNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("recorder_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA, mutable=MUTABLE)
+        self.p = rc.read_parameters(self, SCHEMA)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         self.window = credit_window_samples(self.p)

@@ -26,7 +26,8 @@ class ParameterError(ValueError):
 class Param:
     """One parameter: its type ('float', 'int', 'bool', 'str', 'float[]', 'int[]', 'str[]'),
     default, closed range [low, high] for numbers (None = unbounded), allowed choices, fixed
-    length."""
+    length, and `runtime`: when a change of a running node takes effect (None: read-only,
+    fixed when the node starts; labtwin.ros_params declares it so)."""
 
     kind: str
     default: Any
@@ -35,6 +36,7 @@ class Param:
     high: float | None = None
     choices: tuple[str, ...] | None = None
     length: int | None = None
+    runtime: str | None = None
 
     def expected(self) -> str:
         parts = [self.kind]

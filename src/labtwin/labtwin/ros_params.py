@@ -39,10 +39,11 @@ TYPES = {"float": Parameter.Type.DOUBLE, "int": Parameter.Type.INTEGER,
 OnChange = Callable[[str, Any], None]
 
 
-def descriptor(spec: Param, applies: str | None = None) -> ParameterDescriptor:
-    """The ROS descriptor of one schema entry. `applies` (when a runtime change takes
+def descriptor(spec: Param) -> ParameterDescriptor:
+    """The ROS descriptor of one schema entry. `spec.runtime` (when a runtime change takes
     effect) makes it writable; without it the parameter is read-only. ROS ranges exist for
     scalars only: an array's element range and length go into additional_constraints."""
+    applies = spec.runtime
     d = ParameterDescriptor(description=spec.description, type=TYPES[spec.kind].value,
                             read_only=applies is None)
     constraints = [spec.expected()]
@@ -100,22 +101,24 @@ def _copy(desc: ParameterDescriptor, **changes: Any) -> ParameterDescriptor:
     return ParameterDescriptor(**{**fields, **changes})
 
 
-def declare_all(node: Node, schema: Mapping[str, Param], open_prefixes: tuple[str, ...] = (),
-                mutable: Mapping[str, str] | None = None) -> dict[str, Any]:
+def runtime_changes(schema: Mapping[str, Param]) -> dict[str, str]:
+    """The parameters a running node honours (name -> when a change takes effect): those
+    whose schema entry says `runtime`; every other one is read-only."""
+    return {name: spec.runtime for name, spec in {**COMMON, **schema}.items() if spec.runtime}
+
+
+def declare_all(node: Node, schema: Mapping[str, Param], open_prefixes: tuple[str, ...] = ()
+                ) -> dict[str, Any]:
     """Check the node's overrides against schema + COMMON (unknown names refused with a
     'did you mean', labtwin.params.validate), then declare every parameter with its
     descriptor and checked value. Returns the values."""
-    mutable = dict(mutable or {})
     full = {**COMMON, **schema}
-    unknown_mutable = sorted(set(mutable) - set(full))
-    if unknown_mutable:
-        raise ValueError(f"mutable parameters not in the schema: {unknown_mutable}")
     values = validate(node.get_name(), schema, given_parameters(node), open_prefixes)
     for name, value in values.items():
         if name in RCLPY_OWN_PARAMETERS:
             continue
         if name in full:
-            _declare(node, name, full[name].kind, value, descriptor(full[name], mutable.get(name)))
+            _declare(node, name, full[name].kind, value, descriptor(full[name]))
         else:  # under an open prefix: keep the value and its type as given
             prefix = next(p for p in open_prefixes if name.startswith(p))
             node.undeclare_parameter(name)
@@ -171,13 +174,14 @@ def hint_unknown_sets(node: Node, known: Mapping[str, Param]) -> None:
 
 
 def read_parameters(node: Node, schema: Mapping[str, Param], open_prefixes: tuple[str, ...] = (),
-                    mutable: Mapping[str, str] | None = None,
                     on_change: OnChange | None = None) -> dict[str, Any]:
-    """Validate, declare with descriptors, and accept runtime sets of `mutable` (name ->
-    when a change takes effect); every other parameter is read-only. The returned dict is
-    the node's live view: a runtime set updates it before `on_change(name, value)`."""
-    values = declare_all(node, schema, open_prefixes, mutable)
+    """Validate, declare with descriptors, and accept runtime sets of the parameters whose
+    schema entry says when a change takes effect (`Param.runtime`); every other parameter
+    is read-only. The returned dict is the node's live view: a runtime set updates it
+    before `on_change(name, value)`."""
+    values = declare_all(node, schema, open_prefixes)
     hint_unknown_sets(node, {**COMMON, **schema})
+    mutable = runtime_changes(schema)
     if mutable:
         apply_runtime_sets(node, values, schema, mutable, on_change)
     return values
