@@ -5,6 +5,7 @@ Also the run's host-speed factor (tests/slowness.py): measured once, before any 
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
 
 import pytest
@@ -29,3 +30,13 @@ def pytest_report_header(config) -> str:
 def host_slowness() -> float:
     """The host-speed factor (>= 1): multiply a wall-clock bound that is a test's point."""
     return slowness.factor()
+
+
+@pytest.fixture
+def own_signal_handlers():
+    """For a test that calls labtwin_cli.cli.main in-process: it installs its Ctrl-C
+    handlers in this process, and pytest's are put back after."""
+    saved = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for signum, handler in saved.items():
+        signal.signal(signum, handler)

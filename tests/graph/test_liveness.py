@@ -159,15 +159,6 @@ def test_ctrl_c_ends_a_run_within_3_s_in_every_phase_without_a_traceback(tmp_pat
         assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "interrupted"
 
 
-@pytest.fixture
-def own_signal_handlers():
-    """cli.main installs its Ctrl-C handlers in this process: pytest's are put back after."""
-    saved = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for signum, handler in saved.items():
-        signal.signal(signum, handler)
-
-
 def test_a_ctrl_c_that_a_library_swallowed_while_starting_still_ends_the_run(
         tmp_path, monkeypatch, capsys, own_signal_handlers):
     """A Ctrl-C taken inside an extension's import can come out as an ImportError that the

@@ -247,15 +247,6 @@ def test_a_warning_for_the_user_is_one_line_naming_the_command(capsys):
                                        "damaged: skipped\n")
 
 
-@pytest.fixture
-def own_signal_handlers():
-    """main() installs its Ctrl-C handlers in this process: pytest's are put back after."""
-    saved = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
-    yield
-    for signum, handler in saved.items():
-        signal.signal(signum, handler)
-
-
 def _interrupted_inside_an_extension(signum: int):
     """A command whose import is interrupted where numpy's C import catches the
     KeyboardInterrupt and raises its own ImportError (seen in CI: "PyCapsule_Import could not
