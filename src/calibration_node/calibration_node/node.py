@@ -28,8 +28,8 @@ from calibration_node import procedure
 from calibration_node.schema import SCHEMA, credit_window_samples
 from calibration_node.sequencer import (
     Event,
+    lockstep_extend,
     lockstep_hold,
-    lockstep_slack,
     run_block,
     sequencer_from_params,
 )
@@ -430,8 +430,7 @@ class CalibrationNode(Node):
         below it are in); none while a command is in flight."""
         done, phase = self.processed(), self.seq.phase
         if phase == "window":
-            while done >= self.hold:
-                self.hold += lockstep_slack(self.window_step, self.rate_hz)
+            self.hold = lockstep_extend(self.window_step, self.hold, done, self.rate_hz)
             credit = min(done + self.window, self.hold)
         elif phase == "settle":
             credit = done + self.window
