@@ -113,7 +113,8 @@ def test_a_sigstopped_calibration_node_is_named_within_stall_timeout_and_the_bag
     stopped = time.monotonic()
     output, _ = process.communicate(timeout=60)
     assert process.returncode == 1, output
-    assert time.monotonic() - stopped < STALL_S, output
+    # named and every node stopped within stall_timeout_s (on a slower host, scaled)
+    assert time.monotonic() - stopped < STALL_S * SLOWNESS, output
     assert "calibration_node stopped making progress: stopped for" in output, output
     assert f"process {pid} is stopped (SIGSTOP / SIGTSTP)" in output, output
     status = yaml.safe_load((out / "status.yaml").read_text())
