@@ -1,4 +1,4 @@
-# The real lab (README "Pointing it at real hardware"): `labtwin run` starts only the
+# The real lab (docs/real-lab.md): `labtwin run` starts only the
 # ACUTROL3000 driver, the calibration and the recorder, at wall time, on your own ROS domain
 # (ROS_DOMAIN_ID of the shell), and expects your IMU driver to publish sensor_msgs/Imu on
 # `imu_topic`. Check every value marked CHECK against your lab before the first run.
@@ -12,7 +12,7 @@ labtwin_run:
 acutrol_driver:
   ros__parameters:
     # CHECK: the controller's real-time computer (fixed 192.168.53.1 on its own subnet,
-    # TCP port 9878; the reply framing is ASSUMED line-terminated, README), or a GPIB
+    # TCP port 9878; the reply framing is ASSUMED line-terminated, docs/acl-dialect.md), or a GPIB
     # resource such as GPIB0::1::INSTR where a GPIB library is installed.
     resource: TCPIP0::192.168.53.1::9878::SOCKET
     axis_map: [1, 2, 3]  # CHECK (ASSUMED): controller axis numbers of outer, middle, inner

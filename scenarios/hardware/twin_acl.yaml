@@ -1,5 +1,5 @@
-# The twin behind its controller's protocol, at wall time (README "Pointing it at real
-# hardware"): turntable_node serves ACL on 127.0.0.1:9878 instead of its ROS services and
+# The twin behind its controller's protocol, at wall time (docs/real-lab.md):
+# turntable_node serves ACL on 127.0.0.1:9878 instead of its ROS services and
 # /joint_states, acutrol_driver talks to it exactly as it talks to a real ACUTROL3000 and
 # publishes the joint states it polls, imu_node sends like a real IMU driver (its own rate,
 # a drifting clock, host-timer bursts). No clock master: no environment at wall time.

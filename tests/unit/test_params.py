@@ -60,9 +60,9 @@ def test_exponent_floats_without_a_dot_read_as_numbers_as_ros_2_does(tmp_path):
     assert block["d"] == "10e6"  # quoted stays a string
 
 
-def test_the_parameters_a_running_node_honours_are_the_ones_the_readme_names():
-    """Param.runtime is the one place that makes a parameter writable (README "Parameters as
-    ROS sees them"); everything else is read-only."""
+def test_the_parameters_a_running_node_honours_are_the_ones_the_docs_name():
+    """Param.runtime is the one place that makes a parameter writable (docs/parameters-and-scenarios.md,
+    "Parameters as ROS sees them"); everything else is read-only."""
     from acutrol_driver.schema import SCHEMA as DRIVER
     from calibration_node.schema import SCHEMA as CALIBRATION
     from lab_recorder.schema import SCHEMA as RECORDER

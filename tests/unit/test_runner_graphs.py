@@ -83,7 +83,7 @@ def test_the_twin_takes_no_driver_block_and_no_imu_topic(tmp_path):
 
 
 def test_each_node_gets_its_own_sros2_enclave_after_its_parameters_and_remaps(tmp_path):
-    """`--enclave /labtwin/<node>` (the README's keystore layout), after the scenario, the
+    """`--enclave /labtwin/<node>` (docs/security.md's keystore layout), after the scenario, the
     overrides and the remaps; every runner test then starts the nodes with it (rcl takes it
     without security enabled)."""
     scenario = SCENARIOS / "hardware" / "ac3350.yaml"

@@ -1,6 +1,6 @@
 """Which flow credits lab_env_node accepts (issue 18, item 10), apart from rclpy.
 
-Any process on the ROS domain can publish on /flow_credit (README "Security"). A credit
+Any process on the ROS domain can publish on /flow_credit (docs/security.md). A credit
 moves production, so only a credit of a configured consumer, while producing, that does not
 go back and does not claim samples never produced is taken; every other one is refused,
 counted (the node's /diagnostics) and logged: the first refusal of each consumer at once,

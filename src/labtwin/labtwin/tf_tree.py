@@ -1,7 +1,7 @@
 """The AC3350 as a TF tree (the robot_state_publisher role, without rclpy or tf2_msgs).
 
-Frames (README "Node graph", kinematics.py): l (local level ENU, REP-103: x East, y North,
-z Up) -> t0 (table base, fixed, identity: the base misalignment of a true lab is a few
+Frames (README "Frames and units", kinematics.py): l (local level ENU, REP-103: x East,
+y North, z Up) -> t0 (table base, fixed, identity: the base misalignment of a true lab is a few
 arcseconds and is left out) -> t3 (outer gimbal, about z) -> t2 (middle gimbal, about x_t3)
 -> t1 (inner gimbal, about z_t2) -> uut (fixed: the UUT mount). Every gimbal frame has its
 origin at the table's centre of rotation, where the three axes meet.

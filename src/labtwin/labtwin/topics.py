@@ -1,5 +1,5 @@
-"""Topic and service names of the node graph and what the recorder writes (README "Node
-graph"). Pure, so the bag readers share them without importing rclpy."""
+"""Topic and service names of the node graph and what the recorder writes
+(docs/topics-and-qos.md). Pure, so the bag readers share them without importing rclpy."""
 
 from labtwin.gimbals import NAMES as JOINT_NAMES  # noqa: F401 (the names in /joint_states)
 

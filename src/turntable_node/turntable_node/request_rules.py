@@ -1,6 +1,6 @@
 """Which table requests turntable_node serves in which of its states (issue 18, item 10).
 
-Any process on the ROS domain can call the /turntable/* services (README "Security"), so the
+Any process on the ROS domain can call the /turntable/* services (docs/security.md), so the
 twin, like acutrol_driver's lifecycle, answers a command only while it can carry it out and
 refuses it otherwise with the reason in the response (never silence). Pure: no rclpy.
 
