@@ -61,8 +61,8 @@ def test_exponent_floats_without_a_dot_read_as_numbers_as_ros_2_does(tmp_path):
 
 
 def test_the_parameters_a_running_node_honours_are_the_ones_the_docs_name():
-    """Param.runtime is the one place that makes a parameter writable (docs/parameters-and-scenarios.md,
-    "Parameters as ROS sees them"); everything else is read-only."""
+    """Param.runtime is the one place that makes a parameter writable (the list in
+    docs/parameters-and-scenarios.md, "Parameters as ROS sees them"); the rest is read-only."""
     from acutrol_driver.schema import SCHEMA as DRIVER
     from calibration_node.schema import SCHEMA as CALIBRATION
     from lab_recorder.schema import SCHEMA as RECORDER
