@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import csv
+import shutil
 
 import numpy as np
 import pytest
 import yaml
 
 from harness import DATA, SCENARIOS
+from labtwin_cli import runner
 from labtwin_cli.cli import main
 from labtwin_cli.commands.study import run_case
 
@@ -17,11 +19,27 @@ TABLE_CASES = ["controller_resolver", "wobble", "non_orthogonality", "non_orthog
 
 
 @pytest.mark.graph
-def test_an_ideal_lab_has_no_influence(tmp_path):
-    doc = run_case("ideal", DATA / "tiny.yaml", tmp_path / "ideal", quick=False)
+def test_an_ideal_lab_has_no_influence(tiny_run, tmp_path, monkeypatch):
+    """run_case over an ideal lab: tests/data/tiny.yaml, its own schedule (quick=False: no
+    overrides). The graph run is the shared session run of that same scenario (conftest
+    `tiny_run`, `labtwin run tests/data/tiny.yaml` with no overrides), copied into the
+    case's directory: run_case computes, writes and reports its influence there."""
+    asked = []
+
+    def shared_run(scenario, out, overrides=None):
+        asked.append((scenario, overrides))
+        shutil.copytree(tiny_run, out)
+        return yaml.safe_load((out / "results.yaml").read_text())
+
+    monkeypatch.setattr(runner, "run", shared_run)
+    out = tmp_path / "ideal"
+    doc = run_case("ideal", DATA / "tiny.yaml", out, quick=False)
+    assert asked == [(DATA / "tiny.yaml", None)]  # the run tiny_run is
     for sensor in ("gyro", "accel"):
         for block, value in doc["influence"][sensor].items():
             assert np.abs(value).max() < 1e-11, (sensor, block, value)
+    assert yaml.safe_load((out / "results.yaml").read_text())["influence"] == doc["influence"]
+    assert "## Influence of the lab errors" in (out / "report.md").read_text()
 
 
 @pytest.mark.graph
