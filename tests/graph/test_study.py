@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,10 +13,21 @@ import yaml
 from harness import DATA, SCENARIOS
 from labtwin_cli import runner
 from labtwin_cli.cli import main
-from labtwin_cli.commands.study import run_case
+from labtwin_cli.commands.study import CASES, run_case
 
 ARCSEC = np.pi / 180 / 3600
 TABLE_CASES = ["controller_resolver", "wobble", "non_orthogonality", "non_orthogonality_wobble"]
+
+
+def derived(folder: Path, case: str, **calibration: object) -> Path:
+    """The case's scenario (scenarios/, as the study names it) with a shorter schedule:
+    `calibration` replaces calibration_node parameters, the lab and the sensor stay."""
+    doc = yaml.safe_load((SCENARIOS / CASES[case]).read_text())
+    doc["calibration_node"]["ros__parameters"].update(calibration)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / CASES[case]
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
 
 
 @pytest.mark.graph
@@ -42,10 +54,23 @@ def test_an_ideal_lab_has_no_influence(tiny_run, tmp_path, monkeypatch):
     assert "## Influence of the lab errors" in (out / "report.md").read_text()
 
 
+# The table's errors act on the gyro's rate poses geometrically: an axis tilt, a cone of the
+# axis or a resolver error, each over one whole turn, whatever the rate. So one turn at
+# 360 deg/s (1 s) instead of the scenarios' 40 deg/s (9 s): a 30 s schedule for 71 s with
+# --quick, and the same influences (measured: non-orthogonality peak 5.0026213" both, the
+# superposition residual 1.2215e-5" both, scale factors 0.0018 / 0.0004 / 0.0051 / 0.0049
+# ppm both). controller_resolver at 120 deg/s: its settle tolerance (0.01 deg/s) lies above
+# its rate ripple (up to 63 ppm of the rate) only below ~160 deg/s.
+FAST_RATE_DEG_S = {"controller_resolver": 120.0, "wobble": 360.0, "non_orthogonality": 360.0,
+                   "non_orthogonality_wobble": 360.0}
+
+
 @pytest.mark.graph
 def test_the_table_cases_have_the_shape_of_figure_11(tmp_path, capsys):
-    out = tmp_path / "study"
-    assert main(["study", "influence", "--quick", "--scenarios", str(SCENARIOS), "--out",
+    out, scenarios = tmp_path / "study", tmp_path / "scenarios"
+    for case in TABLE_CASES:
+        derived(scenarios, case, rate_deg_s=FAST_RATE_DEG_S[case])
+    assert main(["study", "influence", "--quick", "--scenarios", str(scenarios), "--out",
                  str(out), "--cases", *TABLE_CASES]) == 0
     influence = {case: yaml.safe_load((out / case / "results.yaml").read_text())["influence"]
                  for case in TABLE_CASES}
@@ -72,9 +97,12 @@ def test_the_survey_case_shows_the_gravity_survey_error_in_the_accel_scale_facto
     """survey_errors.yaml surveys gravity 1e-4 m/s^2 low (9.80735 for 9.80745): the static
     poses then read g_true / g_surveyed - 1 = 10.196 ppm too much scale factor on every
     axis (hand value); the 1" levelling error enters the scale factors only at second order
-    (1 - cos 1" ~ 1e-11), and the latitude and north errors not at all."""
-    doc = run_case("survey_errors", SCENARIOS / "survey_errors.yaml", tmp_path / "case",
-                   quick=True)
+    (1 - cos 1" ~ 1e-11), and the latitude and north errors not at all.
+    All of it is the accelerometer's: the case's six static positions alone (schedule
+    six_position, 13 s with --quick for 71 s with the six rate poses; measured the same
+    influence to 1e-14)."""
+    scenario = derived(tmp_path / "scenarios", "survey_errors", schedule="six_position")
+    doc = run_case("survey_errors", scenario, tmp_path / "case", quick=True)
     expected = 9.80745 / 9.80735 - 1.0  # 1.01963e-5
     np.testing.assert_allclose(doc["influence"]["accel"]["scale_factor"], [expected] * 3,
                                rtol=1e-3)
