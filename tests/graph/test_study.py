@@ -38,10 +38,13 @@ def test_an_ideal_lab_has_no_influence(tiny_run, tmp_path, monkeypatch):
     case's directory: run_case computes, writes and reports its influence there."""
     asked = []
 
-    def shared_run(scenario, out, overrides=None):
+    def shared_run(scenario, out, overrides=None, augment=None):
         asked.append((scenario, overrides))
         shutil.copytree(tiny_run, out)
-        return yaml.safe_load((out / "results.yaml").read_text())
+        doc = yaml.safe_load((out / "results.yaml").read_text())
+        augment(doc)  # what runner.run does before it writes the results
+        runner.write_results(out, doc, scenario)
+        return doc
 
     monkeypatch.setattr(runner, "run", shared_run)
     out = tmp_path / "ideal"

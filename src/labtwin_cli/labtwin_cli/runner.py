@@ -623,14 +623,18 @@ def make_out_dir(out: Path) -> None:
 
 def run(scenario: Path, out: Path, seed: int | None = None,
         on_progress: Callable[[dict], None] | None = None,
-        overrides: dict[str, dict[str, str]] | None = None) -> dict:
-    """Run one scenario end to end; returns the results document. Raises RunError."""
+        overrides: dict[str, dict[str, str]] | None = None,
+        augment: Callable[[dict], None] | None = None) -> dict:
+    """Run one scenario end to end; returns the results document. Raises RunError.
+    `augment(doc)` adds to the document before results.yaml and the report are written
+    (labtwin study: the influence block), so they are written once."""
     check_seed(seed)
     checked = validate_scenario(scenario)
     make_out_dir(out)
     lock = take_out_dir(out)  # before any process starts, held until the run ends
     try:
-        return _run_in(scenario, out, checked, seed, on_progress, overrides, lock.fileno())
+        return _run_in(scenario, out, checked, seed, on_progress, overrides, lock.fileno(),
+                       augment)
     finally:
         lock.close()
 
@@ -649,7 +653,8 @@ def take_out_dir(out: Path) -> IO[str]:
 
 def _run_in(scenario: Path, out: Path, checked: dict[str, dict], seed: int | None,
             on_progress: Callable[[dict], None] | None,
-            overrides: dict[str, dict[str, str]] | None, lock_fd: int) -> dict:
+            overrides: dict[str, dict[str, str]] | None, lock_fd: int,
+            augment: Callable[[dict], None] | None = None) -> dict:
     """run() once the directory is held (`lock_fd`: the nodes inherit it, so the directory
     stays taken until the last of them is gone, even after the runner's death)."""
     for stale in ("results.yaml", "bag"):
@@ -677,7 +682,9 @@ def _run_in(scenario: Path, out: Path, checked: dict[str, dict], seed: int | Non
     try:
         doc = _run_graph(the_run)
         graph_done = True
-        _write_results(the_run, doc)
+        if augment is not None:
+            augment(doc)
+        write_results(the_run.out, doc, the_run.scenario)
     except KeyboardInterrupt:
         what = ("after every node had finished: the bag is complete, the report may not be"
                 if graph_done else "every node stopped, the bag closed"
@@ -699,9 +706,10 @@ def _run_in(scenario: Path, out: Path, checked: dict[str, dict], seed: int | Non
     return doc
 
 
-def _write_results(the_run: Run, doc: dict) -> None:
-    (the_run.out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-    report.write(the_run.out, doc, the_run.scenario)
+def write_results(out: Path, doc: dict, scenario: Path) -> None:
+    """A run's results.yaml and report (report.md and its figures)."""
+    (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    report.write(out, doc, scenario)
 
 
 # Bag bytes per sample of sample_rate_hz, all topics (measured: tiny.yaml's twin bag, 12.6 MB

@@ -74,16 +74,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
     """One case through the graph; its results.yaml gains the `influence` block."""
-    from labtwin_cli import influence, report
+    from labtwin_cli import influence
     from labtwin_cli.runner import run
 
+    def add_influence(doc: dict) -> None:
+        doc["influence"] = influence.influence_block(
+            doc, influence.true_motion_calibration(out / "bag", doc))
+
     overrides = {"calibration_node": dict(QUICK)} if quick else None
-    doc = run(scenario, out, overrides=overrides)
-    doc["influence"] = influence.influence_block(
-        doc, influence.true_motion_calibration(out / "bag", doc))
-    (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-    report.write(out, doc, scenario)
-    return doc
+    return run(scenario, out, overrides=overrides, augment=add_influence)
 
 
 def write_tables(rows: dict[str, dict], out: Path) -> None:
@@ -108,8 +107,9 @@ def write_tables(rows: dict[str, dict], out: Path) -> None:
     lines = ["| case | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
     for case, block in rows.items():
         p = peaks(block)
-        lines.append(f"| {case} | " + " | ".join(f"{p[(s, b)]:.3g}" for s in ("gyro", "accel")
-                                                 for b in BLOCKS) + " |")
+        lines.append(f"| {case} | " + " | ".join(
+            f"{p[(s, b)]:.3g}" if (s, b) in p else "-"  # a sensor the schedule cannot fit
+            for s in ("gyro", "accel") for b in BLOCKS) + " |")
     (out / "influence.md").write_text(
         "# Influence of the lab errors on the calibration (max |influence| per block)\n\n"
         + "\n".join(lines) + "\n")
