@@ -34,6 +34,12 @@ IMU_ERRORS = {
 }
 TINY = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 0.25, "settle_hold_s": 0.1,
         "credit_window_s": 0.25}
+# A fast table for the in-process graphs, whose cost is per sample (each one a callback of one
+# executor): ramps and moves of a few hundredths of a second instead of most of a second at
+# the 500 deg/s^2 default, so the schedule is mostly its averaging windows. What these tests
+# check (lockstep, no sample lost, the estimates) does not depend on the table's limits.
+FAST_TABLE = {"max_rate_deg_s": [2000.0] * 3, "max_accel_deg_s2": [20000.0] * 3}
+FAST = {**TINY, "rate_deg_s": 720.0}  # one turn = 0.5 s: 200 intervals, 201 samples
 
 
 def collect(harness, topic, msg_type, depth=4000):
@@ -180,17 +186,17 @@ def assert_recovers_truth(doc, rel=1e-9, abs_=1e-12):
 
 
 def test_calibration_in_sim_time_recovers_the_injected_errors(ros, tmp_path):
-    doc = run_calibration(ros, True, tmp_path)
+    doc = run_calibration(ros, True, tmp_path, schedule=FAST, table=FAST_TABLE)
     assert_recovers_truth(doc)
     assert [p["label"] for p in doc["poses"]][:2] == ["+x rate", "-x rate"]
-    assert all(p["samples"] == 401 for p in doc["poses"][:6])  # one turn at 360 deg/s, both ends
+    assert all(p["samples"] == 201 for p in doc["poses"][:6])  # one turn at 720 deg/s, both ends
+    assert all(p["samples"] == 101 for p in doc["poses"][6:])  # 0.25 s static, both ends
 
 
 def test_calibration_at_wall_time_without_the_clock_master(ros, tmp_path):
     # wall time is real time: the shortest schedule that still turns and tips the UUT
-    # through every pose (a fast table: ramps and moves of a fraction of a second)
-    doc = run_calibration(ros, False, tmp_path, schedule={**TINY, "rate_deg_s": 720.0},
-                          table={"max_accel_deg_s2": [4000.0] * 3})
+    # through every pose (a fast table: ramps and moves of a few hundredths of a second)
+    doc = run_calibration(ros, False, tmp_path, schedule=FAST, table=FAST_TABLE)
     assert_recovers_truth(doc)
 
 
@@ -252,8 +258,8 @@ def test_late_matched_intermediate_subscriptions_lose_nothing(ros, tmp_path):
     sample 0 without a gap and the calibration still recovers the injected errors."""
     sim = {"use_sim_time": True}
     calib = CalibrationNode(context=ros.context, **overrides(
-        {**sim, **TINY, "results_path": str(tmp_path / "results.yaml")}))
-    turntable = TurntableNode(context=ros.context, **overrides(sim))
+        {**sim, **FAST, "results_path": str(tmp_path / "results.yaml")}))
+    turntable = TurntableNode(context=ros.context, **overrides({**sim, **FAST_TABLE}))
     imu = ImuNode(context=ros.context, **overrides({**sim, **IMU_ERRORS}))
     env = LabEnvNode(context=ros.context, **overrides(
         {"consumers": ["calibration_node"], "batch_size": 10}))
