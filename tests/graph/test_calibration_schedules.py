@@ -9,7 +9,7 @@ import pytest
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
-from test_nodes import IMU_ERRORS, assert_recovers_truth
+from test_nodes import FAST_TABLE, IMU_ERRORS, assert_recovers_truth
 
 from calibration_node.node import CalibrationNode
 from harness import DATA, overrides
@@ -30,7 +30,8 @@ STATIC_POSES = [("+x+y up", "{outer: 0, middle: 90, inner: 45}"),
 
 
 def short_schedule(path, with_z: bool = True) -> str:
-    """+/- x, y, z at 360 deg/s for one turn and six of the twelve cube edges for 0.25 s."""
+    """+/- x, y, z at 720 deg/s for one turn (0.5 s) and six of the twelve cube edges for
+    0.25 s."""
     lines = ["steps:"]
     for name, move, axis in RATE_POSES:
         if name == "+z" and not with_z:
@@ -38,7 +39,7 @@ def short_schedule(path, with_z: bool = True) -> str:
         for sign in ("", "-"):
             label = name if not sign else "-" + name[1:]
             lines += [f"  - label: '{label} rate'", f"    move: {move}",
-                      f"    spin: {{{axis}: {sign}360}}", "    average: {turns: 1}"]
+                      f"    spin: {{{axis}: {sign}720}}", "    average: {turns: 1}"]
     for label, move in STATIC_POSES:
         lines += [f"  - label: '{label}'", f"    move: {move}", "    average: {seconds: 0.25}",
                   "    settle: {hold_s: 0.05}"]
@@ -47,9 +48,11 @@ def short_schedule(path, with_z: bool = True) -> str:
 
 
 def run_with_the_graph(ros, calib: CalibrationNode, timeout: float) -> None:
-    """`calib` with the real turntable, IMU (IMU_ERRORS) and clock-master nodes, in sim time,
-    until it is done (within `timeout` s wall), successfully."""
-    for node in (calib, TurntableNode(context=ros.context, **overrides({"use_sim_time": True})),
+    """`calib` with the real turntable (a fast one: test_nodes.FAST_TABLE), IMU (IMU_ERRORS)
+    and clock-master nodes, in sim time, until it is done (within `timeout` s wall),
+    successfully."""
+    for node in (calib, TurntableNode(context=ros.context, **overrides({"use_sim_time": True,
+                                                                        **FAST_TABLE})),
                  ImuNode(context=ros.context, **overrides({"use_sim_time": True,
                                                            **IMU_ERRORS})),
                  LabEnvNode(context=ros.context, **overrides({
@@ -70,7 +73,8 @@ def test_calibration_runs_a_schedule_file_to_completion(ros, tmp_path):
     assert [p["label"] for p in doc["poses"]] == (
         ["+x rate", "-x rate", "+y rate", "-y rate", "+z rate", "-z rate"]
         + [label for label, _ in STATIC_POSES])
-    assert [p["samples"] for p in doc["poses"]] == [401] * 6 + [101] * 6  # both end samples
+    # one turn at 720 deg/s (200 intervals), 0.25 s static (100): both end samples
+    assert [p["samples"] for p in doc["poses"]] == [201] * 6 + [101] * 6
     assert all(0.0 <= p["residual_rms"] < 1e-12 for p in doc["poses"])  # ideal IMU: exact
     assert doc["run"]["schedule"] == schedule
 
@@ -151,7 +155,8 @@ def test_a_relative_schedule_file_next_to_the_scenario_travels_with_the_run(tmp_
     short_schedule(lab / "schedules" / "short.yaml")
     scenario = lab / "scenario.yaml"
     scenario.write_text((DATA / "tiny.yaml").read_text()
-                        + "    schedule_file: schedules/short.yaml\n")
+                        + "    schedule_file: schedules/short.yaml\n"
+                        + yaml.safe_dump({"turntable_node": {"ros__parameters": FAST_TABLE}}))
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
@@ -178,7 +183,7 @@ def test_g_sensitivity_is_estimated_online_and_published_with_its_sigma(ros, tmp
 
     calib = CalibrationNode(context=ros.context, **overrides({
         "use_sim_time": True, "schedule": "twelve_rate_g_twenty_four_position",
-        "estimate_g_sensitivity": True, "rate_deg_s": 360.0, "rate_turns": 1,
+        "estimate_g_sensitivity": True, "rate_deg_s": 720.0, "rate_turns": 1,
         "static_window_s": 0.25, "settle_hold_s": 0.1, "credit_window_s": 0.25,
         "results_path": str(tmp_path / "results.yaml")}))
     results = []
