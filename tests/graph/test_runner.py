@@ -44,33 +44,65 @@ def assert_no_sample_lost(doc: dict) -> None:
         assert streams[s]["period_s"] == 1 / 400 and streams[s]["jitter_p99_s"] < 1e-8
 
 
+# ideal.yaml's schedule shortened by runner overrides: one turn per rate pose (9 s at its
+# 40 deg/s) and 1 s static windows instead of 10 turns (90 s) and 10 s, 75 s of sim time
+# instead of 620 s; with a seed of 5 over its /** seed 0. The same run shows the overrides
+# beating the scenario's own node block (test_runner_overrides_beat_...).
+IDEAL_SHORT = {"calibration_node": {"rate_turns": "1", "static_window_s": "1.0"}}
+
+
+@pytest.fixture(scope="module")
+def ideal_run(tmp_path_factory) -> tuple[dict, Path]:
+    """`run(ideal.yaml, seed=5, overrides=IDEAL_SHORT)` once for this module: its results
+    document as run() returned it, and its directory (readers must not write into it)."""
+    out = tmp_path_factory.mktemp("ideal") / "run"
+    return run(SCENARIOS / "ideal.yaml", out, seed=5, overrides=IDEAL_SHORT), out
+
+
 @pytest.mark.graph
-def test_ideal_scenario_recovers_the_injected_errors(tmp_path):
-    """The full ideal.yaml (six rates x 90 s, six positions x 10 s) across processes."""
-    doc = run(SCENARIOS / "ideal.yaml", tmp_path / "run")
+def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
+    """ideal.yaml across processes (its lab, table, IMU errors, survey and 1 s truth batches)
+    on a shortened schedule: the six rates at its 40 deg/s for one turn instead of ten, the
+    six positions for 1 s instead of 10 s (IDEAL_SHORT). On the noise-free ideal lab the
+    estimates are exact whatever the windows' length, so the point holds: the injected
+    errors recovered within 1e-9, no sample lost, results.yaml, the bag and every node's log."""
+    doc, out = ideal_run
     assert_recovered(doc)
     assert_no_sample_lost(doc)
-    on_disk = yaml.safe_load((tmp_path / "run" / "results.yaml").read_text())
+    on_disk = yaml.safe_load((out / "results.yaml").read_text())
     assert on_disk["error"]["gyro"]["bias"] == doc["error"]["gyro"]["bias"]
-    reader = bagio.open_bag(tmp_path / "run" / "bag")
+    reader = bagio.open_bag(out / "bag")
     topics = {c.topic for c in reader.connections}
     reader.close()
     assert {"/clock", "/imu/injected_errors", "/calibration/result", *STREAMS} <= topics
     for node in ("lab_env_node", "turntable_node", "imu_node", "calibration_node",
                  "recorder_node"):
-        assert (tmp_path / "run" / "logs" / f"{node}.log").is_file()
+        assert (out / "logs" / f"{node}.log").is_file()
+
+
+@pytest.fixture(scope="module")
+def environment_runs(tmp_path_factory) -> tuple[dict, dict, Path]:
+    """tiny_environment.yaml flat out and paced at 4x real time, once for this module: both
+    results documents and the directory holding flat/ and paced/."""
+    base = tmp_path_factory.mktemp("environment")
+    flat = run(DATA / "tiny_environment.yaml", base / "flat")
+    paced = run(DATA / "tiny_environment.yaml", base / "paced",
+                overrides={"lab_env_node": {"pace_rtf": "4.0"}})
+    return flat, paced, base
 
 
 @pytest.mark.graph
-def test_paced_and_flat_out_give_the_same_estimates(tiny_run, tmp_path):
-    flat = yaml.safe_load((tiny_run / "results.yaml").read_text())  # flat out, the default
-    paced = run(DATA / "tiny.yaml", tmp_path / "paced",
-                overrides={"lab_env_node": {"pace_rtf": "3.0"}})
+def test_paced_and_flat_out_give_the_same_estimates(environment_runs):
+    """On the moving lab's pair of runs (test_the_moving_lab_...), the harder case of the two
+    this test was run on (the tiny ideal lab had its own paced run): the environment steps
+    whole aligned blocks and the unbalance load waits for the true joint states, whatever
+    the pace. Flat out is scheduled as a batch job, paced not."""
+    flat, paced, base = environment_runs
     for sensor in ("gyro", "accel"):
         assert flat[sensor] == paced[sensor]  # bit for bit: lockstep, not machine speed
     assert flat["run"]["samples"] == paced["run"]["samples"]
     assert [p["start_time_s"] for p in flat["poses"]] == [p["start_time_s"] for p in paced["poses"]]
-    for run_dir, policy in ((tiny_run, "batch"), (tmp_path / "paced", "other")):  # flat: BATCH
+    for run_dir, policy in ((base / "flat", "batch"), (base / "paced", "other")):
         for log in (run_dir / "logs").glob("*_node.log"):
             assert f"sched={policy}" in log.read_text(), log
 
@@ -130,36 +162,37 @@ def test_a_node_started_like_ros2_run_refuses_a_bad_parameter(tmp_path):
 
 
 @pytest.mark.graph
-def test_the_moving_lab_is_reported_and_stays_deterministic(tmp_path):
+def test_the_moving_lab_is_reported_and_stays_deterministic(environment_runs):
     """Ground waves, walking and unbalance loads through the processes: the environment block
     and its figure, no sample lost, and paced == flat out bit for bit (the environment steps
     whole aligned blocks, the unbalance waits for the true joint states)."""
-    flat = run(DATA / "tiny_environment.yaml", tmp_path / "flat")
-    paced = run(DATA / "tiny_environment.yaml", tmp_path / "paced",
-                overrides={"lab_env_node": {"pace_rtf": "4.0"}})
+    flat, paced, base = environment_runs
     assert_no_sample_lost(flat)
     env = flat["environment"]
     assert env["peak_angular_rate_dph"] > 1.0  # walking and unbalance: deg/h, not 0.01 deg/h
     assert 0.0 < env["peak_acceleration_mg"] < 100.0
-    assert (tmp_path / "flat" / env["figure"]).read_bytes()[:4] == b"\x89PNG"
+    assert (base / "flat" / env["figure"]).read_bytes()[:4] == b"\x89PNG"
     for sensor in ("gyro", "accel"):
         assert flat[sensor] == paced[sensor]
     assert flat["environment"] == paced["environment"]
     assert np.abs(np.array(flat["error"]["gyro"]["misalignment"])).max() > 1e-9  # it shows
-    report = (tmp_path / "flat" / "report.md").read_text()  # the run's report and figures
+    report = (base / "flat" / "report.md").read_text()  # the run's report and figures
     assert "| gyro bias x | deg/h |" in report and "![environment](environment.png)" in report
     for figure in ("residuals.png", "uut_motion.png"):
         assert f"({figure})" in report
-        assert (tmp_path / "flat" / figure).read_bytes()[:4] == b"\x89PNG"
+        assert (base / "flat" / figure).read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.graph
-def test_runner_overrides_beat_the_scenarios_own_node_block(tmp_path):
-    """tiny.yaml sets calibration_node.rate_turns: 1 (1 s at 360 deg/s); the override wins."""
-    doc = run(DATA / "tiny.yaml", tmp_path / "run", seed=5,
-              overrides={"calibration_node": {"rate_turns": "2"}})
+def test_runner_overrides_beat_the_scenarios_own_node_block(ideal_run):
+    """ideal.yaml sets calibration_node.rate_turns: 10 and static_window_s: 10.0 in its node
+    block and seed: 0 under /**; the runner's overrides (1, 1.0) and seed (5) win."""
+    doc, _ = ideal_run
     rate_poses = [p for p in doc["poses"] if p["kind"] == "rate"]
-    # 2 turns x 1 s x 400 Hz: 800 intervals, both end samples (the trapezoid rule)
-    assert [p["samples"] for p in rate_poses] == [801] * 6
+    static_poses = [p for p in doc["poses"] if p["kind"] == "static"]
+    # 1 turn x 9 s (40 deg/s) x 400 Hz: 3600 intervals, both end samples (the trapezoid
+    # rule); 1 s static: 400 intervals
+    assert [p["samples"] for p in rate_poses] == [3601] * 6
+    assert [p["samples"] for p in static_poses] == [401] * 6
     assert doc["run"]["seed"] == 5
     assert_recovered(doc)
