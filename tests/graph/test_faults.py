@@ -64,7 +64,18 @@ def status(out: Path) -> dict:
     return yaml.safe_load(path.read_text()) if path.is_file() else {}
 
 
-def start_run(out: Path, scenario: Path = SCENARIOS / "ideal.yaml", step: int = 2
+def short_ideal(tmp_path: Path, turns: int, extra: str = "") -> Path:
+    """ideal.yaml with `turns` turns per rate pose (9 s each at its 40 deg/s) instead of 10
+    (90 s), plus `extra` node blocks: a run that reaches its second pose in seconds and still
+    has minutes of sim time left (the static poses keep their 10 s) when it is stopped."""
+    text = (SCENARIOS / "ideal.yaml").read_text()
+    assert "    rate_turns: 10\n" in text
+    path = tmp_path / "ideal_short.yaml"
+    path.write_text(text.replace("    rate_turns: 10\n", f"    rate_turns: {turns}\n") + extra)
+    return path
+
+
+def start_run(out: Path, scenario: Path, step: int = 2
               ) -> tuple[subprocess.Popen, dict[str, int]]:
     """`labtwin run SCENARIO` until its calibration reaches `step`; its node pids."""
     runner = subprocess.Popen([*LABTWIN, "run", str(scenario), "--out", str(out)],
@@ -84,7 +95,7 @@ def start_run(out: Path, scenario: Path = SCENARIOS / "ideal.yaml", step: int = 
 @pytest.mark.graph
 def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_path):
     out = tmp_path / "run"
-    runner, pids = start_run(out)
+    runner, pids = start_run(out, short_ideal(tmp_path, turns=1))
     segments = shm_segments(pids["imu_node"])
     assert segments, "the IMU node maps no shared-memory segment"
     os.kill(pids["imu_node"], signal.SIGKILL)
@@ -110,13 +121,13 @@ def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_pat
         imu = sum(1 for _ in bagio.iter_raw(reader, ["/imu/data"]))
     finally:
         reader.close()
-    assert imu > 400 * 30  # the poses done before the kill are in the bag
+    assert imu > 400 * 9  # the pose done before the kill (one turn: 9 s) is in the bag
 
 
 @pytest.mark.graph
 def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path):
     out = tmp_path / "run"
-    runner, pids = start_run(out)
+    runner, pids = start_run(out, short_ideal(tmp_path, turns=1))
     runner.send_signal(signal.SIGINT)
     _, err = runner.communicate(timeout=60)
     assert runner.returncode == 130, err
@@ -126,18 +137,21 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path
     assert not any(alive(pid) for pid in pids.values())
     reader = bagio.open_bag(out / "bag")
     try:
-        assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * 30
+        # the pose done before the stop (one turn: 9 s) is in the bag
+        assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * 9
     finally:
         reader.close()
 
 
 @pytest.mark.graph
 def test_a_killed_recorder_leaves_a_bag_that_recovers_what_it_recorded(tmp_path):
-    # The recorder may run 1 s of sim time behind the clock (credit window), so the samples
-    # the graph produced bound what it can have recorded from above.
-    scenario = tmp_path / "ideal_tight.yaml"
-    scenario.write_text((SCENARIOS / "ideal.yaml").read_text() + "recorder_node:\n"
-                        "  ros__parameters:\n    credit_window_s: 1.0\n")
+    # The recorder may run 0.1 s of sim time behind the clock (credit window) and lose what
+    # came after its last flush (every 10 ms of wall time), so the samples the graph
+    # produced bound what it can have recorded from above, and it records nearly all of
+    # them: killed after four rate poses of two turns (~80 s of sim, ~32000 samples), 1 %
+    # is ~300 samples; it lost 45-70 in trials (the 0.1 s window: 40 samples, plus a flush).
+    scenario = short_ideal(tmp_path, turns=2, extra="recorder_node:\n  ros__parameters:\n"
+                           "    credit_window_s: 0.1\n    flush_period_s: 0.01\n")
     out = tmp_path / "run"
     runner, pids = start_run(out, scenario, step=5)
     os.kill(pids["recorder_node"], signal.SIGKILL)
