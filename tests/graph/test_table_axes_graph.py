@@ -1,10 +1,13 @@
 """The axis-compensating calibration through the node graph (issue 17, item 3): the 5"
-non-orthogonality lab, short schedule (one turn per rate pose, 1 s static windows)."""
+non-orthogonality lab, short schedule (the study's --quick: one turn per rate pose, 1 s static
+windows) on a fast table (one turn at 720 deg/s, test_nodes.FAST_TABLE)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
+from test_nodes import FAST_TABLE
 
 from calibration_node.offline import calibrate_bag, calibration_params
 from harness import SCENARIOS
@@ -18,7 +21,15 @@ INJECTED = [5.0, 5.0, 5.0]  # scenarios/non_orthogonality*.yaml: turntable_node 
 
 @pytest.mark.graph
 def test_the_compensating_profile_estimates_the_axes_and_clears_the_misalignment(tmp_path):
-    scenario = SCENARIOS / "non_orthogonality_compensated.yaml"
+    # non_orthogonality_compensated.yaml with its 16 rate poses at 720 deg/s instead of 40 (a
+    # turn in 0.5 s instead of 9 s) on a table with short ramps and moves: 22 s of sim time
+    # instead of ~170 s. The angles' effect on the gyro grows with the rate (d x rate), the
+    # noise-free estimate stays exact to rounding, so the 0.1" checks keep their point.
+    fast = yaml.safe_load((SCENARIOS / "non_orthogonality_compensated.yaml").read_text())
+    fast["calibration_node"]["ros__parameters"]["rate_deg_s"] = 720.0
+    fast["turntable_node"]["ros__parameters"].update(FAST_TABLE)
+    scenario = tmp_path / "non_orthogonality_compensated.yaml"
+    scenario.write_text(yaml.safe_dump(fast, sort_keys=False))
     doc = run_case("non_orthogonality_compensated", scenario, tmp_path / "case", quick=True)
     assert doc["run"]["schedule"] == "axis_compensating" and doc["run"]["status"] == "ok"
     np.testing.assert_allclose(doc["table"]["non_orthogonality_arcsec"], INJECTED, atol=0.1)
@@ -26,10 +37,9 @@ def test_the_compensating_profile_estimates_the_axes_and_clears_the_misalignment
         assert np.abs(doc["influence"][sensor]["misalignment"]).max() < 0.1 * ARCSEC, sensor
         assert np.abs(doc["error"][sensor]["misalignment"]).max() < 0.1 * ARCSEC, sensor
     # the offline replay of the bag gives the same table block (same procedure code)
-    quick = scenario.read_text().replace("rate_turns: 10", f"rate_turns: {QUICK['rate_turns']}")
-    quick = quick.replace("static_window_s: 10.0", f"static_window_s: {QUICK['static_window_s']}"
-                          f"\n    settle_hold_s: {QUICK['settle_hold_s']}")
-    (tmp_path / "quick.yaml").write_text(quick)
+    fast["calibration_node"]["ros__parameters"].update(
+        {name: yaml.safe_load(value) for name, value in QUICK.items()})
+    (tmp_path / "quick.yaml").write_text(yaml.safe_dump(fast, sort_keys=False))
     replay, warnings, _ = calibrate_bag(tmp_path / "case" / "bag",
                                         calibration_params(tmp_path / "quick.yaml"))
     assert not warnings
