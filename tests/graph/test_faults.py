@@ -75,6 +75,12 @@ def short_ideal(tmp_path: Path, turns: int, extra: str = "") -> Path:
     return path
 
 
+# The first pose of short_ideal(turns=2): 18 s. The runs are stopped once the calibration has
+# closed it, but the recorder may be ideal.yaml's default 4 s of sim time behind (its credit
+# window), so a third of the pose is asked of the bag, as 30 s were of ideal.yaml's 90 s.
+FIRST_POSE_S = 18.0
+
+
 def start_run(out: Path, scenario: Path, step: int = 2
               ) -> tuple[subprocess.Popen, dict[str, int]]:
     """`labtwin run SCENARIO` until its calibration reaches `step`; its node pids."""
@@ -95,7 +101,7 @@ def start_run(out: Path, scenario: Path, step: int = 2
 @pytest.mark.graph
 def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_path):
     out = tmp_path / "run"
-    runner, pids = start_run(out, short_ideal(tmp_path, turns=1))
+    runner, pids = start_run(out, short_ideal(tmp_path, turns=2))
     segments = shm_segments(pids["imu_node"])
     assert segments, "the IMU node maps no shared-memory segment"
     os.kill(pids["imu_node"], signal.SIGKILL)
@@ -121,13 +127,13 @@ def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_pat
         imu = sum(1 for _ in bagio.iter_raw(reader, ["/imu/data"]))
     finally:
         reader.close()
-    assert imu > 400 * 9  # the pose done before the kill (one turn: 9 s) is in the bag
+    assert imu > 400 * FIRST_POSE_S / 3  # the pose done before the kill is in the bag
 
 
 @pytest.mark.graph
 def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path):
     out = tmp_path / "run"
-    runner, pids = start_run(out, short_ideal(tmp_path, turns=1))
+    runner, pids = start_run(out, short_ideal(tmp_path, turns=2))
     runner.send_signal(signal.SIGINT)
     _, err = runner.communicate(timeout=60)
     assert runner.returncode == 130, err
@@ -137,8 +143,8 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path
     assert not any(alive(pid) for pid in pids.values())
     reader = bagio.open_bag(out / "bag")
     try:
-        # the pose done before the stop (one turn: 9 s) is in the bag
-        assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * 9
+        # the pose done before the stop is in the bag
+        assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * FIRST_POSE_S / 3
     finally:
         reader.close()
 
