@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -83,11 +84,25 @@ def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
 @pytest.fixture(scope="module")
 def environment_runs(tmp_path_factory) -> tuple[dict, dict, Path]:
     """tiny_environment.yaml flat out and paced at 4x real time, once for this module: both
-    results documents and the directory holding flat/ and paced/."""
+    results documents and the directory holding flat/ and paced/. The paced run, mostly
+    waiting for its pace, is its own `labtwin run` (of a copy with lab_env_node.pace_rtf:
+    4.0) started first; the flat one runs in this process meanwhile, each graph on a ROS
+    domain leased for it alone, as parallel runs are."""
     base = tmp_path_factory.mktemp("environment")
-    flat = run(DATA / "tiny_environment.yaml", base / "flat")
-    paced = run(DATA / "tiny_environment.yaml", base / "paced",
-                overrides={"lab_env_node": {"pace_rtf": "4.0"}})
+    scenario = yaml.safe_load((DATA / "tiny_environment.yaml").read_text())
+    scenario["lab_env_node"]["ros__parameters"]["pace_rtf"] = 4.0
+    (base / "paced.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+    paced_run = subprocess.Popen([*LABTWIN, "run", str(base / "paced.yaml"), "--out",
+                                  str(base / "paced")], stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+    try:
+        flat = run(DATA / "tiny_environment.yaml", base / "flat")
+    finally:
+        if paced_run.poll() is None and not (base / "flat" / "results.yaml").exists():
+            paced_run.send_signal(signal.SIGINT)  # the flat run failed: stop the other
+        _, err = paced_run.communicate(timeout=600)
+    assert paced_run.returncode == 0, err
+    paced = yaml.safe_load((base / "paced" / "results.yaml").read_text())
     return flat, paced, base
 
 
