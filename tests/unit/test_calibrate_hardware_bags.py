@@ -130,9 +130,9 @@ CASES = {
 CLEAN = set(CASES) - {"duplicates and out of order"}  # nothing to warn about
 
 
-def emulate(path: Path, **overrides) -> BagRecord:
+def emulate(path: Path, table: TableProfile = TABLE, **overrides) -> BagRecord:
     cfg = HardwareConfig(**{"gyro": GYRO, "accel": ACCEL, **overrides})
-    rec = write_hardware_bag(path, STEPS, cfg, TABLE)
+    rec = write_hardware_bag(path, STEPS, cfg, table)
     assert rec.duration_s < 80.0
     return rec
 
@@ -306,12 +306,17 @@ def test_with_white_noise_the_errors_follow_the_reported_sigma(tmp_path):
     """Hardware-like streams (IMU 200 Hz with 50 us stamp jitter, joints 100 Hz) with white
     noise on every sample, 16 seeds: (estimate - truth) / sigma over every estimated
     coefficient is Student t with the pooled 3 (n - 4) = 6 dof (estimation.py), so its
-    standard deviation is sqrt(6 / 4) = 1.22 and 68.3% of it lies within t_0.84,6 = 1.09."""
+    standard deviation is sqrt(6 / 4) = 1.22 and 68.3% of it lies within t_0.84,6 = 1.09.
+    The table moves at 500 deg/s^2 and 360 deg/s (TABLE: 100 and 90): the same poses, rates
+    and windows in 58 s of recording instead of 74 s (the statistic does not depend on how
+    the table gets from one pose to the next)."""
     from scipy import stats
+
+    table = replace(TABLE, accel_deg_s2=500.0, move_rate_deg_s=360.0)
 
     z = []
     for seed in range(16):
-        rec = emulate(tmp_path / f"bag{seed}", seed=seed, imu_jitter_s=50e-6,
+        rec = emulate(tmp_path / f"bag{seed}", table, seed=seed, imu_jitter_s=50e-6,
                       gyro=replace(GYRO, noise_std=2e-5), accel=replace(ACCEL, noise_std=2e-4))
         doc, warnings, _ = offline.calibrate_bag(tmp_path / f"bag{seed}", params())
         assert warnings == []
