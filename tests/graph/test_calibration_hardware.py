@@ -37,7 +37,9 @@ def run_hardware(ros, tmp_path, table: dict, imu: dict, calibration: dict,
     ros.add(ImuNode(context=ros.context, **overrides({
         "use_sim_time": False, "hardware.enabled": True, **IMU_ERRORS, **imu})))
     ros.add(calib)
-    assert ros.spin_until(calib.done.done, timeout=timeout), calib.phase
+    # a safety net (the node's own watchdogs end a stuck run): one executor carries the
+    # table, the IMU and the calibration, so a slower host takes longer
+    assert ros.spin_until(calib.done.done, timeout=slowness.scaled(timeout)), calib.phase
     assert calib.done.result() == 0, calib.failure
     return yaml.safe_load(results.read_text()), calib
 
@@ -81,8 +83,14 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     # calibration, resolve the 50 ppm only roughly: a few ms of shift in the least receive
     # delay over 25 s is 100-200 ppm (165 and 250 seen on 2026-12-21, one of them in a clean
     # CI run); the estimator's own precision is tested apart (+-3 ppm over 2 min,
-    # tests/unit/test_streams.py). Here: reported, and of the right order
-    assert run["imu_clock_drift_ppm"] == pytest.approx(50.0, abs=300.0)
+    # tests/unit/test_streams.py). Here: reported, and of the right order where the host is
+    # not slowed. On a slowed host (two busy loops: factor ~2) the one executor falls behind
+    # the streams for seconds at a time and the least receive delay wanders with it (11,000
+    # ppm seen): receive times then do not carry the IMU clock's rate (see issue 25's note).
+    drift = run["imu_clock_drift_ppm"]
+    assert isinstance(drift, float) and math.isfinite(drift), drift
+    if slowness.factor() < 1.5:
+        assert drift == pytest.approx(50.0, abs=300.0)
     assert calib.stream_qos["/joint_states"].reliability.name == "BEST_EFFORT"
     assert calib.stream_qos["/imu/data"].durability.name == "VOLATILE"
 
