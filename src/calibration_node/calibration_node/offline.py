@@ -3,7 +3,7 @@ online node, driven by the bag's /imu/data and /joint_states samples by their st
 same estimate and results document (`procedure.results_document`).
 
 Commands: on the twin's bag (use_sim_time) step 0 acts from the first joint sample and step
-k + 1 where the node's lockstep hold put it (sequencer.lockstep_command_index), so the
+k + 1 where the node's lockstep hold put it (sequencer.lockstep_extend), so the
 replay averages exactly the online samples. On a wall-time bag each step acts where the
 online node said it did: the stamp of its /calibration/progress message in phase 'settle'
 (the joint-state stamp after which the command showed), so the replay averages the windows
@@ -40,7 +40,7 @@ from calibration_node.sequencer import (
     Event,
     ImuTransform,
     Sequencer,
-    lockstep_command_index,
+    lockstep_extend,
     lockstep_hold,
     run_block,
     sequencer_from_params,
@@ -271,8 +271,8 @@ def command_stamp(replay: Replay) -> int:
     if not replay.lockstep:
         return replay.commands.get(seq.step_index, seq.closed_ns)
     rate = replay.params["sample_rate_hz"]
-    index = lockstep_command_index(replay.window_step, replay.hold,
-                                   sample_index(seq.closed_ns, rate), rate)
+    index = lockstep_extend(replay.window_step, replay.hold, sample_index(seq.closed_ns, rate),
+                            rate)
     return int(sample_stamp_ns(index, rate)) - 1
 
 

@@ -566,17 +566,12 @@ def lockstep_extend(step: Step, hold: int, reached: int, rate_hz: float) -> int:
     """The hold moved on by the slack until it lies past sample `reached`: online while a
     window is still open when every sample below the hold is in (calibration_node), and
     offline where the next command acts after a window whose last sample was `reached`
-    (lockstep_command_index). One rule, so the replay places the commands where the node
+    (calibration_node.offline). One rule, so the replay places the commands where the node
     did."""
     slack = lockstep_slack(step, rate_hz)
     while reached >= hold:
         hold += slack
     return hold
-
-
-def lockstep_command_index(step: Step, hold: int, closing_index: int, rate_hz: float) -> int:
-    """Where the next command acts after a window whose last sample was `closing_index`."""
-    return lockstep_extend(step, hold, closing_index, rate_hz)
 
 
 def run_block(p: Mapping, seq: Sequencer) -> dict:
