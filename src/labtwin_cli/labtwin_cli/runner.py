@@ -819,7 +819,6 @@ def main_run(scenario: str, out: str | None, seed: int | None) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out_path = Path(out) if out else Path("runs") / f"{scenario_path.stem}-{stamp}"
     view = ProgressView()
-    signal.signal(signal.SIGTERM, early_signals.interrupt)  # a `kill` stops it as Ctrl-C
     try:
         with view:
             doc = run(scenario_path, out_path, seed, view.update)
