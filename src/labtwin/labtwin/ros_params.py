@@ -43,9 +43,8 @@ def descriptor(spec: Param) -> ParameterDescriptor:
     """The ROS descriptor of one schema entry. `spec.runtime` (when a runtime change takes
     effect) makes it writable; without it the parameter is read-only. ROS ranges exist for
     scalars only: an array's element range and length go into additional_constraints."""
-    applies = spec.runtime
     d = ParameterDescriptor(description=spec.description, type=TYPES[spec.kind].value,
-                            read_only=applies is None)
+                            read_only=spec.runtime is None)
     constraints = [spec.expected()]
     if spec.kind == "float" and (spec.low is not None or spec.high is not None):
         d.floating_point_range = [FloatingPointRange(
@@ -57,7 +56,7 @@ def descriptor(spec: Param) -> ParameterDescriptor:
             to_value=INT64[1] if spec.high is None else int(spec.high), step=1)]
     elif spec.kind.endswith("[]") and (spec.low is not None or spec.high is not None):
         constraints[0] = constraints[0].replace(" in [", ", each value in [")
-    constraints.append(f"changeable at runtime: {applies}" if applies
+    constraints.append(f"changeable at runtime: {spec.runtime}" if spec.runtime
                        else "read-only: fixed when the node starts")
     d.additional_constraints = "; ".join(constraints)
     return d
