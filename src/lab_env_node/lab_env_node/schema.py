@@ -8,6 +8,7 @@ ground.<source>.*, loads.walking.*, loads.unbalance.*); the graph's `seed` seeds
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 from labtwin.params import Param, ParameterError, refuse_unknown
@@ -38,23 +39,30 @@ def environment_config(values: dict[str, Any]) -> dict[str, Any] | None:
 def check_names(values: dict[str, Any]) -> None:
     """Unknown `environment.*` names refused with a "did you mean" even while the
     environment is disabled (the open prefix bypasses params.validate's own check)."""
-    given = sorted(name for name in values
-                   if name.startswith(ENV_PREFIX) and name != "environment.enabled")
+    given = _environment_values(values)
     if given:  # the model (and scipy) only when there is something to check
-        from lab_env_node.environment import DEFAULTS
+        _refuse_unknown(given)
 
-        refuse_unknown("lab_env_node", ENV_PREFIX, [name[len(ENV_PREFIX):] for name in given],
-                       sorted([*DEFAULTS, "enabled"]))
+
+def _environment_values(values: dict[str, Any]) -> dict[str, Any]:
+    """The `environment.*` values without the prefix, but for `environment.enabled`."""
+    return {name[len(ENV_PREFIX):]: value for name, value in values.items()
+            if name.startswith(ENV_PREFIX) and name != "environment.enabled"}
+
+
+def _refuse_unknown(keys: Iterable[str]) -> None:
+    from lab_env_node.environment import DEFAULTS
+
+    refuse_unknown("lab_env_node", ENV_PREFIX, keys, sorted([*DEFAULTS, "enabled"]))
 
 
 def checked_config(values: dict[str, Any]) -> dict[str, Any]:
     """The `environment.*` values as a validated LabEnvironment config (enabled or not)."""
     # Imported here: the model pulls in scipy, which a motionless lab never needs.
-    from lab_env_node.environment import DEFAULTS, validate_config
+    from lab_env_node.environment import validate_config
 
-    config = {name[len(ENV_PREFIX):]: value for name, value in values.items()
-              if name.startswith(ENV_PREFIX) and name != "environment.enabled"}
-    refuse_unknown("lab_env_node", ENV_PREFIX, list(config), sorted([*DEFAULTS, "enabled"]))
+    config = _environment_values(values)
+    _refuse_unknown(config)
     config.setdefault("seed", values.get("seed", 0))
     try:
         return validate_config(config)
