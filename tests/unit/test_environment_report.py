@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from labtwin_cli.environment_report import MG, environment_block, plot
+from labtwin_cli.environment_report import MG_PER_M_S2, environment_block, plot
 
 
 def test_accelerations_are_reported_in_milli_standard_gravity():
-    assert math.isclose(MG * 9.80665e-3, 1.0)  # the CGPM's g: 9.80665 m/s^2
+    assert math.isclose(MG_PER_M_S2 * 9.80665e-3, 1.0)  # the CGPM's g: 9.80665 m/s^2
 
 
 def test_peaks_are_of_the_magnitude_and_per_axis():

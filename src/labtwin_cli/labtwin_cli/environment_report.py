@@ -16,10 +16,10 @@ import numpy as np
 
 from labtwin import bag as bagio
 from labtwin.topics import TRUE_UUT_MOTION
-from labtwin.units import DEG_H_PER_RAD_S, STANDARD_GRAVITY
+from labtwin.units import DEG_H_PER_RAD_S, MG
 
 RATE, FORCE = "disturbance_angular_rate", "disturbance_specific_force"
-MG = 1.0 / (1e-3 * STANDARD_GRAVITY)  # mg per (m/s^2)
+MG_PER_M_S2 = 1.0 / MG  # mg per (m/s^2)
 
 
 def read_disturbance(source: bagio.BagSource) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -31,7 +31,7 @@ def read_disturbance(source: bagio.BagSource) -> tuple[np.ndarray, np.ndarray, n
             return None
         times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
         rates.append(channels[RATE] * DEG_H_PER_RAD_S)
-        forces.append(channels[FORCE] * MG)
+        forces.append(channels[FORCE] * MG_PER_M_S2)
     if not times:
         return None
     return np.concatenate(times), np.concatenate(rates), np.concatenate(forces)
