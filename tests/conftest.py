@@ -11,6 +11,7 @@ import tempfile
 import pytest
 
 import slowness
+from labtwin import early_signals
 
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
@@ -18,12 +19,15 @@ os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
 
 def pytest_configure(config) -> None:
-    slowness.factor()  # measured here, in the environment for workers and subprocesses
+    # measured here, in the environment for xdist workers and subprocesses
+    workers = len(config.option.tx) if getattr(config.option, "dist", "no") != "no" else 1
+    slowness.factor(parallel=workers)
 
 
 def pytest_report_header(config) -> str:
     return (f"host slowness: {slowness.factor():.2f} (LABTWIN_HOST_SLOWNESS; 1.0 = the "
-            f"reference machine, wall-clock bounds of the tests are multiplied by it)")
+            f"reference machine, wall-clock bounds of the tests are multiplied by it; "
+            f"measured with one loop per xdist worker at once)")
 
 
 @pytest.fixture(scope="session")
@@ -35,8 +39,10 @@ def host_slowness() -> float:
 @pytest.fixture
 def own_signal_handlers():
     """For a test that calls labtwin_cli.cli.main in-process: it installs its Ctrl-C
-    handlers in this process, and pytest's are put back after."""
+    handlers in this process, and pytest's are put back after; the interrupts it recorded
+    are forgotten (a later in-process run in this worker would take them for its own)."""
     saved = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
     yield
     for signum, handler in saved.items():
         signal.signal(signum, handler)
+    early_signals.INTERRUPTS.clear()

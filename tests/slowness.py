@@ -1,16 +1,19 @@
 """The host-speed factor of this test run: how much slower this machine runs a fixed
 CPU-bound loop (pure Python and numpy) than the reference machine did, never below 1.
 
-Measured once per pytest run (tests/conftest.py, before any test) and handed on in the
-environment as LABTWIN_HOST_SLOWNESS, so xdist workers, subprocess-based tests and modules
-all read the same figure; printed in pytest's header and offered as the fixture
-`host_slowness`. A bound that is the point of a test (a kill named within 2 s, Ctrl-C within
-3 s) is multiplied by it; every other wait waits for the event it means.
+Measured once per pytest run (tests/conftest.py, before any test), in as many processes at
+once as the run has pytest-xdist workers (each worker's test shares the host with the
+others'), and handed on in the environment as LABTWIN_HOST_SLOWNESS, so xdist workers,
+subprocess-based tests and modules all read the same figure; printed in pytest's header and
+offered as the fixture `host_slowness`. A bound that is the point of a test (a kill named
+within 2 s, Ctrl-C within 3 s) is multiplied by it; every other wait waits for the event it
+means.
 
 Set LABTWIN_HOST_SLOWNESS yourself to skip the measurement (values below 1 count as 1)."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import statistics
 import time
@@ -39,20 +42,30 @@ def calibration_loop() -> float:
     return time.perf_counter() - start
 
 
-def measure() -> float:
-    """The factor by timing: the median of a few loops (one lucky or unlucky time slice
-    moves it little) against REFERENCE_S, at least 1."""
+def _median_loop(_: int = 0) -> float:
     calibration_loop()  # warm-up: imports, caches
-    median = statistics.median(calibration_loop() for _ in range(CALIBRATION_REPEATS))
+    return statistics.median(calibration_loop() for _ in range(CALIBRATION_REPEATS))
+
+
+def measure(parallel: int = 1) -> float:
+    """The factor by timing: the median of a few loops (one lucky or unlucky time slice
+    moves it little) against REFERENCE_S, at least 1. With `parallel` > 1 the loops run in
+    that many processes at once and the slowest one's median counts."""
+    if parallel <= 1:
+        median = _median_loop()
+    else:
+        with multiprocessing.get_context("fork").Pool(parallel) as pool:
+            median = max(pool.map(_median_loop, range(parallel)))
     return max(1.0, median / REFERENCE_S)
 
 
-def factor() -> float:
+def factor(parallel: int = 1) -> float:
     """The run's factor: LABTWIN_HOST_SLOWNESS if set (by the pytest run that measured it, or
-    by hand), else measured now and put there for every process started after."""
+    by hand), else measured now (with `parallel` processes) and put there for every process
+    started after."""
     value = os.environ.get(ENV)
     if value is None:
-        value = f"{measure():.2f}"
+        value = f"{measure(parallel):.2f}"
         os.environ[ENV] = value
     return max(1.0, float(value))
 
@@ -65,4 +78,5 @@ def scaled(seconds: float) -> float:
 if __name__ == "__main__":
     times = [calibration_loop() for _ in range(CALIBRATION_REPEATS)]
     print(f"median {statistics.median(times):.4f} s, min {min(times):.4f} s, "
-          f"max {max(times):.4f} s; reference {REFERENCE_S} s; factor {measure():.2f}")
+          f"max {max(times):.4f} s; reference {REFERENCE_S} s; factor {measure():.2f}, "
+          f"two at once {measure(2):.2f}")

@@ -4,6 +4,8 @@ SingleThreadedExecutor on it, discovery limited to this machine on a leased doma
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -12,11 +14,12 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import rclpy  # noqa: E402
+import yaml  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from labtwin_cli.runner import DomainLease  # noqa: E402
+from labtwin_cli.runner import DomainLease, executable, nest  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -82,3 +85,40 @@ def overrides(values: dict) -> dict:
     return {"parameter_overrides": [Parameter(k, value=v) for k, v in values.items()]}
 
 
+
+
+def process_env(harness: Harness) -> dict[str, str]:
+    """The environment of a process that joins `harness`'s graph (its leased domain)."""
+    return dict(os.environ, ROS_DOMAIN_ID=str(harness.context.get_domain_id()),
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+
+
+@contextmanager
+def node_processes(harness: Harness, log_dir: Path, nodes: dict[str, dict]
+                   ) -> Iterator[dict[str, subprocess.Popen]]:
+    """The product's own node executables (lib/<package>/<package>, as `labtwin run` starts
+    them), one process each on `harness`'s domain: {package: parameters}. Their output goes
+    to log_dir/<package>.log; on exit each gets SIGTERM (it ends as it does in a run) and is
+    killed if still there after 30 s."""
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        for package, params in nodes.items():
+            params_file = log_dir / f"{package}.params.yaml"
+            params_file.write_text(yaml.safe_dump(
+                {package: {"ros__parameters": nest(params)}}))
+            with open(log_dir / f"{package}.log", "w") as log:
+                procs[package] = subprocess.Popen(
+                    [str(executable(package, package)), "--ros-args", "--params-file",
+                     str(params_file)], env=process_env(harness), stdout=log,
+                    stderr=subprocess.STDOUT)
+        yield procs
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        for proc in procs.values():
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()

@@ -3,7 +3,8 @@ against a real table driver and a real IMU driver: /joint_states at 100 Hz from 
 own timer with host-clock stamps, /imu/data at its own rate from the IMU's drifting device
 clock half a period off the epoch's grid, BEST_EFFORT / VOLATILE publishers (the calibration
 adapts its QoS), a few dropped messages, and a table that answers after 1.5 s. Real rclpy,
-real messages; nothing here is on a k / rate grid."""
+real messages, the table and the IMU in processes of their own; nothing here is on a k / rate
+grid."""
 
 from __future__ import annotations
 
@@ -16,9 +17,7 @@ from test_nodes import IMU_ERRORS
 
 import slowness
 from calibration_node.node import CalibrationNode
-from harness import overrides
-from imu_node.node import ImuNode
-from turntable_node.node import TurntableNode
+from harness import node_processes, overrides
 
 DEG_H = math.radians(1 / 3600)  # rad/s per deg/h
 UG = 9.80665e-6
@@ -29,17 +28,18 @@ FAST = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 0.5, "settle_ho
 
 def run_hardware(ros, tmp_path, table: dict, imu: dict, calibration: dict,
                  timeout: float) -> tuple[dict, CalibrationNode]:
+    """The calibration in this process; the table and the IMU in their hardware-like modes,
+    each in a process of its own (the product's node executables), as real drivers are: a
+    slow host delays each of them, not all three in one executor."""
     results = tmp_path / "results.yaml"
-    calib = CalibrationNode(context=ros.context, **overrides({
-        "use_sim_time": False, "results_path": str(results), **FAST, **calibration}))
-    ros.add(TurntableNode(context=ros.context, **overrides({
-        "use_sim_time": False, "hardware.enabled": True, **table})))
-    ros.add(ImuNode(context=ros.context, **overrides({
-        "use_sim_time": False, "hardware.enabled": True, **IMU_ERRORS, **imu})))
-    ros.add(calib)
-    # a safety net (the node's own watchdogs end a stuck run): one executor carries the
-    # table, the IMU and the calibration, so a slower host takes longer
-    assert ros.spin_until(calib.done.done, timeout=slowness.scaled(timeout)), calib.phase
+    calib = ros.add(CalibrationNode(context=ros.context, **overrides({
+        "use_sim_time": False, "results_path": str(results), **FAST, **calibration})))
+    with node_processes(ros, tmp_path, {
+            "turntable_node": {"use_sim_time": False, "hardware.enabled": True, **table},
+            "imu_node": {"use_sim_time": False, "hardware.enabled": True, **IMU_ERRORS,
+                         **imu}}):
+        # a safety net (the node's own watchdogs end a stuck run)
+        assert ros.spin_until(calib.done.done, timeout=slowness.scaled(timeout)), calib.phase
     assert calib.done.result() == 0, calib.failure
     return yaml.safe_load(results.read_text()), calib
 
@@ -71,22 +71,21 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     run = doc["run"]
     imu, joints = run["streams"]["/imu/data"], run["streams"]["/joint_states"]
     assert imu["rate_hz"] == pytest.approx(250.0, rel=2e-3)  # each stream at its own rate
-    # the table's 100 Hz rclpy timer shares this process's executor with the calibration and
-    # skips the periods it misses (97 Hz seen at normal speed): 100 Hz beside the IMU's 250,
-    # more slack on a slower host (the host-speed factor)
+    # the table's 100 Hz rclpy timer skips the periods it misses (97 Hz seen at normal
+    # speed): 100 Hz beside the IMU's 250, more slack on a slower host (the host-speed factor)
     assert joints["rate_hz"] == pytest.approx(100.0, rel=min(0.1, 0.05 * slowness.factor()))
     assert joints["jitter_p99_s"] > 1e-6  # host-timer stamps: not on a grid
     assert imu["jitter_p99_s"] > 1e-5  # the 50 us stamp noise
     assert 0 < run["duration_s"] < 300  # a duration, not epoch seconds
     assert all(0.0 <= p["start_time_s"] < run["duration_s"] for p in doc["poses"])
-    # 25 s of an IMU sending in bursts, received in one executor with the table and the
-    # calibration, resolve the 50 ppm only roughly: a few ms of shift in the least receive
-    # delay over 25 s is 100-200 ppm (165 and 250 seen on 2026-12-21, one of them in a clean
-    # CI run); the estimator's own precision is tested apart (+-3 ppm over 2 min,
-    # tests/unit/test_streams.py). Here: reported, and of the right order where the host is
-    # not slowed. On a slowed host (two busy loops: factor ~2) the one executor falls behind
-    # the streams for seconds at a time and the least receive delay wanders with it (11,000
-    # ppm seen): receive times then do not carry the IMU clock's rate (see issue 25's note).
+    # 25 s of an IMU sending in bursts resolve the 50 ppm only roughly: a few ms of shift in
+    # the least receive delay over 25 s is 100-200 ppm (165 and 250 seen on 2026-12-21, one
+    # of them in a clean CI run); the estimator's own precision is tested apart (+-3 ppm
+    # over 2 min, tests/unit/test_streams.py). Here: reported, and of the right order where
+    # the host is not slowed. On a slowed host the receiving executor falls behind the
+    # streams for seconds at a time and the least receive delay wanders with it (11,000 ppm
+    # seen when the table and the IMU shared this process's executor): receive times then do
+    # not carry the IMU clock's rate (see issue 25's note).
     drift = run["imu_clock_drift_ppm"]
     assert isinstance(drift, float) and math.isfinite(drift), drift
     if slowness.factor() < 1.5:

@@ -796,9 +796,11 @@ def _run_graph(the_run: Run) -> dict:
     else:
         the_run.stop(graceful=True)
     finally:
+        # a killed node leaves its shared-memory segments behind: removed while the domain is
+        # still this run's (a run that leases it next would open its ports and lock them)
+        shm.clean()
         if lease is not None:
             lease.release()
-        shm.clean()  # a killed node leaves its shared-memory segments behind
     out = the_run.out
     failed = [p for p in the_run.procs
               if p.popen.returncode != 0 and p.node not in the_run.stuck]
