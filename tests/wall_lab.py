@@ -112,17 +112,26 @@ class Table:
 
 def timer_thread(period_s: float, tick, stop: threading.Event, stats: dict
                  ) -> threading.Thread:
-    """Call tick() every period on absolute deadlines (a late wake-up catches up); the
-    largest lateness goes to stats['max_late_s']."""
+    """Call tick() every period on absolute deadlines (a late wake-up catches up). The
+    largest lateness of a read goes to stats['max_late_s'], and the longest span in which
+    every read came half a period late or more to stats['late_run_s'] (a stream judged by
+    its stamps cannot tell that from a loss until it has an on-time read again)."""
     def loop() -> None:
         deadline = time.monotonic()
+        late_since = None
         while not stop.is_set():
             deadline += period_s
             delay = deadline - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+            now = time.monotonic()
+            late = now - deadline
+            stats["max_late_s"] = max(stats["max_late_s"], late)
+            if late < 0.5 * period_s:
+                late_since = None
             else:
-                stats["max_late_s"] = max(stats["max_late_s"], -delay)
+                late_since = now if late_since is None else late_since
+                stats["late_run_s"] = max(stats["late_run_s"], now - late_since)
             tick()
     thread = threading.Thread(target=loop, daemon=True)
     thread.start()
@@ -150,7 +159,7 @@ class WallLab(Node):
                                  self.on_progress, 10)
         self.burst: tuple[int, int] | None = None  # host ns span of the IMU burst drop
         self.stats = {"imu": 0, "joint_states": 0, "dropped_imu": 0, "dropped_joints": 0,
-                      "answers": 0, "max_late_s": 0.0}
+                      "answers": 0, "max_late_s": 0.0, "late_run_s": 0.0}
         self.stop_event = threading.Event()
         # read by the timers (stamp and state only: cheap), sent by the sender thread
         self.imu_reads: deque[tuple] = deque()

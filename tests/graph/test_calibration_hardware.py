@@ -71,9 +71,11 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     run = doc["run"]
     imu, joints = run["streams"]["/imu/data"], run["streams"]["/joint_states"]
     assert imu["rate_hz"] == pytest.approx(250.0, rel=2e-3)  # each stream at its own rate
-    # the table's 100 Hz rclpy timer skips the periods it misses (97 Hz seen at normal
-    # speed): 100 Hz beside the IMU's 250, more slack on a slower host (the host-speed factor)
-    assert joints["rate_hz"] == pytest.approx(100.0, rel=min(0.1, 0.05 * slowness.factor()))
+    # the table's 100 Hz rclpy timer skips the periods it misses: never faster than 100 Hz,
+    # slower on a loaded host (97 Hz seen at normal speed, 94 Hz beside a flat-out run in the
+    # other xdist worker). The point: the joint stream is measured at its own rate, not
+    # taken for the IMU's 250 Hz.
+    assert 50.0 < joints["rate_hz"] <= 100.0 * (1 + 1e-3)
     assert joints["jitter_p99_s"] > 1e-6  # host-timer stamps: not on a grid
     assert imu["jitter_p99_s"] > 1e-5  # the 50 us stamp noise
     assert 0 < run["duration_s"] < 300  # a duration, not epoch seconds

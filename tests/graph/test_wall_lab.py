@@ -158,14 +158,18 @@ def same_windows(online: dict, offline: dict) -> bool:
 
 def assert_jitter_is_not_loss(doc: dict, lab: dict) -> None:
     """Every pose averaged, nothing refused, the noise-free estimate within the issue's
-    tolerances, nothing counted lost (unless the lab's own timers fell more than CATCHUP_S
-    behind: then samples really were not taken in time), the jitter reported."""
+    tolerances, nothing counted lost, the jitter reported. Unless the lab's own timers fell
+    more than CATCHUP_S behind, or read every sample half a period late or more for
+    CATCHUP_S (a loaded host: a stream judged by its stamps cannot tell that from a loss,
+    docs/streams.md): then samples really were not taken in time."""
     assert [p["label"] for p in doc["poses"]] == LABELS, doc["run"].get("warnings")
     assert doc["run"]["status"] == "ok" and doc["run"]["refusals"] == []
     assert errors(doc) == []
     assert lab["dropped_imu"] == lab["dropped_joints"] == 0
     for topic, stream in doc["run"]["streams"].items():
-        assert stream["lost_samples"] == 0 or lab["max_late_s"] > CATCHUP_S, (topic, stream)
+        assert (stream["lost_samples"] == 0 or lab["max_late_s"] > CATCHUP_S
+                # the samples of CATCHUP_S after a long interval span a little less
+                or lab["late_run_s"] >= 0.9 * CATCHUP_S), (topic, stream, lab)
         assert stream["jitter_max_s"] > 0.0  # host-timer stamps: not on a grid
 
 
