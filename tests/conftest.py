@@ -24,6 +24,18 @@ def pytest_configure(config) -> None:
     slowness.factor(parallel=workers)
 
 
+# The files that take longest (mostly waiting on the wall clock) first: pytest-xdist's
+# loadfile hands files out in collection order, and one of these started last would leave a
+# worker running alone at the end (the 15 slowest tests are printed by every run).
+LONGEST_FIRST = ("test_wall_lab.py", "test_hardware_graph.py", "test_study.py",
+                 "test_calibration_hardware.py", "test_runner.py", "test_montecarlo.py")
+
+
+def pytest_collection_modifyitems(session, config, items) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: else as found
+
+
 def pytest_report_header(config) -> str:
     return (f"host slowness: {slowness.factor():.2f} (LABTWIN_HOST_SLOWNESS; 1.0 = the "
             f"reference machine, wall-clock bounds of the tests are multiplied by it; "
