@@ -24,9 +24,17 @@ def pytest_configure(config) -> None:
     slowness.factor(parallel=workers)
 
 
+def pytest_xdist_auto_num_workers(config) -> int:
+    """`-n auto`: one worker per core and one more, at most 4. More than one per core as
+    much of the suite waits on the wall clock (wall-time calibrations, ACL round trips):
+    with two workers on 2 cores the CPUs were idle 60% of the run."""
+    return min(4, len(os.sched_getaffinity(0)) + 1)
+
+
 # The files that take longest (mostly waiting on the wall clock) first: pytest-xdist's
-# loadfile hands files out in collection order, and one of these started last would leave a
-# worker running alone at the end (the 15 slowest tests are printed by every run).
+# loadfile hands files out in collection order (--no-loadscope-reorder: else the files with
+# the most tests go first), and one of these started last would leave a worker running alone
+# at the end (the 15 slowest tests are printed by every run).
 LONGEST_FIRST = ("test_wall_lab.py", "test_hardware_graph.py", "test_study.py",
                  "test_calibration_hardware.py", "test_runner.py", "test_montecarlo.py")
 
