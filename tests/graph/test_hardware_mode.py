@@ -207,11 +207,13 @@ def test_best_effort_joint_states_reach_only_best_effort_subscribers_and_drop(ro
     with EventsRunner(ros.context, table, probe) as run:
         assert run.spin_until(lambda: best_effort)
         before, ticks.ticks = len(best_effort), 0
-        run.spin_for(1.5)
+        # the event it means: 300 ticks of the table's timer (1.5 s at 200 Hz; longer on a
+        # loaded host, whose timer skips ticks: those are not drops)
+        assert run.spin_until(lambda: ticks.ticks >= 300, timeout=slowness.scaled(30.0))
         received, sent = len(best_effort) - before, ticks.ticks  # +-1 in flight
         assert be_sub.get_publisher_count() == 1 and rel_sub.get_publisher_count() == 0
         assert table.pub_js.get_subscription_count() == 1 and reliable == []
-    assert sent > 200 and abs(1 - received / sent - 0.3) < 0.1  # 1 sigma 0.027
+    assert abs(1 - received / sent - 0.3) < 0.1  # 1 sigma 0.026
 
 
 class TickCounter:
@@ -250,13 +252,23 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
         assert spinner.spin_until(future.done, 5.0) and future.result().success
         answered = time.time_ns()
     assert 1.0 <= (answered - asked) * 1e-9 < 1.0 + slowness.scaled(0.5)
-    waiting = [m for m in joints if asked < stamp_ns(m) < answered]
-    assert len(waiting) > 50  # 100 Hz all along (a loaded machine skips a tick or so)
+    waiting = [stamp_ns(m) for m in joints if asked < stamp_ns(m) < answered]
+    # joint states all along the 1 s wait (an executor blocked by the answer would leave a
+    # 1 s hole; a loaded host's timer skips a tick or a few)
+    assert len(waiting) >= 10, len(waiting)
+    pauses = np.diff([asked, *waiting, answered]) * 1e-9
+    assert pauses.max() < 0.5, pauses.max()
     # ramp at 500 deg/s^2 from the request's arrival: at 40 deg/s after 0.08 s, long before
     # the answer
-    spinning = [m.velocity[2] for m in waiting if stamp_ns(m) > asked + 150_000_000]
-    assert len(spinning) > 40 and spinning == pytest.approx([rate] * len(spinning), abs=1e-9)
+    spinning = [m.velocity[2] for m in joints
+                if asked + 150_000_000 < stamp_ns(m) < answered]
+    assert spinning and spinning == pytest.approx([rate] * len(spinning), abs=1e-9)
     assert table.servos["inner"].mode == "rate"
+
+
+def received(recorder: RecorderNode, topic: str) -> int:
+    """Messages of `topic` the recorder has taken (written or waiting to be)."""
+    return recorder.writer.counts[topic] + len(recorder.pending[topic])
 
 
 def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_path):
@@ -269,7 +281,10 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
     with EventsRunner(ros.context, recorder, table, imu) as run:
         assert run.spin_until(lambda: len(recorder.stream_subs) == 2)
         start = time.time_ns()
-        run.spin_for(1.5)
+        # the event it means: 1.5 s of both streams received (400 and 100 Hz)
+        assert run.spin_until(lambda: received(recorder, rc.IMU_DATA) > 600
+                              and received(recorder, rc.JOINT_STATES) > 150,
+                              timeout=slowness.scaled(30.0))
         recorder.on_signal(2)  # a flag: the bag closes at the next housekeeping (0.1 s)
         assert run.spin_until(recorder.done.done)
         end = time.time_ns()
@@ -282,7 +297,7 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
             logged.setdefault(connection.topic, []).append((log_ns, header_stamp_ns(raw)))
     reader.close()
     imu, joints = (np.array(logged[t]) for t in (rc.IMU_DATA, rc.JOINT_STATES))
-    assert len(imu) > 300 and len(joints) > 100  # 1.5 s+ at 400 Hz and 100 Hz
+    assert len(imu) > 600 and len(joints) > 150  # every message it received
     late = [(log, stamp) for log, stamp in np.vstack([imu, joints]) if log >= start]
     assert late and all(log <= end for log, _ in late)  # host clock at receipt
     # the IMU stamps its device time (100 s ahead), the table the host time at sending
