@@ -132,10 +132,12 @@ def test_autostart_serves_the_services_and_joint_states_at_the_poll_rate(ros, em
     # /joint_states: one message per poll, ~100 Hz, stamped with the host clock at the reply
     c.joints.clear()
     start = time.time_ns()
-    ros.spin_for(1.0)
+    # the event it means: 100 polls answered (1 s at 100 Hz, longer on a loaded host)
+    assert ros.spin_until(lambda: sum(stamp_ns(m) >= start for m in c.joints) >= 100,
+                          timeout=slowness.scaled(10.0))
     msgs = [m for m in c.joints if stamp_ns(m) >= start]
     stamps = np.array([stamp_ns(m) for m in msgs])
-    assert 70 <= len(msgs) <= 110
+    assert (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9) <= 110  # never faster
     assert 1e9 / np.median(np.diff(stamps)) == pytest.approx(100.0, rel=0.1)
     assert np.all(np.diff(stamps) > 0) and stamps[-1] <= time.time_ns()
     assert np.ptp(np.diff(stamps)) > 10_000  # real jitter, not a k / rate grid
