@@ -122,6 +122,10 @@ def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:
         "angular_rate": (ramp, "rad/s"), "specific_force": (np.zeros_like(ramp), "m/s^2")}))
     assert ros.spin_until(lambda: got)
     until_quiet(ros, got)  # one burst: every covered sample at the IMU's next 10 ms tick
+    # and every message it sent has arrived (on a loaded host a repair round may pause the
+    # burst for longer than the quiet time)
+    assert ros.spin_until(lambda: len(got) == imu.counts[rc.IMU_DATA],
+                          timeout=slowness.scaled(10.0)), (len(got), imu.counts)
     remove_nodes(ros, imu, probe)
     return (np.array([stamp_ns(m) for m in got]),
             1000.0 + np.array([m.angular_velocity.x for m in got]), got)
