@@ -85,8 +85,6 @@ def overrides(values: dict) -> dict:
     return {"parameter_overrides": [Parameter(k, value=v) for k, v in values.items()]}
 
 
-
-
 def process_env(harness: Harness) -> dict[str, str]:
     """The environment of a process that joins `harness`'s graph (its leased domain)."""
     return dict(os.environ, ROS_DOMAIN_ID=str(harness.context.get_domain_id()),

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +19,7 @@ import pytest
 import yaml
 
 from calibration_node.node import CalibrationNode
-from harness import overrides
+from harness import overrides, process_env
 from lab_recorder.node import RecorderNode
 from labtwin import bag as bagio
 from labtwin.streams import CATCHUP_S
@@ -39,9 +38,7 @@ LABELS = ["+x rate", "-x rate", "+y rate", "-y rate", "+z rate", "-z rate",
 
 
 def start_lab(ros, *args: str) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.context.get_domain_id()),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    lab = subprocess.Popen([sys.executable, str(WALL_LAB), *args], env=env, text=True,
+    lab = subprocess.Popen([sys.executable, str(WALL_LAB), *args], env=process_env(ros), text=True,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     for line in lab.stdout:  # the event it means: serving
         if line.strip() == "READY":
