@@ -270,11 +270,6 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
     assert table.servos["inner"].mode == "rate"
 
 
-def received(recorder: RecorderNode, topic: str) -> int:
-    """Messages of `topic` the recorder has taken (written or waiting to be)."""
-    return recorder.writer.counts[topic] + len(recorder.pending[topic])
-
-
 def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_path):
     recorder = RecorderNode(context=ros.context, **overrides(
         {**WALL, "bag_path": str(tmp_path / "bag"), "discovery_timeout_s": 0.5}))
@@ -286,8 +281,8 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
         assert run.spin_until(lambda: len(recorder.stream_subs) == 2)
         start = time.time_ns()
         # the event it means: 1.5 s of both streams received (400 and 100 Hz)
-        assert run.spin_until(lambda: received(recorder, rc.IMU_DATA) > 600
-                              and received(recorder, rc.JOINT_STATES) > 150,
+        assert run.spin_until(lambda: recorder.taken(rc.IMU_DATA) > 600
+                              and recorder.taken(rc.JOINT_STATES) > 150,
                               timeout=slowness.scaled(30.0))
         recorder.on_signal(2)  # a flag: the bag closes at the next housekeeping (0.1 s)
         assert run.spin_until(recorder.done.done)

@@ -99,7 +99,7 @@ class RecorderNode(Node):
                    if kind in ("sample", "batch") and self.publishers(t) == 0]
         state = ("closed" if self.closing else "draining the tail" if self.drain_deadline
                  else "recording" if self.granted >= 0 else "waiting for publishers")
-        counts = {t: self.writer.counts[t] + len(self.pending[t]) for t in SAMPLE_TOPICS}
+        counts = {t: self.taken(t) for t in SAMPLE_TOPICS}
         counts.update(self.batch_samples)
         level = WARN if (self.unmatched or (waiting and not self.closing)) else OK
         return Report(level, state, {
@@ -112,7 +112,7 @@ class RecorderNode(Node):
     def publish_status(self) -> None:
         """/recorder/status (latched) whenever another per-sample stream has its first
         message: the calibration's first command waits for both (wait_for_recorder)."""
-        streams = [t for t in SAMPLE_TOPICS if self.writer.counts[t] or self.pending[t]]
+        streams = [t for t in SAMPLE_TOPICS if self.taken(t)]
         if streams != self.status_streams:
             self.status_streams = streams
             self.pub_status.publish(RecorderStatus(streams=streams))
@@ -192,6 +192,10 @@ class RecorderNode(Node):
 
     def processed(self) -> int:
         return min(self.next_sample.values())
+
+    def taken(self, topic: str) -> int:
+        """Messages of a per-sample stream taken so far: written, or waiting to be."""
+        return self.writer.counts[topic] + len(self.pending[topic])
 
     def update(self) -> None:
         if self.closing:  # samples the executor still delivers between close and exit
