@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import time
 
 from labtwin_cli import shm
 
@@ -33,3 +34,11 @@ def test_young_files_are_left_alone(tmp_path):
     segment(tmp_path, "fastrtps_00ca7e80b0b89880")
     assert shm.clean(tmp_path, min_age_s=60.0) == 0
     assert len(list(tmp_path.iterdir())) == 2
+
+
+def test_young_zombies_are_removed_once_old_enough_when_asked_to_wait(tmp_path):
+    segment(tmp_path, "fastrtps_00ca7e80b0b89880")  # made now, owner dead
+    start = time.monotonic()
+    assert shm.clean(tmp_path, min_age_s=0.3, wait_young=True) == 1
+    assert time.monotonic() - start >= 0.25  # waited for the guard, not removed at once
+    assert list(tmp_path.iterdir()) == []

@@ -797,8 +797,9 @@ def _run_graph(the_run: Run) -> dict:
         the_run.stop(graceful=True)
     finally:
         # a killed node leaves its shared-memory segments behind: removed while the domain is
-        # still this run's (a run that leases it next would open its ports and lock them)
-        shm.clean()
+        # still this run's (a run that leases it next would open its ports and lock them),
+        # those of a run shorter than the age guard too
+        shm.clean(wait_young=True)
         if lease is not None:
             lease.release()
     out = the_run.out

@@ -54,8 +54,16 @@ def zombies(shm_dir: Path = SHM_DIR, min_age_s: float = 1.0) -> list[Path]:
     return found
 
 
-def clean(shm_dir: Path = SHM_DIR, min_age_s: float = 1.0) -> int:
-    """Remove the files of every zombie segment / port; the number of them removed."""
+def clean(shm_dir: Path = SHM_DIR, min_age_s: float = 1.0, wait_young: bool = False) -> int:
+    """Remove the files of every zombie segment / port; the number of them removed. With
+    `wait_young`, unlocked files still younger than `min_age_s` are looked at again once
+    they are that old (a run that ended within a second of starting its nodes)."""
+    if wait_young:
+        young = zombies(shm_dir, 0.0)
+        if young:
+            now = time.time()
+            ages = [now - path.stat().st_mtime for path in young if path.exists()]
+            time.sleep(max(0.0, min_age_s - min(ages, default=min_age_s)))
     removed = 0
     for lock in zombies(shm_dir, min_age_s):
         base = lock.name[:-len("_el")]
