@@ -66,8 +66,10 @@ def take(out: Path) -> IO[str]:
         except BlockingIOError:
             handle.seek(0)
             holder = handle.read().strip()
-            if holder.isdigit() and not alive(int(holder), None) and \
-                    time.monotonic() < deadline:
+            # empty: the holder took the lock and has not yet written its pid; dead: its
+            # nodes still hold the lock while they end
+            waiting = not holder or (holder.isdigit() and not alive(int(holder), None))
+            if waiting and time.monotonic() < deadline:
                 time.sleep(0.1)
                 continue
             handle.close()
