@@ -396,6 +396,8 @@ class Run:
             code = calibration.popen.poll()
             if code is not None:
                 self._read_progress(calibration.log_path, offset)
+                if code != 0 and disk.full():  # which node's write fails first is a race
+                    raise RunError(self._death(calibration, disk_full=True))
                 if code != 0:
                     raise RunError(f"calibration_node failed (exit {code}): "
                                    f"{self._last_error(calibration.log_path)}"
@@ -403,7 +405,7 @@ class Run:
                 return
             for p in self.procs:
                 if p is not calibration and p.popen.poll() is not None:
-                    raise RunError(self._death(p) + disk.note())
+                    raise RunError(self._death(p, disk.full()) + disk.note())
             if self.liveness is not None:
                 self.liveness.check(self.procs)
             disk.check()
@@ -411,9 +413,11 @@ class Run:
                 raise RunError(f"run timed out after {self.timeout_s} s")
             time.sleep(0.1)
 
-    def _death(self, p: Proc) -> str:
+    def _death(self, p: Proc, disk_full: bool = False) -> str:
+        """One line on a node that ended during the run: a full disk (its exit code says so,
+        or the disk is full now) first, as its log may be empty, being on that disk."""
         code = p.popen.returncode
-        if code == diskspace.EXIT_DISK_FULL:  # its log may be empty: it is on that disk
+        if code == diskspace.EXIT_DISK_FULL or (disk_full and code != 0):
             return (f"disk full: {p.node} could not write under {self.out} and stopped (exit "
                     f"{code}: {self._last_error(p.log_path)}); what it wrote before stays "
                     f"readable; see {p.log_path}")
@@ -569,6 +573,10 @@ class DiskWatch:
             raise RunError(f"disk full: {diskspace.mib(free)} left under {self.out} (the run "
                            f"stops below {diskspace.mib(diskspace.RESERVE_BYTES)}, so that the "
                            "bag closes whole)")
+
+    def full(self) -> bool:
+        """Below the reserve now (a node's failed write is then the full disk's doing)."""
+        return diskspace.free_bytes(self.out) < diskspace.RESERVE_BYTES
 
     def note(self) -> str:
         """A word on the disk for a node's death: its log may say nothing, being on it."""
