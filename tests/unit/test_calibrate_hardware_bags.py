@@ -39,6 +39,7 @@ from calibration_node import offline
 from calibration_node.schema import SCHEMA
 from labtwin.params import validate
 from labtwin.schedule import builtin
+from labtwin.streams import CATCHUP_S
 from labtwin_cli.cli import main
 
 DEG_H = math.radians(1.0) / 3600.0  # rad/s per deg/h
@@ -154,10 +155,17 @@ def errors_of(doc: dict, rec: BagRecord) -> list[str]:
     return out
 
 
+def judged_drops(rec: BagRecord, topic: str) -> list[float]:
+    """The drops with CATCHUP_S of the stream after them: the others, in the bag's last
+    CATCHUP_S, cannot be told from a late read (run.streams.<topic>.unjudged_gaps)."""
+    return [t for t in rec.dropped[topic] if t < rec.duration_s - CATCHUP_S]
+
+
 def lost(rec: BagRecord) -> dict[str, int]:
     """results.yaml run.lost_samples of the bag: the messages missing plus the repeats (a
     reordered message loses nothing)."""
-    return {t: len(rec.dropped[t]) + len(rec.duplicated[t]) for t in (IMU_TOPIC, JOINT_TOPIC)}
+    return {t: len(judged_drops(rec, t)) + len(rec.duplicated[t])
+            for t in (IMU_TOPIC, JOINT_TOPIC)}
 
 
 def check_windows(doc: dict, rec: BagRecord) -> None:
@@ -183,6 +191,9 @@ def test_hardware_bag_recovers_the_injected_errors(tmp_path, case):
     assert errors_of(doc, rec) == []
     check_windows(doc, rec)
     assert doc["run"]["lost_samples"] == lost(rec)
+    for topic in (IMU_TOPIC, JOINT_TOPIC):  # each drop here is one sample, apart
+        tail = len(rec.dropped[topic]) - len(judged_drops(rec, topic))
+        assert doc["run"]["streams"][topic]["unjudged_gaps"] == tail, topic
     if case in CLEAN:
         assert warnings == [] and doc["run"]["status"] == "ok"
 

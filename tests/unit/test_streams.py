@@ -89,6 +89,24 @@ def test_a_hole_still_being_judged_counts_what_it_lost_so_far():
     assert stats.lost == 0 and stats.report()["gaps"] == 0
 
 
+def test_a_late_read_just_before_the_end_is_not_counted_lost():
+    """The stream ends 5 samples after the late sample 100 (a calibration that finishes,
+    a bag that closes): nothing came CATCHUP_S after the long interval, so it cannot be
+    told from jitter. The totals count no loss and name one unjudged interval; a window
+    over it still sees the hole with what it lost so far (the cautious side)."""
+    stamps = read_times(skip_missed=True)[:105]  # the rclpy-like timer: 2 really missing
+    stats = StreamStats("/imu/data", period_s=P_NS * 1e-9)
+    stats.accept(stamps)
+    report = stats.report()
+    assert report["lost_samples"] == 0 and report["gaps"] == 0
+    assert report["unjudged_gaps"] == 1
+    (hole,) = stats.holes_between(0, 1e12)
+    assert hole.missing == 2
+    judged = StreamStats("/imu/data", period_s=P_NS * 1e-9)
+    judged.accept(read_times(skip_missed=True))  # the same hole, CATCHUP_S of samples after
+    assert judged.report()["unjudged_gaps"] == 0 and judged.report()["lost_samples"] == 2
+
+
 def test_jitter_p99_of_gaussian_stamp_noise():
     rng = np.random.default_rng(1)
     sigma = 50e-6

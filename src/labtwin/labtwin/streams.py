@@ -103,6 +103,7 @@ class StreamStats:
         self._pending: list[_Candidate] = []
         self._holes: deque[Gap] = deque()  # judged holes not yet forgotten
         self._lost = self._gaps = 0  # of the judged candidates
+        self._unjudged = 0  # long intervals the stream ended too soon after to judge
         self._jitter = np.zeros(len(_JITTER_EDGES), dtype=np.int64)
         self._jitter_max_ns = 0.0
         self._clock_bins: dict[int, tuple[float, float]] = {}  # bin -> (x, max y) (s)
@@ -184,7 +185,10 @@ class StreamStats:
         self._resolve(lambda c: c.judged)
 
     def _resolve(self, ready) -> None:
-        """Move the candidates that `ready` picks from pending to holes or jitter."""
+        """Move the candidates that `ready` picks from pending to holes or jitter. A
+        candidate the stream ended before judging (fewer than CATCHUP_S of samples after it)
+        stays a hole for the windows around it (the cautious side) but is not counted lost
+        in the stream's totals: a driver's late read just before the end is not a loss."""
         still = []
         for candidate in self._pending:
             if not ready(candidate):
@@ -193,10 +197,13 @@ class StreamStats:
             gap = candidate.gap()
             if gap is None:
                 self._add_jitter(np.array([candidate.interval_ns]))
-            else:
-                self._holes.append(gap)
+                continue
+            self._holes.append(gap)
+            if candidate.judged:
                 self._lost += gap.missing
                 self._gaps += 1
+            else:
+                self._unjudged += 1
         self._pending = still
 
     def _add_jitter(self, intervals: np.ndarray) -> None:
@@ -258,7 +265,8 @@ class StreamStats:
 
     def finish(self) -> None:
         """The stream has ended: freeze the period (a stream shorter than PERIOD_INTERVALS)
-        and judge every candidate on the samples that came."""
+        and judge every candidate on the samples that came (one within CATCHUP_S of the
+        end: `unjudged_gaps`)."""
         self.freeze()
         self._resolve(lambda c: True)
 
@@ -295,8 +303,9 @@ class StreamStats:
         return {"samples": self.samples, "rate_hz": _rounded(self.rate_hz()),
                 "period_s": _rounded(period), "jitter_p99_s": self.jitter_p99_s(),
                 "jitter_max_s": _rounded(self.jitter_max_s()),
-                "lost_samples": self.lost, "gaps": self.gaps, "duplicates": self.duplicates,
-                "late": self.late, "clock_drift_ppm": _rounded(self.clock_drift_ppm())}
+                "lost_samples": self.lost, "gaps": self.gaps, "unjudged_gaps": self._unjudged,
+                "duplicates": self.duplicates, "late": self.late,
+                "clock_drift_ppm": _rounded(self.clock_drift_ppm())}
 
 
 def _period_ns(stamps: np.ndarray) -> float:
