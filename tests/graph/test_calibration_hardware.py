@@ -80,18 +80,13 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     assert imu["jitter_p99_s"] > 1e-5  # the 50 us stamp noise
     assert 0 < run["duration_s"] < 300  # a duration, not epoch seconds
     assert all(0.0 <= p["start_time_s"] < run["duration_s"] for p in doc["poses"])
-    # 25 s of an IMU sending in bursts resolve the 50 ppm only roughly: a few ms of shift in
-    # the least receive delay over 25 s is 100-200 ppm (165 and 250 seen on 2026-12-21, one
-    # of them in a clean CI run); the estimator's own precision is tested apart (+-3 ppm
-    # over 2 min, tests/unit/test_streams.py). Here: reported, and of the right order where
-    # the host is not slowed. On a slowed host the receiving executor falls behind the
-    # streams for seconds at a time and the least receive delay wanders with it (11,000 ppm
-    # seen when the table and the IMU shared this process's executor): receive times then do
-    # not carry the IMU clock's rate (see issue 25's note).
+    # 25 s of an IMU sending in bursts resolve the 50 ppm only roughly (165 and 250 ppm seen
+    # on 2026-12-21 with a least-squares line; -291 once on a loaded host). The estimate is
+    # now the upper envelope of the least receive delays (labtwin.streams, Moon et al.
+    # 1999), which a loaded stretch lowers but does not tilt; its precision is tested apart
+    # (tests/unit/test_streams.py). Here: reported and of the right order, on any host.
     drift = run["imu_clock_drift_ppm"]
-    assert isinstance(drift, float) and math.isfinite(drift), drift
-    if slowness.factor() < 1.5:
-        assert drift == pytest.approx(50.0, abs=300.0)
+    assert isinstance(drift, float) and drift == pytest.approx(50.0, abs=300.0), drift
     assert calib.stream_qos["/joint_states"].reliability.name == "BEST_EFFORT"
     assert calib.stream_qos["/imu/data"].durability.name == "VOLATILE"
 

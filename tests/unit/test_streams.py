@@ -130,3 +130,26 @@ def test_clock_drift_from_bursty_receive_times():
         stats.accept(stamps[part].astype(np.int64), received[part].astype(np.int64))
     assert stats.clock_drift_ppm() == pytest.approx(50.0, abs=3.0)
     assert StreamStats("x").clock_drift_ppm() is None  # no receive times: no drift
+
+
+def test_clock_drift_ignores_a_loaded_stretch_that_delays_every_sample():
+    """50 ppm fast, 30 s at 250 Hz, latency 0.1-0.3 ms, but for 6 s in the second half (a
+    loaded host) every sample is 5-15 ms late. Latency only adds delay, so the envelope
+    (Moon et al. 1999) keeps 50 ppm; a least-squares line through the same per-second
+    points tilts by about 80 ppm (the hand figure: a 10 ms dip over 6 of 30 s, centred
+    7.5 s after the middle, over the points' spread of x: 6 x 10 ms x 7.5 s / 2250 s^2)."""
+    rng = np.random.default_rng(3)
+    true = np.arange(0, 30, 1 / 250)
+    stamps = (1.7e9 + true * (1 + 50e-6)) * 1e9
+    latency = rng.uniform(1e-4, 3e-4, len(true))
+    loaded = (true >= 19.5) & (true < 25.5)
+    latency[loaded] += rng.uniform(5e-3, 15e-3, int(loaded.sum()))
+    received = (1.7e9 + true + latency) * 1e9
+    stats = StreamStats("/imu/data")
+    for part in np.array_split(np.arange(len(true)), 30):
+        stats.accept(stamps[part].astype(np.int64), received[part].astype(np.int64))
+    assert stats.clock_drift_ppm() == pytest.approx(50.0, abs=3.0)
+    # the control: least squares through the least delayed sample of each second
+    x, y = (received - received[0]) * 1e-9, (stamps - stamps[0]) * 1e-9
+    best = [np.argmax(np.where(np.floor(x) == b, y - x, -np.inf)) for b in range(30)]
+    assert abs(np.polyfit(x[best], (y - x)[best], 1)[0] * 1e6 - 50.0) > 40.0

@@ -24,10 +24,15 @@ Rules (one place for node, replay and results.yaml; docs/streams.md states them 
            results.yaml (histogram of log-spaced bins, JITTER_BINS_PER_DECADE per decade
            from 1 ns).
   drift    the slope of (stamp - receive time) over receive time, in ppm: the stream's
-           clock rate relative to the receiving host. Fitted (least squares) to the least
-           delayed sample of every DRIFT_BIN_S of receive time: a driver that sends in
-           bursts delays most samples by a varying part of a burst, its quickest one by
-           about the same each time (needs receive times).
+           clock rate relative to the receiving host, from the least delayed sample of
+           every DRIFT_BIN_S of receive time (a driver that sends in bursts delays most
+           samples by a varying part of a burst, its quickest one by about the same each
+           time). The line is the upper envelope of those points by linear programming
+           (Moon, Skelly, Towsley, "Estimation and removal of clock skew from network delay
+           measurements", IEEE INFOCOM 1999): it lies above every point with the least sum
+           of distances. Latency only adds delay, so a loaded second lowers its point and
+           leaves the line alone, where a least-squares line would tilt (needs receive
+           times).
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linprog
 
 PERIOD_INTERVALS = 400
 PERIOD_SPAN = 16
@@ -288,7 +294,7 @@ class StreamStats:
         x, y = np.array(list(self._clock_bins.values())).T
         if np.ptp(x) < 2 * DRIFT_BIN_S:
             return None
-        return float(np.polyfit(x, y, 1)[0] * 1e6)
+        return _envelope_slope(x - x.mean(), y * 1e6)  # us per s: ppm
 
     def rate_hz(self) -> float | None:
         """Measured rate: accepted samples over their time span."""
@@ -306,6 +312,17 @@ class StreamStats:
                 "lost_samples": self.lost, "gaps": self.gaps, "unjudged_gaps": self._unjudged,
                 "duplicates": self.duplicates, "late": self.late,
                 "clock_drift_ppm": _rounded(self.clock_drift_ppm())}
+
+
+def _envelope_slope(x: np.ndarray, y: np.ndarray) -> float:
+    """Slope b of the line a + b x above every (x, y) with the least sum of a + b x_i - y_i
+    (Moon et al. 1999, the linear program: minimise n a + b sum x subject to
+    a + b x_i >= y_i)."""
+    fit = linprog(c=[len(x), float(x.sum())], A_ub=-np.column_stack([np.ones_like(x), x]),
+                  b_ub=-y, bounds=[(None, None), (None, None)], method="highs")
+    if not fit.success:  # cannot be for two or more distinct x: the program is bounded
+        raise RuntimeError(f"clock drift envelope: {fit.message}")
+    return float(fit.x[1])
 
 
 def _period_ns(stamps: np.ndarray) -> float:
