@@ -20,10 +20,12 @@ import yaml
 
 from calibration_node.node import CalibrationNode
 from harness import overrides, process_env
+from lab_interfaces.msg import RecorderStatus
 from lab_recorder.node import RecorderNode
 from labtwin import bag as bagio
+from labtwin.ros_common import latched_qos
 from labtwin.streams import CATCHUP_S
-from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES
+from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES, RECORDER_STATUS
 from labtwin_cli.cli import main as labtwin
 
 WALL_LAB = Path(__file__).parents[1] / "wall_lab.py"
@@ -265,6 +267,30 @@ def test_without_a_recorder_the_calibration_fails_naming_what_the_bag_would_miss
     assert calib.failure == (
         "timed out after 1.0 s waiting for the recorder to write /imu/data, /joint_states "
         "(/recorder/status: no status from a recorder): the bag would miss the start")
+
+
+@pytest.mark.graph
+def test_a_recorder_that_has_not_subscribed_to_the_result_holds_the_first_command(ros):
+    """A recorder status listing both streams, but nothing subscribed to /calibration/result
+    (discovery not yet done; the lab itself subscribes to /calibration/progress): the node
+    commands nothing and names what the bag would miss. The positive control is the test
+    above: a real recorder."""
+    lab = start_lab(ros, "--imu-rate", "200", "--joint-rate", "100")
+    try:
+        probe = ros.node("status_only")
+        status = probe.create_publisher(RecorderStatus, RECORDER_STATUS, latched_qos())
+        status.publish(RecorderStatus(streams=[IMU_DATA, JOINT_STATES]))
+        calib = ros.add(CalibrationNode(context=ros.context, **overrides({
+            "use_sim_time": False, "wait_for_recorder": True, "recorder_timeout_s": 1.0,
+            **SCHEDULE})))
+        assert ros.spin_until(calib.done.done, timeout=120.0)
+    finally:
+        stop_lab(lab)
+    assert calib.recorder_streams == [IMU_DATA, JOINT_STATES]  # the status did arrive
+    assert calib.done.result() == 1 and not calib.table_requests
+    assert calib.failure == (
+        "timed out after 1.0 s waiting for the recorder to subscribe to /calibration/result: "
+        "the bag would miss the calibration's progress and result")
 
 
 @pytest.mark.graph

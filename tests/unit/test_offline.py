@@ -77,7 +77,7 @@ def errors_cdr() -> bytes:
     return bytes(typestore().serialize_cdr(msg, "lab_interfaces/msg/ImuErrors"))
 
 
-SLACK = 4  # sequencer.lockstep_slack of these short windows
+SLACK = 4  # lockstep.lockstep_slack of these short windows
 
 
 def expected_windows(window: int = WINDOW, steps: int = 6, lockstep: bool = False

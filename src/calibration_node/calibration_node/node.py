@@ -14,7 +14,6 @@ only turns its events into table commands, progress, flow credit and the result.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 
@@ -25,25 +24,21 @@ from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
 from calibration_node import procedure
+from calibration_node.lockstep import lockstep_extend, lockstep_hold
 from calibration_node.schema import SCHEMA, credit_window_samples
-from calibration_node.sequencer import (
-    Event,
-    lockstep_extend,
-    lockstep_hold,
-    run_block,
-    sequencer_from_params,
-)
+from calibration_node.sequencer import Event, run_block
+from calibration_node.sequencer_setup import sequencer_from_params
+from calibration_node.table_call import TableCall
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import log_lines
 from labtwin import ros_common as rc
-from labtwin.angles import wrap_angle
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
 from labtwin.params import dump_yaml
 from labtwin.sampling import sample_index, sample_stamp_ns
-from labtwin.schedule import AXES, Step
+from labtwin.schedule import Step
 from labtwin.units import ARCSEC
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
@@ -68,102 +63,6 @@ def incompatibility(offered: QoSProfile, expected: QoSProfile) -> str | None:
             and offered.durability == DurabilityPolicy.VOLATILE):
         reasons.append("durability VOLATILE, expected TRANSIENT_LOCAL")
     return "; ".join(reasons) or None
-
-
-def command_in_effect(name: str, request: object, status: GetAxesStatus.Response,
-                      position_tol: float, rate_tol: float) -> bool:
-    """Whether the table's status shows a move / spin request acting (read before any
-    resend, so a command is never executed twice): a spinning axis in rate mode nearer the
-    commanded rate than half of it, a moved axis in position mode at its target or heading
-    for it."""
-    index = {axis: k for k, axis in enumerate(status.axes)}
-    if name == "spin":
-        k = index.get(request.axis)
-        return (k is not None and status.modes[k] == "rate"
-                and abs(status.velocity[k] - request.rate) <= 0.5 * abs(request.rate) + rate_tol)
-    axes = list(request.axes) or list(AXES)
-    for axis, target in zip(axes, request.positions):
-        k = index.get(axis)
-        if k is None or status.modes[k] != "position":
-            return False
-        offset = float(wrap_angle(target - status.position[k]))
-        if abs(offset) > position_tol and status.velocity[k] * offset <= 0.0:
-            return False
-    return True
-
-
-class TableCall:
-    """One table command that takes effect once: sent, its answer waited for however late;
-    after each `service_timeout_s` without it the table's status is read, and the request
-    is sent again only when the status answers and shows it not acting. After
-    `service_retries` status reads without an answer the calibration fails."""
-
-    def __init__(self, node: CalibrationNode, name: str, request: object,
-                 on_success: Callable[[], None]) -> None:
-        self.node, self.name, self.request, self.on_success = node, name, request, on_success
-        self.client = node.table[name]
-        self.finished = False
-        self.status_reads = self.sends = 0
-        self.status: Future | None = None
-        self.started = time.monotonic()
-        self.send()
-        self.timer = rc.steady_timer(node, node.p["service_timeout_s"], self.on_timeout)
-
-    def send(self) -> None:
-        self.sends += 1
-        requests = self.node.table_requests
-        requests[self.name] = requests.get(self.name, 0) + 1
-        self.client.call_async(self.request).add_done_callback(self.on_response)
-
-    def finish(self) -> None:
-        self.finished = True
-        self.timer.cancel()
-        self.node.destroy_timer(self.timer)
-
-    def on_response(self, future: Future) -> None:
-        if self.finished or future.cancelled():
-            return
-        self.finish()
-        response = future.result()
-        if not response.success:
-            self.node.fail(f"turntable refused {self.name} {self.request}: {response.reason}")
-            return
-        self.on_success()
-
-    def on_timeout(self) -> None:
-        if self.finished:
-            return
-        waited = time.monotonic() - self.started
-        if self.status_reads >= self.node.p["service_retries"]:
-            self.finish()
-            self.node.fail(f"no answer from {self.client.srv_name} after {waited:.1f} s "
-                           f"({self.sends} request(s), {self.status_reads} status read(s); "
-                           f"service_timeout_s = {self.node.p['service_timeout_s']}, "
-                           f"service_retries = {self.node.p['service_retries']})")
-            return
-        if self.status is not None and not self.status.done():
-            return  # the status read is late too: a slow table, keep waiting
-        self.status_reads += 1
-        self.node.get_logger().warning(f"{self.client.srv_name}: no answer after {waited:.1f} s, "
-                                       "reading the table's status")
-        self.status = self.node.table["status"].call_async(GetAxesStatus.Request())
-        self.status.add_done_callback(self.on_status)
-
-    def on_status(self, future: Future) -> None:
-        if self.finished or future.cancelled():
-            return
-        p = self.node.p
-        if command_in_effect(self.name, self.request, future.result(),
-                             math.radians(p["settle_position_tol_deg"]),
-                             math.radians(p["settle_rate_tol_deg_s"])):
-            self.node.get_logger().warning(f"{self.client.srv_name}: the status shows the "
-                                           "command acting; going on without its answer")
-            self.finish()
-            self.on_success()
-        else:
-            self.node.get_logger().warning(f"{self.client.srv_name}: the status shows the "
-                                           "command not acting: sending it again")
-            self.send()
 
 
 class CalibrationNode(Node):
@@ -289,24 +188,36 @@ class CalibrationNode(Node):
         self.start_step()
 
     def recorder_ready(self) -> bool:
-        """Whether the first command may go: at wall time with `wait_for_recorder`, once the
-        recorder has written both streams (so the bag holds them from before it); in
-        lockstep the clock produces nothing before every consumer's credit, the recorder's
-        included, so the bag holds them from the first sample anyway."""
-        if self.lockstep or not self.p["wait_for_recorder"]:
+        """Whether the first command may go with `wait_for_recorder` (labtwin run sets it):
+        once a recorder has subscribed to what this node publishes for the bag (progress and
+        result: DDS discovery on a loaded host can take seconds, and a latched result whose
+        publisher has exited is never delivered) and, at wall time, has written both
+        streams (so the bag holds them from before the first command). In lockstep the
+        clock produces nothing before every consumer's credit, the recorder's included, so
+        the bag holds the streams from the first sample anyway."""
+        if not self.p["wait_for_recorder"]:
             return True
         written = set(self.recorder_streams)
-        if written >= set(STREAM_TYPES):
+        streams = self.lockstep or written >= set(STREAM_TYPES)
+        unheard = [pub.topic_name for pub in (self.pub_progress, self.pub_result)
+                   if pub.get_subscription_count() == 0]
+        if streams and not unheard:
             return True
         if self.recorder_since is None:
             self.recorder_since = time.monotonic()
         elif time.monotonic() - self.recorder_since > self.p["recorder_timeout_s"]:
-            missing = ", ".join(t for t in STREAM_TYPES if t not in written)
-            self.fail(f"timed out after {self.p['recorder_timeout_s']} s waiting for the "
-                      f"recorder to write {missing} ({rc.RECORDER_STATUS}: "
-                      + (f"it has written {', '.join(sorted(written))}" if written else
-                         "no status from a recorder") + "): the bag would miss the start")
+            self.fail(self.recorder_timeout(written, streams, unheard))
         return False
+
+    def recorder_timeout(self, written: set[str], streams: bool, unheard: list[str]) -> str:
+        waited = f"timed out after {self.p['recorder_timeout_s']} s waiting for the recorder"
+        if not streams:
+            missing = ", ".join(t for t in STREAM_TYPES if t not in written)
+            return (f"{waited} to write {missing} ({rc.RECORDER_STATUS}: "
+                    + (f"it has written {', '.join(sorted(written))}" if written else
+                       "no status from a recorder") + "): the bag would miss the start")
+        return (f"{waited} to subscribe to {', '.join(unheard)}: the bag would miss the "
+                "calibration's progress and result")
 
     def on_recorder(self, msg: RecorderStatus) -> None:
         self.recorder_streams = list(msg.streams)

@@ -3,7 +3,7 @@ online node, driven by the bag's /imu/data and /joint_states samples by their st
 same estimate and results document (`procedure.results_document`).
 
 Commands: on the twin's bag (use_sim_time) step 0 acts from the first joint sample and step
-k + 1 where the node's lockstep hold put it (sequencer.lockstep_extend), so the
+k + 1 where the node's lockstep hold put it (lockstep.lockstep_extend), so the
 replay averages exactly the online samples. On a wall-time bag each step acts where the
 online node said it did: the stamp of its /calibration/progress message in phase 'settle'
 (the joint-state stamp after which the command showed), so the replay averages the windows
@@ -33,18 +33,11 @@ import numpy as np
 from rosbags.serde import SerdeError
 
 from calibration_node import procedure
+from calibration_node.lockstep import lockstep_extend, lockstep_hold
 from calibration_node.plan import resolve_schedule_file
 from calibration_node.schema import SCHEMA, validate_extra
-from calibration_node.sequencer import (
-    STREAMS,
-    Event,
-    ImuTransform,
-    Sequencer,
-    lockstep_extend,
-    lockstep_hold,
-    run_block,
-    sequencer_from_params,
-)
+from calibration_node.sequencer import STREAMS, Event, ImuTransform, Sequencer, run_block
+from calibration_node.sequencer_setup import sequencer_from_params
 from labtwin.bag import BagError, BagSource, imu_errors_block, typestore
 from labtwin.cdr import CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
@@ -76,7 +69,7 @@ class Replay:
     params: Mapping
     warnings: list[str] = field(default_factory=list)
     truth_raw: bytes | None = None
-    hold: int = 0  # lockstep: the open window's first hold (sequencer.lockstep_hold)
+    hold: int = 0  # lockstep: the open window's first hold (lockstep.lockstep_hold)
     commands: dict[int, int] = field(default_factory=dict)  # step -> stamp it acted after
     refused: list[str] = field(default_factory=list)  # this step's, until retried or not
     window_step: Step | None = None

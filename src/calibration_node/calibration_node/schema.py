@@ -30,11 +30,12 @@ SCHEMA = {
                                      0.0, 10.0),
     "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of this node (s)",
                              0.01, 3600.0),
-    "wait_for_recorder": Param("bool", False, "at wall time, the first command waits until "
-                               "the recorder has written both streams (/recorder/status; "
-                               "labtwin run sets it; in lockstep the flow credit does it)"),
-    "recorder_timeout_s": Param("float", 30.0, "wall time to wait for the recorder's first "
-                                "samples of both streams (s)", 0.1, 3600.0),
+    "wait_for_recorder": Param("bool", False, "the first command waits until a recorder "
+                               "has subscribed to /calibration/progress and /calibration/result "
+                               "and, at wall time, has written both streams (/recorder/status; "
+                               "labtwin run sets it; in lockstep the flow credit does that)"),
+    "recorder_timeout_s": Param("float", 30.0, "wall time to wait for the recorder "
+                                "(wait_for_recorder) (s)", 0.1, 3600.0),
     "startup_timeout_s": Param("float", 30.0, "wall time to wait for the table and the IMU (s)",
                                0.1, 3600.0,
                                runtime="at once, while waiting for the table and the IMU"),

@@ -33,7 +33,7 @@ drops outside windows are counted, never fatal. Times in messages and results ar
 from the first stamp of the run (`origin_ns`), never epoch seconds.
 
 When a command takes effect:
-  twin (sim time, lockstep; `lockstep_hold`): the node holds the clock's flow credit at a
+  twin (sim time, lockstep; lockstep.py): the node holds the clock's flow credit at a
     sample index computed from the window's planned end, so every command acts at a sample
     that does not depend on machine speed; the offline replay of the twin's bag uses the
     same rule and reproduces the online windows. Only this rule knows the twin's sample
@@ -49,13 +49,14 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from calibration_node.loss_rule import LossRule
 from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
 from calibration_node.schema import SCHEMA
+from calibration_node.stream_buffer import StreamBuffer
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.kinematics import Lab, Mount
 from labtwin.schedule import AXES, Step
@@ -107,44 +108,6 @@ class Event:
 
 
 @dataclass
-class _Stream:
-    """One stream's samples: added in arrival order, accepted in stamp order (StreamStats),
-    consumed by the sequencer from `pos`."""
-
-    stats: StreamStats
-    new_stamps: list[int] = field(default_factory=list)
-    new_raws: list[bytes] = field(default_factory=list)
-    new_received: list[int] = field(default_factory=list)
-    stamps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    raws: list[bytes] = field(default_factory=list)
-    pos: int = 0
-    latest: int | None = None  # newest stamp added
-
-    def accept(self) -> None:
-        """Move the samples added since the last call behind the consumed ones."""
-        if not self.new_stamps:
-            return
-        stamps = np.array(self.new_stamps, dtype=np.int64)
-        received = (np.array(self.new_received, dtype=np.int64)
-                    if len(self.new_received) == len(stamps) else None)
-        keep = self.stats.accept(stamps, received)
-        raws = self.new_raws
-        if not keep.all():
-            raws = [r for r, k in zip(raws, keep.tolist()) if k]
-            stamps = stamps[keep]
-        self.new_stamps, self.new_raws, self.new_received = [], [], []
-        if self.pos:
-            self.stamps, self.raws = self.stamps[self.pos:], self.raws[self.pos:]
-            self.pos = 0
-        self.stamps = np.concatenate([self.stamps, stamps])
-        self.raws.extend(raws)
-
-    @property
-    def available(self) -> int:
-        return len(self.stamps) - self.pos
-
-
-@dataclass
 class _Window:
     start_ns: int
     end_ns: float | None  # None: a rate window whose turns are not yet covered
@@ -183,7 +146,7 @@ class Sequencer:
         periods = periods or {}
         gaps = (gap_periods if isinstance(gap_periods, Mapping)
                 else dict.fromkeys(STREAMS, gap_periods))
-        self.streams = {t: _Stream(StreamStats(t, periods.get(t, 0.0),
+        self.streams = {t: StreamBuffer(StreamStats(t, periods.get(t, 0.0),
                                                gaps.get(t, GAP_PERIODS)))
                         for t in STREAMS}
         self.step_index = 0
@@ -322,7 +285,7 @@ class Sequencer:
             self._open_window(int(stamps[hit]), events)
         return True
 
-    def _remember(self, stream: _Stream, lo: int, hi: int) -> None:
+    def _remember(self, stream: StreamBuffer, lo: int, hi: int) -> None:
         if hi > lo:
             stamps, position, velocity = parse_joint_states(stream.raws[lo:hi], JOINT_NAMES)
             for k in range(len(stamps)):
@@ -543,37 +506,6 @@ class Sequencer:
         return None if imu is None or js is None else float(f"{imu - js:.6g}")
 
 
-# --- the twin's lockstep rule (sim time only: the one place that knows the sample rate) ------
-def lockstep_slack(step: Step, rate_hz: float) -> int:
-    """Samples the clock may run past a window's planned end: the window of a table whose
-    rate is off by up to 0.1% still closes inside it."""
-    return max(4, math.ceil(step.window_s * rate_hz * 1e-3))
-
-
-def first_index_at(stamp_ns: float, rate_hz: float) -> int:
-    """The twin's first sample index k with k / rate >= stamp (ns)."""
-    k = math.ceil(stamp_ns * 1e-9 * rate_hz - 1e-6)
-    return k if k * 1e9 / rate_hz >= stamp_ns - 0.5 else k + 1
-
-
-def lockstep_hold(window: Event, step: Step, rate_hz: float) -> int:
-    """The first hold of a window (its 'window' event): the clock produces samples below it
-    until the node has the table's answer to the next command, which then acts at the hold."""
-    return first_index_at(window.planned_end_ns, rate_hz) + lockstep_slack(step, rate_hz)
-
-
-def lockstep_extend(step: Step, hold: int, reached: int, rate_hz: float) -> int:
-    """The hold moved on by the slack until it lies past sample `reached`: online while a
-    window is still open when every sample below the hold is in (calibration_node), and
-    offline where the next command acts after a window whose last sample was `reached`
-    (calibration_node.offline). One rule, so the replay places the commands where the node
-    did."""
-    slack = lockstep_slack(step, rate_hz)
-    while reached >= hold:
-        hold += slack
-    return hold
-
-
 def run_block(p: Mapping, seq: Sequencer) -> dict:
     """results.yaml `run` block of a finished calibration (online and offline alike):
     durations from the run's first stamp, per-stream rates, jitter, losses and drift."""
@@ -586,21 +518,3 @@ def run_block(p: Mapping, seq: Sequencer) -> dict:
     if p["estimate_g_sensitivity"]:
         block["estimate_g_sensitivity"] = True
     return block
-
-
-def sequencer_from_params(p: Mapping) -> Sequencer:
-    """The schedule (checked: plan.checked_steps), settle rule, surveyed lab / assumed mount
-    and stream periods of calibration_node parameters (validated against schema.SCHEMA):
-    one construction for node and replay."""
-    from calibration_node.plan import checked_steps, lab_and_mount
-
-    lab, mount = lab_and_mount(p)
-    periods = {IMU_DATA: 1.0 / p["imu_rate_hz"] if p["imu_rate_hz"] > 0 else 0.0,
-               JOINT_STATES: (1.0 / p["joint_states_rate_hz"] if p["joint_states_rate_hz"] > 0
-                              else 0.0)}
-    gaps = {IMU_DATA: p["gap_periods"],
-            JOINT_STATES: p.get("joint_states_gap_periods") or p["gap_periods"]}
-    seq = Sequencer(checked_steps(p), SettleRule.from_params(p), lab, mount, periods, gaps,
-                    LossRule.from_params(p), p["window_retries"])
-    seq.await_judgement = not p["use_sim_time"]
-    return seq

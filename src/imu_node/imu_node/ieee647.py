@@ -29,6 +29,7 @@ from imu_node.noise import (
     child_seed,
     sample_variance,
 )
+from labtwin.estimation import SENSORS
 from labtwin.kinematics import rows_times
 
 
@@ -104,7 +105,7 @@ class ImuModelParams:
 
     def validate(self) -> None:
         """Raise ValueError naming the first parameter out of its allowed range."""
-        for name in ("gyro", "accel"):
+        for name in SENSORS:
             block = getattr(self, name)
             if not isinstance(block, SensorParams):
                 raise TypeError(f"{name} = {block!r}; expected a SensorParams")

@@ -25,6 +25,7 @@ from lab_interfaces.msg import ImuErrors, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
+from labtwin.estimation import SENSORS
 
 HARDWARE_TICK_S = 0.01  # hardware mode: wall time between emissions of the covered samples
 NOISE_STREAM = 0x1E0  # seed key of drops and stamp jitter: independent of the table's drops
@@ -112,7 +113,7 @@ class ImuNode(Node):
         errors = {sensor: (np.array(self.p[f"{sensor}.bias"]),
                            np.array(self.p[f"{sensor}.scale_factor"]),
                            np.array(self.p[f"{sensor}.misalignment"]).reshape(3, 3))
-                  for sensor in ("gyro", "accel")}
+                  for sensor in SENSORS}
         for sensor, (_, _, m) in errors.items():
             if np.any(np.diag(m) != 0.0):
                 raise rc.ParameterError(f"imu_node.{sensor}.misalignment diagonal is "
@@ -130,7 +131,7 @@ class ImuNode(Node):
     def _injected_errors(self) -> ImuErrors:
         msg = ImuErrors()
         msg.header.frame_id = self.p["frame_id"]
-        for sensor in ("gyro", "accel"):
+        for sensor in SENSORS:
             bias, scale, mis = self.errors[sensor]
             block = getattr(msg, sensor)
             block.bias, block.scale_factor = bias.tolist(), scale.tolist()

@@ -20,14 +20,15 @@ from labtwin import bag as bagio
 from labtwin.cdr import parse_imu
 from labtwin.estimation import BLOCKS, estimate_triad
 from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
-from labtwin.units import ARCSEC, DEG_H_PER_RAD_S, STANDARD_GRAVITY
+from labtwin.units import ARCSEC_PER_RAD, DEG_H_PER_RAD_S, PPM, UG
 
 # Display units per sensor and block: (factor from SI, unit).
 UNITS = {("gyro", "bias"): (DEG_H_PER_RAD_S, "deg/h"),
-         ("accel", "bias"): (1e6 / STANDARD_GRAVITY, "ug"),
-         ("gyro", "scale_factor"): (1e6, "ppm"), ("accel", "scale_factor"): (1e6, "ppm"),
-         ("gyro", "misalignment"): (1.0 / ARCSEC, "arcsec"),
-         ("accel", "misalignment"): (1.0 / ARCSEC, "arcsec")}
+         ("accel", "bias"): (1.0 / UG, "ug"),
+         ("gyro", "scale_factor"): (1.0 / PPM, "ppm"),
+         ("accel", "scale_factor"): (1.0 / PPM, "ppm"),
+         ("gyro", "misalignment"): (ARCSEC_PER_RAD, "arcsec"),
+         ("accel", "misalignment"): (ARCSEC_PER_RAD, "arcsec")}
 # Typical navigation-grade calibration requirements (ASSUMED, the reference lines of the
 # figure): gyro bias 0.003 deg/h, scale factor 1 ppm, misalignment 1 arcsec; accel bias 10 ug.
 NAV_GRADE = {("gyro", "bias"): 0.003, ("accel", "bias"): 10.0,

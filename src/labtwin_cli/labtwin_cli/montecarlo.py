@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labtwin.estimation import BLOCKS
+from labtwin.estimation import BLOCKS, SENSORS
 
 # Lab errors drawn per run: turntable parameter -> (values, bound, unit) with each value
 # uniform in [-bound, bound]: axis non-orthogonality (< 5", AC3350 typical), spirit-level
@@ -75,7 +75,7 @@ def run_all(scenario: Path, out: Path, runs: int, first_seed: int, lab_errors: b
 def statistics(results: list[dict]) -> dict:
     """Per sensor, block and component: mean, std and the 95% quantile of |error| (SI)."""
     out: dict = {}
-    for sensor in ("gyro", "accel"):
+    for sensor in SENSORS:
         for block in BLOCKS:
             stack = np.array([np.ravel(r["error"][sensor][block]) for r in results])
             out.setdefault(sensor, {})[block] = {
@@ -95,7 +95,7 @@ def plot(results: list[dict], path: Path) -> Path:
     fig = Figure(figsize=(13, 7), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 3)
-    for r, sensor in enumerate(("gyro", "accel")):
+    for r, sensor in enumerate(SENSORS):
         for c, block in enumerate(BLOCKS):
             factor, unit = UNITS[(sensor, block)]
             keep = OFF_DIAGONAL if block == "misalignment" else slice(None)

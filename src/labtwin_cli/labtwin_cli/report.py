@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from labtwin import bag as bagio
-from labtwin.estimation import BLOCKS
+from labtwin.estimation import BLOCKS, SENSORS
 from labtwin.params import load_scenario
 from labtwin.topics import TRUE_UUT_MOTION
 from labtwin_cli.influence import UNITS
@@ -35,7 +35,7 @@ def estimate_table(doc: dict) -> str:
     """Markdown table: estimate, truth, error and 1-sigma of every parameter."""
     lines = ["| parameter | unit | estimate | truth | error | 1-sigma |",
              "|---|---|---|---|---|---|"]
-    for sensor in ("gyro", "accel"):
+    for sensor in SENSORS:
         if sensor not in doc:
             continue
         for block in BLOCKS:

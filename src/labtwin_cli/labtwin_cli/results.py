@@ -17,7 +17,7 @@ import yaml
 
 from labtwin import bag as bagio
 from labtwin.cdr import parse_batch_header
-from labtwin.estimation import BLOCKS
+from labtwin.estimation import BLOCKS, SENSORS
 from labtwin.sampling import IndexCount
 from labtwin.topics import BATCH_TOPICS, IMU_INJECTED_ERRORS, SAMPLE_TOPICS
 from labtwin_cli import environment_report
@@ -80,7 +80,7 @@ def assemble(calibration_yaml: Path, bag_dir: Path, scenario: Path, seed: int | 
 def summary(doc: dict, out: Path) -> str:
     """A few lines for the terminal: max |error| per block and the sample accounting."""
     lines = [f"results: {out / 'results.yaml'}   bag: {out / 'bag'}"]
-    for name in ("gyro", "accel"):
+    for name in SENSORS:
         if name in doc.get("error", {}):
             worst = {b: float(np.abs(doc["error"][name][b]).max()) for b in BLOCKS}
             lines.append(f"  {name:5s} max |estimate - truth|: "

@@ -88,7 +88,7 @@ def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
 def write_tables(rows: dict[str, dict], out: Path) -> None:
     """influence.csv (every parameter: xyz, or xy.. for misalignment; SI and display units)
     and influence.md (peaks)."""
-    from labtwin.estimation import BLOCKS
+    from labtwin.estimation import BLOCKS, SENSORS
     from labtwin_cli.influence import UNITS, peaks
     from labtwin_cli.report import components
 
@@ -103,13 +103,13 @@ def write_tables(rows: dict[str, dict], out: Path) -> None:
                     for label, v in components(name, values[name]):
                         writer.writerow([case, sensor, name, label, f"{v:.6e}",
                                          f"{v * factor:.6g}", unit])
-    header = [f"{s} {b} [{UNITS[(s, b)][1]}]" for s in ("gyro", "accel") for b in BLOCKS]
+    header = [f"{s} {b} [{UNITS[(s, b)][1]}]" for s in SENSORS for b in BLOCKS]
     lines = ["| case | " + " | ".join(header) + " |", "|---" * (len(header) + 1) + "|"]
     for case, block in rows.items():
         p = peaks(block)
         lines.append(f"| {case} | " + " | ".join(
             f"{p[(s, b)]:.3g}" if (s, b) in p else "-"  # a sensor the schedule cannot fit
-            for s in ("gyro", "accel") for b in BLOCKS) + " |")
+            for s in SENSORS for b in BLOCKS) + " |")
     (out / "influence.md").write_text(
         "# Influence of the lab errors on the calibration (max |influence| per block)\n\n"
         + "\n".join(lines) + "\n")
@@ -121,14 +121,14 @@ def plot(rows: dict[str, dict], path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from labtwin.estimation import BLOCKS
+    from labtwin.estimation import BLOCKS, SENSORS
     from labtwin_cli.influence import NAV_GRADE, UNITS, peaks
 
     cases = list(rows)
     fig = Figure(figsize=(14, 7.5), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 3)
-    for r, sensor in enumerate(("gyro", "accel")):
+    for r, sensor in enumerate(SENSORS):
         for c, block in enumerate(BLOCKS):
             ax = axes[r][c]
             ref = NAV_GRADE[(sensor, block)]
@@ -196,7 +196,7 @@ def sensitivity_main(args: argparse.Namespace) -> int:
 
 def montecarlo_main(args: argparse.Namespace) -> int:
     """Run, gather, and write montecarlo.yaml / .md / .png."""
-    from labtwin.estimation import BLOCKS
+    from labtwin.estimation import BLOCKS, SENSORS
     from labtwin_cli import montecarlo
     from labtwin_cli.influence import UNITS
 
@@ -225,7 +225,7 @@ def montecarlo_main(args: argparse.Namespace) -> int:
         sort_keys=False))
     lines = ["| parameter | unit | max abs(mean) | max std | max 95% of abs(error) |",
              "|---|---|---|---|---|"]
-    for sensor in ("gyro", "accel"):
+    for sensor in SENSORS:
         for block in BLOCKS:
             factor, unit = UNITS[(sensor, block)]
             row = stats[sensor][block]
