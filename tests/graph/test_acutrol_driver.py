@@ -1,5 +1,5 @@
 """acutrol_driver, the managed node, in-process (real rclpy, real DDS) against the ACL
-emulator (turntable_node.acl_server) over real TCP through pyvisa-py: lifecycle, the four
+emulator (turntable_node.acl_tcp) over real TCP through pyvisa-py: lifecycle, the four
 /turntable/* services through real clients, /joint_states, refusals, faults, reconnection;
 and the executable under labtwin.ros_common.run_node ending on SIGINT."""
 
@@ -26,7 +26,8 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
 from labtwin_cli.runner import DomainLease
-from turntable_node.acl_server import AclController, AclServer
+from turntable_node.acl_controller import AclController
+from turntable_node.acl_tcp import AclServer
 from turntable_node.servo import AxisLimits, AxisServo
 
 pytestmark = pytest.mark.graph

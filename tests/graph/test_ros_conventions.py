@@ -26,7 +26,8 @@ from lab_interfaces.msg import CalibrationResult, FlowCredit
 from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
-from turntable_node.acl_server import AclController, AclServer
+from turntable_node.acl_controller import AclController
+from turntable_node.acl_tcp import AclServer
 from turntable_node.node import TurntableNode
 from turntable_node.servo import AxisLimits, AxisServo
 

@@ -1,4 +1,4 @@
-"""The ACUTROL3000 emulator (turntable_node.acl_server) over real TCP sockets, driven by hand
+"""The ACUTROL3000 emulator (turntable_node.acl_*) over real TCP sockets, driven by hand
 written ACL strings (not the driver): the parsing rules, status registers and error queue of
 the dialect (docs/acl-dialect.md), interlocks, trips, and servo motion against
 hand-computed profiles. Also `labtwin acutrol-emulator` as a process of its own."""
@@ -25,7 +25,9 @@ import pytest
 import slowness
 from labtwin.units import ARCSEC
 from labtwin_cli.cli import main as labtwin
-from turntable_node.acl_server import AclController, AclServer, resolver_view
+from turntable_node.acl_controller import AclController
+from turntable_node.acl_params import resolver_view
+from turntable_node.acl_tcp import AclServer
 from turntable_node.imperfections import AxisImperfections, Imperfections, ResolverError
 from turntable_node.servo import AxisLimits, AxisServo
 

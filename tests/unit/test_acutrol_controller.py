@@ -1,4 +1,4 @@
-"""acutrol_driver.controller against the ACL emulator (turntable_node.acl_server) in-process:
+"""acutrol_driver.controller against the ACL emulator (turntable_node.acl_tcp) in-process:
 real sockets through pyvisa-py, a fast table (200 deg/s, 2000 deg/s^2) so moves take < 1 s."""
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from acutrol_driver.controller import (
 )
 from acutrol_driver.transport import Transport
 from labtwin.topics import JOINT_NAMES
-from turntable_node.acl_server import AclController, AclServer
+from turntable_node.acl_controller import AclController
+from turntable_node.acl_tcp import AclServer
 from turntable_node.servo import AxisLimits, AxisServo
 
 RATE_DEG, ACCEL_DEG = 200.0, 2000.0

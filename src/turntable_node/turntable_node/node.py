@@ -12,7 +12,7 @@ foundation's motion; /joint_states carry the MEASURED (resolver) view of it.
 
 With `hardware.enabled` (wall time only) /joint_states and the services behave like a real
 driver's instead (turntable_node.hardware). With `acl_server.enabled` (wall time only) the
-table is served over ACL like its ACUTROL3000 (turntable_node.acl_server): no services, no
+table is served over ACL like its ACUTROL3000 (turntable_node.acl_params): no services, no
 /joint_states (an ACL driver provides both), the twin's truth streams as ever.
 """
 
@@ -36,7 +36,7 @@ from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.kinematics import AxisTilts, BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
-from turntable_node import acl_server, config
+from turntable_node import acl_grammar, acl_params, acl_tcp, config
 from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
 from turntable_node.request_rules import request_refusal, table_state
@@ -75,7 +75,7 @@ class TurntableNode(Node):
         check_acl_server(self.p)
         self.hardware = self.p["hardware.enabled"]
         acl_mode = self.p["acl_server.enabled"]
-        self.acl: acl_server.AclServer | None = None
+        self.acl: acl_tcp.AclServer | None = None
         self.servo_lock = threading.Lock()  # ACL mode: the server's thread commands the servos
         self.done: Future = Future()
         self.ended: str | None = None  # why no sample will follow (request_rules)
@@ -129,7 +129,7 @@ class TurntableNode(Node):
     def diagnostics(self) -> Report:
         """Mode, each axis' servo mode, samples published, samples lost upstream."""
         if self.acl is not None:
-            mode = f"ACL server on {acl_server.HOST}:{self.acl.port}"
+            mode = f"ACL server on {acl_grammar.HOST}:{self.acl.port}"
         else:
             mode = ("hardware-like" if self.hardware else
                     "lockstep (sim time)" if self.p["use_sim_time"] else "wall clock")
@@ -141,16 +141,16 @@ class TurntableNode(Node):
             "axis_modes": {name: servo.mode for name, servo in self.servos.items()},
             "lost_samples": self.lost_samples}, dict(self.published))
 
-    def _serve_acl(self) -> acl_server.AclServer:
+    def _serve_acl(self) -> acl_tcp.AclServer:
         """ACL mode: the emulator commands these servos (under servo_lock) at wall time."""
-        server = acl_server.server_from_params(self.p, self.servos, self.imperfections,
+        server = acl_params.server_from_params(self.p, self.servos, self.imperfections,
                                                lock=self.servo_lock)
         try:
             port = server.start()
-        except acl_server.AclServerError as exc:
+        except acl_tcp.AclServerError as exc:
             raise rc.ParameterError(f"turntable_node.acl_server.port = "
                                     f"{self.p['acl_server.port']}: {exc}") from None
-        print(f"ACL_SERVER listening on {acl_server.HOST}:{port}", flush=True)
+        print(f"ACL_SERVER listening on {acl_grammar.HOST}:{port}", flush=True)
         return server
 
     def on_signal(self, signum: int) -> None:

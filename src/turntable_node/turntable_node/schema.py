@@ -10,7 +10,7 @@ boundary (turntable_node.config converts them to SI).
 `hardware.*` (off by default, wall time only) makes /joint_states and the services behave
 like a real table driver's: see turntable_node.hardware. `acl_server.*` (off by default, wall
 time only, not with hardware.*) serves the table over ACL like its ACUTROL3000 controller
-instead: see turntable_node.acl_server.
+instead: see turntable_node.acl_params.
 """
 
 from typing import Any

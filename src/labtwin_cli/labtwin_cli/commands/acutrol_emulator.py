@@ -1,6 +1,6 @@
 """`labtwin acutrol-emulator [SCENARIO] [--port N]`: the twin's table behind its ACUTROL3000
 controller's protocol, standalone (no ROS): ACL over TCP on 127.0.0.1
-(turntable_node.acl_server) over servos built from the scenario's `turntable_node` block
+(turntable_node.acl_params) over servos built from the scenario's `turntable_node` block
 (limits, resolver / tracking / rate imperfections), validated as `labtwin run` validates it.
 
 For developing and testing an ACL driver without the node graph. Prints
@@ -50,23 +50,23 @@ def table_params(scenario: str | None) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     from labtwin.params import ParameterError
-    from turntable_node import acl_server, config
+    from turntable_node import acl_grammar, acl_params, acl_tcp, config
 
     try:
         values = table_params(args.scenario)
         if args.port is not None and not 0 <= args.port <= 65535:
             raise ParameterError(f"--port {args.port}: expected 0..65535 (0 = ephemeral)")
-        servos = acl_server.servos_from_params(values)
+        servos = acl_params.servos_from_params(values)
         _, _, imperfections = config.build(values)
-        server = acl_server.server_from_params(values, servos, imperfections, port=args.port)
+        server = acl_params.server_from_params(values, servos, imperfections, port=args.port)
         port = server.start()
-    except (ParameterError, acl_server.AclServerError) as exc:
+    except (ParameterError, acl_tcp.AclServerError) as exc:
         print(f"labtwin acutrol-emulator: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    print(f"ACL_SERVER listening on {acl_server.HOST}:{port}", flush=True)
+    print(f"ACL_SERVER listening on {acl_grammar.HOST}:{port}", flush=True)
     try:
         while not stop.wait(0.2):  # short waits: the handler runs between them
             pass
