@@ -19,7 +19,7 @@ from labtwin.topics import JOINT_NAMES
 from turntable_node.acl_controller import AclController, Measure
 from turntable_node.acl_tcp import AclServer
 from turntable_node.imperfections import Imperfections, apply
-from turntable_node.servo import AxisLimits, AxisServo
+from turntable_node.servo import AxisServo
 
 
 def resolver_view(servos: Mapping[str, AxisServo], imperfections: Imperfections,
@@ -36,14 +36,6 @@ def resolver_view(servos: Mapping[str, AxisServo], imperfections: Imperfections,
         return measured.position[0], measured.velocity[0]
 
     return measure
-
-
-def servos_from_params(p: Mapping[str, Any]) -> dict[str, AxisServo]:
-    """The table's servos from turntable_node parameters (max_rate_deg_s, max_accel_deg_s2),
-    at rest at 0, as the node builds them."""
-    rates, accels = np.radians(p["max_rate_deg_s"]), np.radians(p["max_accel_deg_s2"])
-    return {name: AxisServo(AxisLimits(float(r), float(a)))
-            for name, r, a in zip(JOINT_NAMES, rates, accels)}
 
 
 def server_from_params(p: Mapping[str, Any], servos: Mapping[str, AxisServo],

@@ -27,6 +27,7 @@ from turntable_node.imperfections import (
     TrackingError,
     Unbalance,
 )
+from turntable_node.servo import AxisLimits, AxisServo
 
 NODE = "turntable_node"
 
@@ -175,6 +176,14 @@ def base_motion(channels: Mapping[str, np.ndarray], center_height: float
     if not fields:
         return None
     return BaseMotion(**fields, lever_arm=np.array([0.0, 0.0, center_height]))
+
+
+def servos_from_params(p: Mapping[str, Any]) -> dict[str, AxisServo]:
+    """The table's servos from turntable_node parameters (max_rate_deg_s, max_accel_deg_s2),
+    at rest at 0, as the node builds them."""
+    rates, accels = np.radians(p["max_rate_deg_s"]), np.radians(p["max_accel_deg_s2"])
+    return {name: AxisServo(AxisLimits(float(r), float(a)))
+            for name, r, a in zip(AXES, rates, accels)}
 
 
 def build(p: Mapping[str, Any]) -> tuple[Lab, Gimbals | None, Imperfections]:

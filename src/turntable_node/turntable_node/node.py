@@ -41,7 +41,6 @@ from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
 from turntable_node.request_rules import request_refusal, table_state
 from turntable_node.schema import SCHEMA, check_acl_server, check_hardware, check_payload
-from turntable_node.servo import AxisLimits, AxisServo
 
 # /joint_states effort (N m): NaN = not measured. The servo model is kinematic (rate and
 # acceleration limits, no gimbal inertia or friction), so it implies no drive torque.
@@ -80,10 +79,7 @@ class TurntableNode(Node):
         self.done: Future = Future()
         self.ended: str | None = None  # why no sample will follow (request_rules)
         self.rate_hz = self.p["sample_rate_hz"]
-        rates = np.radians(self.p["max_rate_deg_s"])
-        accels = np.radians(self.p["max_accel_deg_s2"])
-        self.servos = {name: AxisServo(AxisLimits(float(r), float(a)))
-                       for name, r, a in zip(rc.JOINT_NAMES, rates, accels)}
+        self.servos = config.servos_from_params(self.p)
         self.lab, self.gimbals, self.imperfections = config.build(self.p)
         self.unbalance = config.unbalance(self.p)  # the acentric UUT's load (issue 17)
         roll, pitch, yaw = np.radians(self.p["uut.mount_rpy_deg"])

@@ -56,7 +56,7 @@ def main(args: argparse.Namespace) -> int:
         values = table_params(args.scenario)
         if args.port is not None and not 0 <= args.port <= 65535:
             raise ParameterError(f"--port {args.port}: expected 0..65535 (0 = ephemeral)")
-        servos = acl_params.servos_from_params(values)
+        servos = config.servos_from_params(values)
         _, _, imperfections = config.build(values)
         server = acl_params.server_from_params(values, servos, imperfections, port=args.port)
         port = server.start()
