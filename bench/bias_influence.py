@@ -35,7 +35,7 @@ from labtwin.estimation import estimate_triad
 from labtwin.kinematics import Gimbals, JointMotion, Lab, Mount, uut_motion
 from labtwin.schedule import AXES, Step, builtin
 from labtwin.units import ARCSEC
-from labtwin_cli.runner import validate_scenario
+from labtwin_cli.scenario_check import validate_scenario
 from turntable_node import config
 from turntable_node.imperfections import (
     AxisCompliance,
@@ -75,7 +75,7 @@ def _axes(**kw: object) -> Imperfections:
 
 def scenario_case(name: str, reference: str = "resolver") -> Case:
     """The table of scenarios/<name>.yaml (validated as the runner does) as a Case."""
-    p = validate_scenario(SCENARIOS / f"{name}.yaml")["turntable_node"]
+    p = validate_scenario(SCENARIOS / f"{name}.yaml").sections["turntable_node"]
     _, gimbals, imperfections = config.build(p)
     return Case(imperfections, gimbals, config.unbalance(p), tuple(p["uut.lever_arm_m"]),
                 reference)

@@ -12,7 +12,7 @@ one process publishing pre-serialized sensor_msgs/Imu and sensor_msgs/JointState
 two subscriber processes (the calibration node's and the recorder's places) taking both as raw
 bytes on an EventsExecutor, with the graph's credit-window flow control (its window: the
 scenario's credit_window_s) and the graph's process scheduling (SCHED_BATCH when the runner
-runs the scenario flat out: labtwin_cli.runner.batch_scheduling). Its samples/s divided
+runs the scenario flat out: labtwin_cli.spawn.batch_scheduling). Its samples/s divided
 by 400 Hz is the RTF no graph that keeps the per-sample topics (a real IMU driver's /imu/data
 and a real table driver's /joint_states, both recorded) could beat on this machine; the
 twin-only truth chain travels in batches and costs little beside it. A single-stream figure
@@ -112,7 +112,7 @@ def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400
     streams (sensor_msgs/Imu, then sensor_msgs/JointState) to `consumers` subscriber
     processes that each take every stream, gated by the slowest consumer's credit window
     (samples); `batch`: every process under SCHED_BATCH, as the runner's flat-out graph."""
-    from labtwin_cli.runner import DomainLease, batch_scheduling, graph_env
+    from labtwin_cli.spawn import DomainLease, batch_scheduling, graph_env
 
     setup = batch_scheduling if batch else None
 
@@ -160,12 +160,13 @@ def graph_rtf(scenario: Path) -> tuple[float, dict]:
 def graph_transport(scenario: Path) -> dict:
     """The ceiling's settings from the scenario: the graph's credit window (the smaller of
     the two consumers', in samples) and whether the runner schedules it as a batch job."""
-    from labtwin_cli.runner import flat_out, validate_scenario
+    from labtwin_cli.scenario_check import flat_out, validate_scenario
 
     checked = validate_scenario(scenario)
-    seconds = min(checked[node]["credit_window_s"] for node in ("calibration_node",
-                                                                "recorder_node"))
-    window = max(1, round(seconds * checked["calibration_node"]["sample_rate_hz"]))
+    sections = checked.sections
+    seconds = min(sections[node]["credit_window_s"] for node in ("calibration_node",
+                                                                 "recorder_node"))
+    window = max(1, round(seconds * sections["calibration_node"]["sample_rate_hz"]))
     return {"window": window, "batch": flat_out(checked, {})}
 
 

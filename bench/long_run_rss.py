@@ -102,7 +102,8 @@ def growth_mb_per_sim_h(samples: list[tuple[float, float]], t0: float, t1: float
 
 
 def long_run(sim_hours: float, period: float, out: Path) -> int:
-    from labtwin_cli.runner import GRAPH, run
+    from labtwin_cli.runner import run
+    from labtwin_cli.scenario_check import GRAPH
 
     names = {node for _, _, node in GRAPH}
     window = sim_hours * 3600.0 / POSES

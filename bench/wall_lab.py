@@ -31,7 +31,7 @@ from wall_lab import IMU_ERRORS  # noqa: E402
 
 from calibration_node.node import CalibrationNode  # noqa: E402
 from harness import Harness, overrides  # noqa: E402
-from labtwin_cli.runner import DomainLease  # noqa: E402
+from labtwin_cli.spawn import DomainLease  # noqa: E402
 
 SCHEDULE = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 1.0,
             "settle_hold_s": 0.2, "settle_timeout_s": 20.0}

@@ -1,5 +1,5 @@
 """Test-wide ROS 2 isolation: logs in a temp dir, and every in-process test on a ROS domain
-leased for this test process only (runner.DomainLease), so parallel runs never meet.
+leased for this test process only (spawn.DomainLease), so parallel runs never meet.
 Also the run's host-speed factor (tests/slowness.py): measured once, before any test."""
 
 from __future__ import annotations

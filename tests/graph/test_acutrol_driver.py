@@ -25,7 +25,7 @@ from harness import call, leased_harness, overrides
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
-from labtwin_cli.runner import DomainLease
+from labtwin_cli.spawn import DomainLease
 from turntable_node.acl_server import AclController, AclServer
 from turntable_node.servo import AxisLimits, AxisServo
 

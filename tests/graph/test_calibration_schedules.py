@@ -127,7 +127,7 @@ def test_startup_timeout_names_a_publisher_with_incompatible_qos(ros):
 
 
 def test_runner_refuses_a_bad_schedule_file_before_anything_starts(tmp_path):
-    from labtwin_cli.runner import validate_scenario
+    from labtwin_cli.scenario_check import validate_scenario
 
     schedule = short_schedule(tmp_path / "no_z.yaml", with_z=False)
     scenario = tmp_path / "scenario.yaml"

@@ -30,7 +30,9 @@ from harness import SCENARIOS
 from labtwin import bag as bagio
 from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES
 from labtwin_cli.cli import main as labtwin
-from labtwin_cli.runner import DomainLease, RunError, executable, graph_env, run
+from labtwin_cli.run_errors import RunError
+from labtwin_cli.runner import run
+from labtwin_cli.spawn import DomainLease, executable, graph_env
 
 DEG_H = math.radians(1 / 3600)
 UG = 9.80665e-6

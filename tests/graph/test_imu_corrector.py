@@ -15,7 +15,7 @@ from harness import overrides
 from imu_corrector.node import ImuCorrector
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
-from labtwin_cli.runner import executable
+from labtwin_cli.spawn import executable
 
 # I + S + M = [[1.5, 0.5, 0], [0, 2, 0], [0.25, 0, 4]] and [[0.75, 0, 0.125], [0, 1.25, 0],
 # [0, -0.5, 1]] (exact binary fractions; tests/unit/test_correction.py)

@@ -1,5 +1,5 @@
 """Isolation of concurrent runs: two `labtwin run` at once each get a ROS domain of their own
-(runner.DomainLease, one flock per domain) and keep discovery on this machine
+(spawn.DomainLease, one flock per domain) and keep discovery on this machine
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); each recording holds exactly its own samples."""
 
 from __future__ import annotations
@@ -17,17 +17,19 @@ import yaml
 
 from harness import DATA
 from labtwin import bag as bagio
-from labtwin_cli import runner
-from labtwin_cli.runner import DomainLease, RunError, graph_env
+from labtwin_cli import scenario_check, spawn
+from labtwin_cli.run_errors import RunError
+from labtwin_cli.spawn import DomainLease, graph_env
 
 LABTWIN = [sys.executable, "-m", "labtwin_cli.cli"]
-NODES = {node for _, _, node in runner.GRAPH}
+NODES = {node for _, _, node in scenario_check.GRAPH}
 STREAMS = ("/imu/data", "/joint_states", "/lab/foundation_state", "/lab/ground_motion",
            "/turntable/true_joint_states", "/uut/true_motion")
 # A process that holds a lease of [argv[1], argv[2]] until its stdin closes.
 HOLDER = r"""
 import sys
-from labtwin_cli.runner import DomainLease, RunError
+from labtwin_cli.run_errors import RunError
+from labtwin_cli.spawn import DomainLease
 try:
     lease = DomainLease(int(sys.argv[1]), int(sys.argv[2]))
 except RunError as exc:
@@ -185,7 +187,7 @@ def end(proc: subprocess.Popen) -> None:
 @pytest.fixture
 def lock_dir(tmp_path, monkeypatch) -> Path:
     """A private lock directory: these tests never touch the leases of real runs."""
-    monkeypatch.setattr(runner, "DOMAIN_LOCK_DIR", tmp_path)
+    monkeypatch.setattr(spawn, "DOMAIN_LOCK_DIR", tmp_path)
     return tmp_path
 
 

@@ -23,7 +23,7 @@ from test_runtime_faults import wait_for
 from labtwin.bag import BagSource
 from labtwin.sampling import sample_index
 from labtwin.topics import IMU_DATA
-from labtwin_cli import runner
+from labtwin_cli import run_errors, scenario_check, supervise
 
 pytestmark = pytest.mark.graph
 
@@ -168,7 +168,7 @@ def test_a_ctrl_c_that_a_library_swallowed_while_starting_still_ends_the_run(
     watch, which knows the signal came, ends the run as interrupted."""
     from labtwin_cli import cli
 
-    start_nodes = runner.Run.start
+    start_nodes = supervise.Run.start
 
     def start_swallowing(self, env):  # noqa: ANN001
         try:
@@ -178,7 +178,7 @@ def test_a_ctrl_c_that_a_library_swallowed_while_starting_still_ends_the_run(
             pass  # what a library's `except ImportError` did to it
         start_nodes(self, env)
 
-    monkeypatch.setattr(runner.Run, "start", start_swallowing)
+    monkeypatch.setattr(supervise.Run, "start", start_swallowing)
     out = tmp_path / "run"
     assert cli.main(["run", str(TINY), "--out", str(out)]) == 130
     err = capsys.readouterr().err
@@ -333,7 +333,8 @@ def test_a_disk_too_small_for_the_schedule_is_refused_before_anything_starts(tmp
         output, out = run_on_small_disk(tmp_path, "8m")
         assert "exit=1" in output and not (out / "logs").exists(), output
     else:
-        with pytest.raises(runner.RunError) as refused:
-            runner.check_disk_before(tmp_path, runner.validate_scenario(TINY), free=8 * 2**20)
+        with pytest.raises(run_errors.RunError) as refused:
+            scenario_check.check_disk_before(tmp_path, scenario_check.validate_scenario(TINY),
+                                             free=8 * 2**20)
         output = str(refused.value)
     assert "disk full: 8.0 MiB free" in output and "needs at least 19.7 MiB" in output, output

@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,9 @@ import yaml
 
 from harness import DATA, SCENARIOS
 from labtwin import bag as bagio
-from labtwin_cli.runner import executable, flat_out, run, validate_scenario
+from labtwin_cli.runner import run
+from labtwin_cli.scenario_check import flat_out, validate_scenario
+from labtwin_cli.spawn import executable
 
 BLOCKS = ("bias", "scale_factor", "misalignment")
 STREAMS = ("/imu/data", "/joint_states", "/lab/foundation_state", "/lab/ground_motion",
@@ -127,7 +130,9 @@ def test_only_a_flat_out_sim_time_run_is_scheduled_as_a_batch_job():
     assert flat_out(checked, {})
     assert not flat_out(checked, {"lab_env_node": {"pace_rtf": "1.0"}})
     assert flat_out(checked, {"lab_env_node": {"pace_rtf": "0"}})
-    wall = {**checked, "lab_env_node": {**checked["lab_env_node"], "use_sim_time": False}}
+    sections = checked.sections
+    wall = replace(checked, sections={**sections, "lab_env_node": {**sections["lab_env_node"],
+                                                                   "use_sim_time": False}})
     assert not flat_out(wall, {})
 
 

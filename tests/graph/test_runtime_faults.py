@@ -28,8 +28,9 @@ from harness import overrides
 from lab_interfaces.srv import SpinAxis
 from labtwin import ros_common as rc
 from labtwin.bag import BagSource, open_bag
-from labtwin_cli import runner
-from labtwin_cli.runner import executable
+from labtwin_cli import supervise
+from labtwin_cli.scenario_check import validate_scenario
+from labtwin_cli.spawn import Launch, Proc, executable
 from turntable_node.node import TurntableNode
 
 pytestmark = pytest.mark.graph
@@ -122,7 +123,7 @@ def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_
             offsets, t0 = [rng.uniform(0.0, 0.8) for _ in procs], time.monotonic()
         for at, popen in sorted(zip(offsets, procs.values()), key=lambda p: p[0]):
             publish(max(0.0, t0 + at - time.monotonic()))
-            popen.send_signal(signal.SIGTERM)  # what the runner sends (runner._stop_signal)
+            popen.send_signal(signal.SIGTERM)  # what the runner sends (supervise._stop_signal)
         publish(0.3)  # data still arriving while the recorders close their bags
         for n, popen in procs.items():
             out, _ = popen.communicate(timeout=slowness.scaled(5.0))
@@ -204,15 +205,15 @@ def test_a_node_stuck_after_its_final_line_is_killed_and_named_not_failed(tmp_pa
     """A process that printed its final `RESOURCES ... exit=0` line (run_node: after its bag
     was closed) and then neither exits nor heeds SIGINT / SIGTERM: the runner's stop kills it after
     STUCK_EXIT_S and names it, where before it waited 20 s + 3 s and called the run failed."""
-    monkeypatch.setattr(runner, "STUCK_EXIT_S", 0.5)
+    monkeypatch.setattr(supervise, "STUCK_EXIT_S", 0.5)
     log_path = tmp_path / "recorder_node.log"
     log = open(log_path, "w")  # noqa: SIM115
     code = ("import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); "
             "signal.signal(signal.SIGTERM, signal.SIG_IGN); "
             "print('RESOURCES cpu_user_s=0.1 exit=0', flush=True); time.sleep(60)")
     popen = subprocess.Popen([sys.executable, "-c", code], stdout=log, stderr=subprocess.STDOUT)
-    the_run = runner.Run(TINY, tmp_path, procs=[runner.Proc("recorder_node", popen, log,
-                                                            log_path)])
+    the_run = supervise.Run(Launch(validate_scenario(TINY), tmp_path),
+                            procs=[Proc("recorder_node", popen, log, log_path)])
     assert wait_for(lambda: "RESOURCES" in log_path.read_text(), 10.0)
     start = time.monotonic()
     the_run.stop(graceful=True)

@@ -15,7 +15,7 @@ import pytest
 from labtwin.kinematics import AxisTilts, JointMotion, Lab, Mount, uut_motion
 from labtwin.params import ParameterError
 from labtwin_cli.commands.study import CASES
-from labtwin_cli.runner import validate_scenario
+from labtwin_cli.scenario_check import validate_scenario
 from turntable_node import config
 from turntable_node.imperfections import AxisCompliance, Imperfections, Unbalance, apply
 from turntable_node.schema import SCHEMA
@@ -169,7 +169,7 @@ def test_off_by_default_and_on_in_the_scenarios():
     np.testing.assert_allclose([a.servo for a in on.axes], servo, rtol=1e-12)
     assert [a.tilt for a in on.axes] == [1e7, 1e7, 5e6]
     scenarios = {n: config.unbalance(validate_scenario(SCENARIOS / f"{n}.yaml")
-                                     ["turntable_node"])
+                                     .sections["turntable_node"])
                  for n in ("uut_offset", "uut_offset_servo", "uut_offset_bearing")}
     assert scenarios["uut_offset"].axes == on.axes
     assert all(a.tilt == math.inf for a in scenarios["uut_offset_servo"].axes)

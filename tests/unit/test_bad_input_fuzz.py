@@ -31,7 +31,7 @@ from labtwin.cdr import CdrError, parse_imu, parse_joint_states
 from labtwin.params import MAX_YAML_DEPTH, MAX_YAML_NODES, ParameterError, load_scenario
 from labtwin.schedule import ScheduleError, builtin, load_schedule
 from labtwin_cli.cli import main
-from labtwin_cli.runner import validate_scenario
+from labtwin_cli.scenario_check import validate_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -142,7 +142,7 @@ def test_open_prefix_typo_is_refused_by_the_runners_check(tmp_path):
         validate_scenario(path)
     path.write_bytes(node_block("lab_env_node:\n  ros__parameters:\n    environment:\n"
                                 "      enabled: false\n"))
-    assert validate_scenario(path)["lab_env_node"]["environment.enabled"] is False
+    assert validate_scenario(path).sections["lab_env_node"]["environment.enabled"] is False
 
 
 @pytest.mark.parametrize("kind", ["existing file", "parent is a file"])

@@ -12,7 +12,8 @@ import pytest
 
 from labtwin.params import ParameterError
 from labtwin.rcl_yaml import parse_file
-from labtwin_cli.runner import check_seed, run, validate_scenario
+from labtwin_cli.runner import run
+from labtwin_cli.scenario_check import check_seed, validate_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 BASE = (SCENARIOS / "ideal_short.yaml").read_text()
@@ -140,7 +141,7 @@ def test_a_twin_scenario_without_the_common_block_is_refused(tmp_path):
 # --- the runner's reading is the node's: a real node process with the same file ------------
 
 def start_node(package: str, params: Path, tmp_path: Path) -> subprocess.CompletedProcess:
-    from labtwin_cli.runner import executable
+    from labtwin_cli.spawn import executable
 
     env = dict(os.environ, ROS_LOG_DIR=str(tmp_path / "ros"), ROS_AUTOMATIC_DISCOVERY_RANGE="OFF")
     return subprocess.run([str(executable(package, package)), "--ros-args", "--params-file",

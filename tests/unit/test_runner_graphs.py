@@ -10,15 +10,15 @@ import pytest
 import yaml
 
 from labtwin.params import ParameterError
-from labtwin_cli.runner import (
+from labtwin_cli.scenario_check import (
     ACL_TWIN_GRAPH,
     GRAPH,
     REAL_LAB_GRAPH,
-    Run,
     graph_of,
     remaps,
     validate_scenario,
 )
+from labtwin_cli.spawn import Launch
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
@@ -37,7 +37,7 @@ def test_each_scenario_names_its_graph():
     cases = {"ideal.yaml": GRAPH, "hardware/twin_acl.yaml": ACL_TWIN_GRAPH,
              "hardware/ac3350.yaml": REAL_LAB_GRAPH}
     for name, graph in cases.items():
-        checked = validate_scenario(SCENARIOS / name)
+        checked = validate_scenario(SCENARIOS / name).sections
         assert graph_of(checked) == graph, name
         assert set(checked) - {"labtwin_run"} == set(nodes(graph)), name
     assert nodes(REAL_LAB_GRAPH) == ["recorder_node", "calibration_node", "acutrol_driver"]
@@ -90,8 +90,7 @@ def test_each_node_gets_its_own_sros2_enclave_after_its_parameters_and_remaps(tm
     doc = yaml.safe_load(scenario.read_text())
     doc["labtwin_run"]["ros__parameters"]["imu_topic"] = "/xsens/imu/data"
     checked = validate_scenario(write(tmp_path, doc))
-    the_run = Run(tmp_path / "scenario.yaml", tmp_path, graph=REAL_LAB_GRAPH,
-                  remaps=remaps(checked))
+    the_run = Launch(checked, tmp_path)  # the scenario's graph (real_lab) and remaps
     extra = tmp_path / "overrides.yaml"
     assert the_run.ros_args("calibration_node", extra) == [
         "--ros-args", "--params-file", str((tmp_path / "scenario.yaml").resolve()),

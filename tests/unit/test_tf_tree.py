@@ -17,7 +17,7 @@ from labtwin import tf_tree as tt
 from labtwin.bag import typestore
 from labtwin.kinematics import JointMotion, Lab, gimbal_rates, rot_zyx
 from labtwin.topics import DERIVED_TOPICS, RECORDED_TOPICS
-from labtwin_cli.runner import recorder_mount, validate_scenario
+from labtwin_cli.scenario_check import recorder_mount, validate_scenario
 
 H = math.sqrt(0.5)  # sin 45 deg = cos 45 deg
 ROOT = Path(__file__).resolve().parents[2]
@@ -202,7 +202,7 @@ def test_labtwin_run_hands_the_recorder_the_mount_of_the_uut(tmp_path):
         path = tmp_path / "scenario.yaml"
         path.write_text(yaml.safe_dump(doc))
         node_overrides = overrides or {}
-        recorder_mount(path, validate_scenario(path), node_overrides)
+        recorder_mount(validate_scenario(path), node_overrides)
         return {k: yaml.safe_load(v) for k, v in node_overrides["recorder_node"].items()}
 
     lab = yaml.safe_load((ROOT / "scenarios" / "hardware" / "ac3350.yaml").read_text())

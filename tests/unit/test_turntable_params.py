@@ -13,7 +13,7 @@ from calibration_node.procedure import SettleDetector
 from labtwin.kinematics import JointMotion, Lab
 from labtwin.params import ParameterError, validate
 from labtwin.schedule import AXES, six_position, six_rate
-from labtwin_cli.runner import validate_scenario
+from labtwin_cli.scenario_check import validate_scenario
 from turntable_node import config
 from turntable_node.imperfections import Imperfections, apply, turn_rate_error
 from turntable_node.schema import SCHEMA, validate_extra
@@ -138,21 +138,22 @@ ISSUE4 = ("controller_resolver", "uut_offset", "wobble", "non_orthogonality",
 
 @pytest.mark.parametrize("name", ISSUE4)
 def test_issue4_scenarios_validate(name):
-    checked = validate_scenario(SCENARIOS / f"{name}.yaml")
-    ideal = validate_scenario(SCENARIOS / "ideal.yaml")
+    checked = validate_scenario(SCENARIOS / f"{name}.yaml").sections
+    ideal = validate_scenario(SCENARIOS / "ideal.yaml").sections
     assert checked["imu_node"] == ideal["imu_node"]  # same IMU errors, no noise
     assert checked["imu_node"].get("grade", "ideal") == "ideal"
 
 
 def test_scenarios_hold_the_papers_figures():
-    table = {n: validate_scenario(SCENARIOS / f"{n}.yaml")["turntable_node"] for n in ISSUE4}
+    table = {n: validate_scenario(SCENARIOS / f"{n}.yaml").sections["turntable_node"]
+             for n in ISSUE4}
     for name in ("wobble", "non_orthogonality_wobble"):
         for axis in config.gimbals(table[name]).axes:
             assert axis.wobble.mean_tilt() == pytest.approx(0.27 * ARCSEC, rel=1e-9)
     g = config.gimbals(table["non_orthogonality"])
     assert g.inner.non_orthogonality == pytest.approx((-5 * ARCSEC, 5 * ARCSEC, 0.0))
     assert table["uut_offset"]["uut.lever_arm_m"] == [0.1, 0.0, 0.0]
-    calib = validate_scenario(SCENARIOS / "survey_errors.yaml")["calibration_node"]
+    calib = validate_scenario(SCENARIOS / "survey_errors.yaml").sections["calibration_node"]
     # 110 m of latitude at 48.27 deg: M ~ 6.3734e6 m -> 110 / 6.3739e6 rad = 0.000989 deg
     assert LAT - calib["survey.latitude_deg"] == pytest.approx(0.000989, abs=1e-6)
     assert 9.80745 - calib["survey.gravity"] == pytest.approx(1e-4, abs=1e-12)
@@ -160,7 +161,7 @@ def test_scenarios_hold_the_papers_figures():
 
 def test_controller_resolver_rate_stability_within_2ppm():
     imp = config.imperfections(validate_scenario(SCENARIOS / "controller_resolver.yaml")
-                               ["turntable_node"])
+                               .sections["turntable_node"])
     t = np.arange(0, 40 * 400) / 400.0
     w = math.radians(40.0)
     pos = np.tile((w * t)[:, None], (1, 3))
@@ -184,7 +185,7 @@ def _settle_samples(step, imp, start, tols, seconds=10.0, rate_hz=400.0):
 
 
 def test_controller_resolver_poses_settle_with_the_scenario_tolerances():
-    checked = validate_scenario(SCENARIOS / "controller_resolver.yaml")
+    checked = validate_scenario(SCENARIOS / "controller_resolver.yaml").sections
     imp = config.imperfections(checked["turntable_node"])
     cal = checked["calibration_node"]
     wide = (cal["settle_position_tol_deg"], cal["settle_rate_tol_deg_s"])

@@ -1,4 +1,4 @@
-"""The lines a node prints to its log for the runner (labtwin_cli.runner) and the benches:
+"""The lines a node prints to its log for the runner (labtwin_cli.supervise) and the benches:
 formatted and parsed here, one home for both ends, so a change to a line changes its reader.
 
 PROGRESS (calibration_node, each phase change): step, steps, sim_time (s on the streams'

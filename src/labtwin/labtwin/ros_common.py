@@ -171,7 +171,7 @@ def peak_rss_mb() -> float:
 
 def scheduling_policy() -> str:
     """This process' scheduling policy: 'other' (the default), 'batch' (the runner's
-    flat-out graph: labtwin_cli.runner.batch_scheduling), ..."""
+    flat-out graph: labtwin_cli.spawn.batch_scheduling), ..."""
     names = {getattr(os, f"SCHED_{n.upper()}", None): n for n in ("other", "batch", "idle",
                                                                    "fifo", "rr")}
     return names.get(os.sched_getscheduler(0), "unknown")
@@ -268,7 +268,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
 
 
 def report_resources(code: int) -> None:
-    """The final `RESOURCES ... exit=N` line the runner reads (labtwin_cli.runner)."""
+    """The final `RESOURCES ... exit=N` line the runner reads (labtwin_cli.supervise)."""
     usage = resource.getrusage(resource.RUSAGE_SELF)
     try:
         print(log_lines.resources_line(usage.ru_utime, usage.ru_stime, peak_rss_mb(),

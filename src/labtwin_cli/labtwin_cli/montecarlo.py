@@ -5,7 +5,7 @@ within their specified bounds; the distribution of every estimated parameter's e
 The runs are spread by dask.distributed (pure-Python wheels, no daemon, the same API on a
 local cluster of this machine's cores and on a user's cluster given its scheduler address;
 Ray would bring a large native runtime for what is here a map over independent runs). Each
-run is a `labtwin run` with its own ROS domain (runner.DomainLease). A run's outcome depends
+run is a `labtwin run` with its own ROS domain (spawn.DomainLease). A run's outcome depends
 only on its seed, and the results are gathered by run index, so the statistics are the same
 however many workers there are.
 """

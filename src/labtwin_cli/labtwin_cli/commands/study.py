@@ -248,7 +248,7 @@ def main(args: argparse.Namespace) -> int:
         return montecarlo_main(args)
     from labtwin.params import ParameterError
     from labtwin_cli.influence import InfluenceError
-    from labtwin_cli.runner import RunError
+    from labtwin_cli.run_errors import RunError
 
     out = Path(args.out) if args.out else Path("runs") / f"study-{time.strftime('%Y%m%d-%H%M%S')}"
     cases = args.cases or list(CASES)
