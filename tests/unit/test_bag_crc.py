@@ -253,12 +253,12 @@ def test_a_bag_without_crcs_reads_as_before(tmp_path):
 
 
 def test_allan_reads_a_damaged_bag_with_a_warning_note(damaged):
-    from labtwin_cli.commands import allan
+    from labtwin.imu_recording import read_bag
 
     bag, offset, kept, _ = damaged
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        rec = allan.read_bag(str(bag))
+        rec = read_bag(str(bag))
     assert len(rec.stamps) == len(kept)
     expected_stamps = np.array([t for t, _ in kept])  # the test's IMU stamps are its log times
     assert np.array_equal(rec.stamps, expected_stamps)

@@ -5,7 +5,7 @@ data_type "freq"; the plot draws each axis beside the expected curve of each noi
 (noise.expected_adev) and their root-sum-square, on log-log axes, to a PNG with matplotlib's
 Agg canvas (no pyplot, no GUI).
 
-For a recording with table moves: `static_segments` finds where the joints rest,
+For a recording with table moves (its static segments: imu_node.allan_segments),
 `pooled_adev` pools the ADEV of several segments without a difference across a move, and
 `noise_coefficients` reads kalibr's white-noise density N (the -1/2 slope line at tau = 1 s)
 and random walk K (the +1/2 line at tau = 3 s) off the curve, each with its confidence
@@ -87,7 +87,7 @@ def plot_allan(
     return path
 
 
-# --- static segments, pooled ADEV, slope-line coefficients (kalibr) ------------------------
+# --- pooled ADEV, slope-line coefficients (kalibr) -----------------------------------------
 
 STOP_RATIO = 4  # largest tau = segment / 4 (Stable32's stop ratio for oadev)
 POWERS = np.array([-2.0, -1.0, 0.0, 1.0, 2.0])  # AVAR ~ tau^n: Q, N, B (flat), K, R
@@ -95,32 +95,6 @@ DOMINANCE = 0.9  # a term's region: where it carries >= this share of the fitted
 MIN_REGION_POINTS = 2  # grid points (0.1 decade apart) a slope region needs
 FIT_ITERATIONS = 4  # reweightings of the power-law fit
 FIT_MIN_PERIODS = 10  # below 10 sample intervals anti-alias filters and LSBs shape the curve
-
-
-def static_segments(stamps_ns: ArrayLike, velocity: ArrayLike, rate_tol: float,
-                    settle_s: float, gap_factor: float = 10.0) -> list[tuple[int, int]]:
-    """(start_ns, end_ns) of every stretch where all joints are at rest, |velocity| <=
-    rate_tol (rad/s), from the first rest sample + settle_s to the last rest sample.
-
-    Only changes of the rate disturb an Allan deviation, so rest is judged on the joint
-    velocities alone. A joint-state gap over gap_factor median periods ends a stretch (the
-    table's motion in it is unknown). Stretches shorter than the settle margin are dropped.
-    """
-    stamps = np.asarray(stamps_ns, dtype=np.int64)
-    if stamps.size == 0:
-        return []
-    rest = np.all(np.abs(np.asarray(velocity, dtype=float)) <= rate_tol, axis=1)
-    steps = np.diff(stamps)
-    period = float(np.median(steps)) if steps.size else 0.0
-    breaks = np.flatnonzero(steps > gap_factor * period) + 1 if period > 0 else np.array([])
-    rest_runs = []
-    for piece in np.split(np.arange(stamps.size), breaks.astype(int)):
-        flags = np.concatenate([[False], rest[piece], [False]]).astype(np.int8)
-        edges = np.flatnonzero(np.diff(flags))
-        rest_runs += [(piece[a], piece[b - 1]) for a, b in zip(edges[::2], edges[1::2])]
-    settle_ns = int(round(settle_s * 1e9))
-    return [(int(stamps[a]) + settle_ns, int(stamps[b])) for a, b in rest_runs
-            if int(stamps[b]) - int(stamps[a]) > settle_ns]
 
 
 def pooled_adev(segments: list[np.ndarray], rate_hz: float, taus: ArrayLike

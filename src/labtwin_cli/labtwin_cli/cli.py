@@ -1,5 +1,5 @@
-"""The `labtwin` command. `run` is built in; every other subcommand is a module in
-labtwin_cli.commands with `NAME`, `HELP`, `add_arguments(parser)` and `main(args) -> int`."""
+"""The `labtwin` command. `run` is built in; every other subcommand is a module (or a package)
+in labtwin_cli.commands with `NAME`, `HELP`, `add_arguments(parser)` and `main(args) -> int`."""
 
 from __future__ import annotations
 

@@ -139,7 +139,9 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     from labtwin.cdr import parse_imu
     from labtwin.params import validate
     from labtwin.topics import IMU_DATA
-    from labtwin_cli.commands import allan
+    from labtwin_cli.commands.allan import AllanError
+    from labtwin_cli.commands.allan.deviation import sensor_block, tau_grid
+    from labtwin_cli.commands.allan.plots import plot
 
     blocks = load_scenario(scenario)
     params = model_params(validate("imu_node", SCHEMA, blocks.get("imu_node", blocks["/**"]),
@@ -160,14 +162,13 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
         source.close()
     _, gyro, accel = parse_imu(raws)
     try:
-        taus = allan.tau_grid(rate, len(gyro))
-    except allan.AllanError:
+        taus = tau_grid(rate, len(gyro))
+    except AllanError:
         return []  # a window too short for any tau
     source = f"pose '{pose['label']}', {len(gyro) / rate:g} s at {rate:g} Hz"
-    return [allan.plot(sensor, allan.sensor_block(sensor, data, rate, taus,
-                                                  getattr(params, sensor).noise),
-                       out / f"allan_{sensor}.png", source)
-            for sensor, data in (("gyro", gyro), ("accel", accel))]
+    return [plot(sensor, sensor_block(sensor, data, rate, taus, getattr(params, sensor).noise),
+                 out / f"allan_{sensor}.png", source)
+            for sensor, data in zip(SENSORS, (gyro, accel))]
 
 
 def _setup(scenario: Path) -> list[str]:

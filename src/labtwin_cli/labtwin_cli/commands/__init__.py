@@ -1,1 +1,1 @@
-"""Subcommands of `labtwin` (one module each; see labtwin_cli.cli)."""
+"""Subcommands of `labtwin` (one module or package each; see labtwin_cli.cli)."""
