@@ -26,7 +26,7 @@ from sensor_msgs.msg import Imu, JointState
 from calibration_node import procedure
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
 from calibration_node.schema import SCHEMA, credit_window_samples
-from calibration_node.sequencer import Event, run_block
+from calibration_node.sequencer import STREAMS, Event, run_block
 from calibration_node.sequencer_setup import sequencer_from_params
 from calibration_node.table_call import TableCall
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
@@ -43,7 +43,7 @@ from labtwin.units import ARCSEC
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
 WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait
-STREAM_TYPES = {rc.IMU_DATA: "sensor_msgs/msg/Imu", rc.JOINT_STATES: "sensor_msgs/msg/JointState"}
+STREAM_TYPES = {topic: rc.TOPIC_TYPES[topic] for topic in STREAMS}
 
 
 def qos_text(qos: QoSProfile) -> str:

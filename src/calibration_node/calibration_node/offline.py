@@ -44,10 +44,16 @@ from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import BUILTIN_SCHEDULES, Step
-from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
+from labtwin.topics import (
+    CALIBRATION_PROGRESS,
+    IMU_DATA,
+    IMU_INJECTED_ERRORS,
+    JOINT_STATES,
+    TOPIC_TYPES,
+)
 
 NODE = "calibration_node"
-EXPECTED_TYPES = {IMU_DATA: "sensor_msgs/msg/Imu", JOINT_STATES: "sensor_msgs/msg/JointState"}
+EXPECTED_TYPES = {topic: TOPIC_TYPES[topic] for topic in STREAMS}
 PROGRESS_TYPE = "lab_interfaces/msg/CalibrationProgress"
 
 

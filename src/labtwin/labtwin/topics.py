@@ -46,5 +46,6 @@ DERIVED_TOPICS = (
     (TF_STATIC, "tf2_msgs/msg/TFMessage", True),
     (TF, "tf2_msgs/msg/TFMessage", False),  # one per /joint_states (recorder_node.tf_rate_hz)
 )
+TOPIC_TYPES = {t: type_name for t, type_name, _ in RECORDED_TOPICS}
 SAMPLE_TOPICS = tuple(t for t, _, kind in RECORDED_TOPICS if kind == "sample")
 BATCH_TOPICS = tuple(t for t, _, kind in RECORDED_TOPICS if kind == "batch")
