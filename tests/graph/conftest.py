@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from harness import DATA, Harness, leased_harness
+from harness import ACCEL_DEG, DATA, RATE_DEG, Harness, leased_harness
+from labtwin.topics import JOINT_NAMES
 from labtwin_cli.runner import run
+from turntable_node.acl_controller import AclController
+from turntable_node.acl_tcp import AclServer
+from turntable_node.servo import AxisLimits, AxisServo
 
 
 def shared_run(tmp_path_factory, name: str, scenario: Path) -> Path:
@@ -49,3 +54,14 @@ def tactical_run(tmp_path_factory) -> Path:
 def ros() -> Iterator[Harness]:
     with leased_harness() as harness:
         yield harness
+
+
+@pytest.fixture
+def emulator() -> Iterator[AclServer]:
+    """The ACL emulator on a free port of 127.0.0.1, over a fast table."""
+    servos = {n: AxisServo(AxisLimits(math.radians(RATE_DEG), math.radians(ACCEL_DEG)))
+              for n in JOINT_NAMES}
+    server = AclServer(AclController(servos), port=0)
+    server.start()
+    yield server
+    server.stop()

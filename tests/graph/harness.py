@@ -1,5 +1,6 @@
 """In-process harness for node tests: real rclpy, a Context of its own per test, a
-SingleThreadedExecutor on it, discovery limited to this machine on a leased domain."""
+SingleThreadedExecutor on it, discovery limited to this machine on a leased domain; and the
+helpers and inputs several graph tests share (no test module imports another)."""
 
 from __future__ import annotations
 
@@ -13,13 +14,18 @@ from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 import yaml  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
+from lab_interfaces.msg import SampleBatch  # noqa: E402
+from labtwin import ros_common as rc  # noqa: E402
+from labtwin.estimation import BLOCKS, SENSORS  # noqa: E402
 from labtwin_cli.spawn import DomainLease, executable, nest  # noqa: E402
+from turntable_node.acl_tcp import AclServer  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -120,3 +126,81 @@ def node_processes(harness: Harness, log_dir: Path, nodes: dict[str, dict]
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+# --- what several graph tests feed and expect ------------------------------------------------
+RATE = 400.0  # the twin's sample rate in these tests
+IMU_ERRORS = {
+    "gyro.bias": [1e-5, -2e-5, 3e-5], "gyro.scale_factor": [1e-4, -2e-4, 3e-4],
+    "gyro.misalignment": [0.0, 1e-4, -2e-4, 3e-4, 0.0, -1e-4, 2e-4, -3e-4, 0.0],
+    "accel.bias": [1e-3, -2e-3, 3e-3], "accel.scale_factor": [2e-4, -1e-4, 5e-5],
+    "accel.misalignment": [0.0, -1e-4, 2e-4, 1e-4, 0.0, -3e-4, -2e-4, 3e-4, 0.0],
+}
+# A fast table for the in-process graphs, whose cost is per sample (each one a callback of one
+# executor): ramps and moves of a few hundredths of a second instead of most of a second at
+# the 500 deg/s^2 default, so the schedule is mostly its averaging windows. What these tests
+# check (lockstep, no sample lost, the estimates) does not depend on the table's limits.
+FAST_TABLE = {"max_rate_deg_s": [2000.0] * 3, "max_accel_deg_s2": [20000.0] * 3}
+
+
+def collect(node: Node, topic: str, msg_type, depth: int = 4000) -> list:
+    """Every message of `topic` that `node` (a probe, spun by the harness) receives."""
+    got: list = []
+    node.create_subscription(msg_type, topic, got.append, rc.stream_qos(depth))
+    return got
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float) -> bool:
+    """Poll `predicate` (something outside this process: a file, a process) until true, or
+    False after `timeout` s."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def zero_batch(first: int, count: int) -> SampleBatch:
+    """A /lab/foundation_state batch of `count` samples with zero attitude."""
+    zeros = np.zeros((count, 3))
+    return rc.pack_batch(SampleBatch(), first, RATE, {"attitude": (zeros, "rad")})
+
+
+def foundation_batch(first: int, count: int, rate=(0.0, 0.0, 0.0)) -> SampleBatch:
+    """A /lab/foundation_state batch as lab_env_node sends it: six (n, 3) channels, constant
+    angular rate (so zero angular acceleration), everything else zero."""
+    zeros = np.zeros((count, 3))
+    channels = {"attitude": (zeros, "rad"),
+                "angular_rate": (np.tile(np.asarray(rate, float), (count, 1)), "rad/s"),
+                "angular_acceleration": (zeros, "rad/s^2"), "position": (zeros, "m"),
+                "velocity": (zeros, "m/s"), "acceleration": (zeros, "m/s^2")}
+    return rc.pack_batch(SampleBatch(), first, RATE, channels)
+
+
+def feed(harness, publisher, first, count, done, rate=(0.0, 0.0, 0.0), batch=40,
+         timeout=10.0):
+    """Publish samples first .. first + count - 1 in batches, spin until done() (asserted
+    within `timeout` s)."""
+    for start in range(first, first + count, batch):
+        publisher.publish(foundation_batch(start, batch, rate))
+    assert harness.spin_until(done, timeout)
+
+
+def assert_recovers_truth(doc: dict, rel: float = 1e-9, abs_: float = 1e-12) -> None:
+    """results.yaml's estimates are IMU_ERRORS, the errors the tests inject."""
+    for sensor in SENSORS:
+        for block in BLOCKS:
+            got = np.array(doc[sensor][block]).ravel()
+            want = np.array(IMU_ERRORS[f"{sensor}.{block}"]).ravel()
+            np.testing.assert_allclose(got, want, rtol=rel, atol=abs_, err_msg=f"{sensor} {block}")
+
+
+# --- the ACL emulator for the driver tests ---------------------------------------------------
+RATE_DEG, ACCEL_DEG = 200.0, 2000.0  # a fast table: every move and stop well under 1 s
+
+
+def driver_params(server: AclServer, **extra: object) -> dict:
+    """acutrol_driver parameters for the emulator `server` (the `emulator` fixture)."""
+    return {"resource": f"TCPIP0::127.0.0.1::{server.port}::SOCKET", "reply_timeout_s": 0.3,
+            "reconnect_backoff_s": [0.1, 0.4], "stop_timeout_s": 3.0, "seed": 7, **extra}

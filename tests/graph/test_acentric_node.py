@@ -9,9 +9,8 @@ import math
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-from test_turntable_errors import collect, feed
 
-from harness import call, overrides
+from harness import call, collect, feed, overrides
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import MoveAxes
 from labtwin import ros_common as rc

@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ from sensor_msgs.msg import JointState
 
 import slowness
 from acutrol_driver.node import AcutrolDriver
-from harness import call, leased_harness, overrides
+from harness import ACCEL_DEG, RATE_DEG, call, driver_params, leased_harness, overrides
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
@@ -32,23 +31,7 @@ from turntable_node.servo import AxisLimits, AxisServo
 
 pytestmark = pytest.mark.graph
 
-RATE_DEG, ACCEL_DEG = 200.0, 2000.0  # a fast table: every move and stop well under 1 s
 JOINTS = list(rc.JOINT_NAMES)
-
-
-@pytest.fixture
-def emulator() -> Iterator[AclServer]:
-    servos = {n: AxisServo(AxisLimits(math.radians(RATE_DEG), math.radians(ACCEL_DEG)))
-              for n in JOINTS}
-    server = AclServer(AclController(servos), port=0)
-    server.start()
-    yield server
-    server.stop()
-
-
-def params(server: AclServer, **extra: object) -> dict:
-    return {"resource": f"TCPIP0::127.0.0.1::{server.port}::SOCKET", "reply_timeout_s": 0.3,
-            "reconnect_backoff_s": [0.1, 0.4], "stop_timeout_s": 3.0, "seed": 7, **extra}
 
 
 class Clients:
@@ -101,17 +84,18 @@ def emulated(server: AclServer) -> dict[str, tuple[str, str, float]]:
 
 def test_use_sim_time_and_bad_values_are_refused(ros, emulator):
     with pytest.raises(ParameterError, match=r"acutrol_driver: use_sim_time = true is refused"):
-        AcutrolDriver(context=ros.context, **overrides({**params(emulator), "use_sim_time": True}))
+        AcutrolDriver(context=ros.context,
+                      **overrides({**driver_params(emulator), "use_sim_time": True}))
     with pytest.raises(ParameterError, match=r"axis_map = \[1, 1, 3\]: expected three "
                                              r"distinct"):
-        AcutrolDriver(context=ros.context, **overrides({**params(emulator),
+        AcutrolDriver(context=ros.context, **overrides({**driver_params(emulator),
                                                         "axis_map": [1, 1, 3]}))
     with pytest.raises(ParameterError, match=r"unknown parameter 'poll_rate'"):
         AcutrolDriver(context=ros.context, **overrides({"poll_rate": 10.0}))
 
 
 def test_autostart_serves_the_services_and_joint_states_at_the_poll_rate(ros, emulator):
-    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(params(emulator))))
+    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     c = Clients(ros)
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
     assert c.state() == "active"
@@ -152,7 +136,7 @@ def test_autostart_serves_the_services_and_joint_states_at_the_poll_rate(ros, em
 
 
 def test_refusals_name_the_value_and_limit_or_the_controllers_report(ros, emulator):
-    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(params(emulator))))
+    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     c = Clients(ros)
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
     before = emulator.command_counts
@@ -193,7 +177,7 @@ def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
     try:
         with leased_harness() as other:
             started = other.add(AcutrolDriver(context=other.context,
-                                              **overrides(params(other_controller))))
+                                              **overrides(driver_params(other_controller))))
             other.spin_for(wait)
             assert started.state_label == "active"
             assert other_controller.command_counts["*IDN?"] == 1
@@ -201,7 +185,7 @@ def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
         other_controller.stop()
 
     driver = ros.add(AcutrolDriver(context=ros.context, **overrides(
-        params(emulator, autostart=False))))
+        driver_params(emulator, autostart=False))))
     c = Clients(ros)
     assert c.state() == "unconfigured"
     ros.spin_for(wait)
@@ -240,7 +224,7 @@ def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
 
 
 def test_a_lost_controller_is_refused_then_reconnected(ros, emulator):
-    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(params(emulator))))
+    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     c = Clients(ros)
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
     assert c.call(c.move, MoveAxes.Request(axes=[], positions=[0.5, 0.5, 0.5])).success

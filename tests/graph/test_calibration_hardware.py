@@ -13,11 +13,10 @@ import math
 import numpy as np
 import pytest
 import yaml
-from test_nodes import IMU_ERRORS
 
 import slowness
 from calibration_node.node import CalibrationNode
-from harness import node_processes, overrides
+from harness import IMU_ERRORS, node_processes, overrides
 
 DEG_H = math.radians(1 / 3600)  # rad/s per deg/h
 UG = 9.80665e-6

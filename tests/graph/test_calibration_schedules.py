@@ -9,10 +9,9 @@ import pytest
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
-from test_nodes import FAST_TABLE, IMU_ERRORS, assert_recovers_truth
 
 from calibration_node.node import CalibrationNode
-from harness import DATA, overrides
+from harness import DATA, FAST_TABLE, IMU_ERRORS, assert_recovers_truth, overrides
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from labtwin import ros_common as rc

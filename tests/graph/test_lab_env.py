@@ -8,26 +8,19 @@ import numpy as np
 import pytest
 
 import slowness
-from harness import overrides
+from harness import RATE, collect, overrides
 from lab_env_node.environment import LabEnvironment
 from lab_env_node.node import LabEnvNode, propagate
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
 
-RATE = 400.0
 WALKING = {"environment.enabled": True, "environment.ground.road.enabled": False,
            "environment.ground.subway.enabled": False,
            "environment.loads.walking.enabled": True}
 UNBALANCE = {"environment.enabled": True, "environment.ground.road.enabled": False,
              "environment.ground.subway.enabled": False,
              "environment.loads.unbalance.enabled": True}
-
-
-def collect(ros, topic):
-    got: list[SampleBatch] = []
-    ros.nodes[-1].create_subscription(SampleBatch, topic, got.append, rc.stream_qos(200))
-    return got
 
 
 def grant(ros, publisher, credit: int) -> None:
@@ -43,7 +36,9 @@ def test_the_node_publishes_the_environment_model_sample_for_sample(ros):
     ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 40, "consumers": ["calibration_node"], **WALKING})))
     probe = ros.node("probe")
-    foundation, ground = collect(ros, rc.FOUNDATION_STATE), collect(ros, rc.GROUND_MOTION)
+    probe = ros.nodes[-1]
+    foundation = collect(probe, rc.FOUNDATION_STATE, SampleBatch, 200)
+    ground = collect(probe, rc.GROUND_MOTION, SampleBatch, 200)
     credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
     for limit in (130, 133, 400):  # credits that split the batches at odd samples
         grant(ros, credit, limit)
@@ -66,7 +61,7 @@ def test_the_unbalance_load_waits_for_the_true_joint_states(ros):
     ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 40, "consumers": ["calibration_node"], **UNBALANCE})))
     probe = ros.node("probe")
-    foundation = collect(ros, rc.FOUNDATION_STATE)
+    foundation = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
     joints = probe.create_publisher(SampleBatch, rc.TRUE_JOINT_STATES, rc.stream_qos(200))
     grant(ros, probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos()), 4000)
     assert ros.spin_until(lambda: sum(b.count for b in foundation) == 40)

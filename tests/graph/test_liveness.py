@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-from test_runtime_faults import wait_for
 
+from harness import wait_for
 from labtwin.bag import BagSource
 from labtwin.sampling import sample_index
 from labtwin.topics import IMU_DATA

@@ -12,7 +12,16 @@ from sensor_msgs.msg import Imu, JointState
 
 import slowness
 from calibration_node.node import CalibrationNode
-from harness import call, overrides
+from harness import (
+    FAST_TABLE,
+    IMU_ERRORS,
+    RATE,
+    assert_recovers_truth,
+    call,
+    collect,
+    overrides,
+    zero_batch,
+)
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, ImuErrors, SampleBatch
@@ -25,38 +34,15 @@ from labtwin.params import ParameterError
 from labtwin.sampling import sample_index
 from turntable_node.node import TurntableNode
 
-RATE = 400.0
-IMU_ERRORS = {
-    "gyro.bias": [1e-5, -2e-5, 3e-5], "gyro.scale_factor": [1e-4, -2e-4, 3e-4],
-    "gyro.misalignment": [0.0, 1e-4, -2e-4, 3e-4, 0.0, -1e-4, 2e-4, -3e-4, 0.0],
-    "accel.bias": [1e-3, -2e-3, 3e-3], "accel.scale_factor": [2e-4, -1e-4, 5e-5],
-    "accel.misalignment": [0.0, -1e-4, 2e-4, 1e-4, 0.0, -3e-4, -2e-4, 3e-4, 0.0],
-}
 TINY = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 0.25, "settle_hold_s": 0.1,
         "credit_window_s": 0.25}
-# A fast table for the in-process graphs, whose cost is per sample (each one a callback of one
-# executor): ramps and moves of a few hundredths of a second instead of most of a second at
-# the 500 deg/s^2 default, so the schedule is mostly its averaging windows. What these tests
-# check (lockstep, no sample lost, the estimates) does not depend on the table's limits.
-FAST_TABLE = {"max_rate_deg_s": [2000.0] * 3, "max_accel_deg_s2": [20000.0] * 3}
 FAST = {**TINY, "rate_deg_s": 720.0}  # one turn = 0.5 s: 200 intervals, 201 samples
-
-
-def collect(harness, topic, msg_type, depth=4000):
-    got = []
-    harness.nodes[-1].create_subscription(msg_type, topic, got.append, rc.stream_qos(depth))
-    return got
-
-
-def zero_batch(first: int, count: int) -> SampleBatch:
-    zeros = np.zeros((count, 3))
-    return rc.pack_batch(SampleBatch(), first, RATE, {"attitude": (zeros, "rad")})
 
 
 def test_turntable_services_drive_the_gimbals_and_refusals_change_nothing(ros):
     ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
-    joints = collect(ros, rc.JOINT_STATES, JointState)
+    joints = collect(ros.nodes[-1], rc.JOINT_STATES, JointState)
     feed = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
     spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
     move = probe.create_client(MoveAxes, rc.SRV_MOVE)
@@ -93,7 +79,7 @@ def test_turntable_services_drive_the_gimbals_and_refusals_change_nothing(ros):
 def test_imu_applies_eq7_and_publishes_its_errors(ros):
     ros.add(ImuNode(context=ros.context, **overrides(IMU_ERRORS)))
     probe = ros.node("probe")
-    imu = collect(ros, rc.IMU_DATA, Imu)
+    imu = collect(ros.nodes[-1], rc.IMU_DATA, Imu)
     truth = []
     probe.create_subscription(ImuErrors, rc.IMU_INJECTED_ERRORS, truth.append, rc.latched_qos())
     feed = probe.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION, rc.stream_qos(200))
@@ -124,7 +110,7 @@ def test_imu_refuses_a_diagonal_misalignment(ros):
 def test_env_produces_exactly_the_credit_then_ends_the_stream(ros):
     env = ros.add(LabEnvNode(context=ros.context, **overrides({"batch_size": 40})))
     probe = ros.node("probe")
-    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
     credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
 
     def grant(calibration: int, recorder: int) -> None:
@@ -177,14 +163,6 @@ def run_calibration(ros, sim_time: bool, tmp_path, extra_env=None, schedule=TINY
     return yaml.safe_load((tmp_path / "results.yaml").read_text())
 
 
-def assert_recovers_truth(doc, rel=1e-9, abs_=1e-12):
-    for sensor in ("gyro", "accel"):
-        for block in ("bias", "scale_factor", "misalignment"):
-            got = np.array(doc[sensor][block]).ravel()
-            want = np.array(IMU_ERRORS[f"{sensor}.{block}"]).ravel()
-            np.testing.assert_allclose(got, want, rtol=rel, atol=abs_, err_msg=f"{sensor} {block}")
-
-
 def test_calibration_in_sim_time_recovers_the_injected_errors(ros, tmp_path):
     doc = run_calibration(ros, True, tmp_path, schedule=FAST, table=FAST_TABLE)
     assert_recovers_truth(doc)
@@ -234,7 +212,7 @@ def test_a_paced_env_produces_whole_blocks(ros):
     batch_size: as many messages per credit window as flat out."""
     ros.add(LabEnvNode(context=ros.context, **overrides({"batch_size": 40, "pace_rtf": 2.0})))
     probe = ros.node("probe")
-    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
     credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
     assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
     for consumer in ("calibration_node", "recorder_node"):
@@ -267,7 +245,7 @@ def test_late_matched_intermediate_subscriptions_lose_nothing(ros, tmp_path):
     for node in (calib, turntable, imu, env):
         ros.add(node)
     probe = ros.node("probe")
-    foundation = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    foundation = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
     streams = {topic: [] for topic in (rc.JOINT_STATES, rc.IMU_DATA)}
     for topic, msg_type in ((rc.JOINT_STATES, JointState), (rc.IMU_DATA, Imu)):
         probe.create_subscription(msg_type, topic, streams[topic].append,
@@ -297,7 +275,7 @@ def test_env_refuses_a_credit_window_its_batch_history_cannot_cover(ros):
     env = ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 10, "batch_topic_depth": 10})))
     probe = ros.node("probe")
-    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch, 200)
+    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
     credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
     assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
     credit.publish(FlowCredit(consumer="recorder_node", credit=90))  # 9 (+1) batches: fits

@@ -9,10 +9,9 @@ import math
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
-from test_nodes import collect, zero_batch
 
 import slowness
-from harness import call, leased_harness, overrides
+from harness import call, collect, leased_harness, overrides, zero_batch
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
@@ -35,7 +34,7 @@ def table_clients(probe):
 def test_commands_after_the_end_of_stream_are_answered_with_the_reason(ros):
     table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
-    joints = collect(ros, rc.JOINT_STATES, JointState)
+    joints = collect(ros.nodes[-1], rc.JOINT_STATES, JointState)
     feed = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
     srv = table_clients(probe)
     rate = math.radians(40.0)
@@ -105,7 +104,7 @@ def test_bad_credits_move_no_sample_and_are_counted_on_diagnostics(ros):
     env = ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 40, "batch_topic_depth": 50, "consumers": ["calibration_node"]})))
     probe = ros.node("probe")
-    batches = collect(ros, rc.FOUNDATION_STATE, SampleBatch)
+    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch)
     diagnostics: list[DiagnosticArray] = []
     probe.create_subscription(DiagnosticArray, DIAGNOSTICS, diagnostics.append,
                               rc.control_qos())

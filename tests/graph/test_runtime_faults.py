@@ -16,15 +16,10 @@ from pathlib import Path
 import pytest
 import yaml
 from sensor_msgs.msg import Imu
-from test_acutrol_driver import (
-    RATE_DEG,
-    emulator,  # noqa: F401  (the ACL emulator fixture)
-    params,
-)
 
 import slowness
 from acutrol_driver.node import AcutrolDriver
-from harness import overrides
+from harness import RATE_DEG, driver_params, overrides, wait_for
 from lab_interfaces.srv import SpinAxis
 from labtwin import ros_common as rc
 from labtwin.bag import BagSource, open_bag
@@ -67,8 +62,8 @@ def test_a_burst_of_1000_requests_to_the_twin_is_answered_in_full(ros):
     check_answers(burst(ros, client, math.radians(100.0)))
 
 
-def test_a_burst_of_1000_requests_to_the_acutrol_driver_is_answered_in_full(ros, emulator):  # noqa: F811
-    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(params(emulator))))
+def test_a_burst_of_1000_requests_to_the_acutrol_driver_is_answered_in_full(ros, emulator):
+    driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
     client = ros.node("burst").create_client(SpinAxis, rc.SRV_SPIN, qos_profile=rc.service_qos())
     check_answers(burst(ros, client, math.radians(RATE_DEG)))
@@ -147,15 +142,6 @@ def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_
 
 LABTWIN = [sys.executable, "-m", "labtwin_cli.cli"]
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
-
-
-def wait_for(predicate, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def test_one_out_dir_takes_one_run_and_a_killed_runner_is_reported_interrupted(tmp_path):

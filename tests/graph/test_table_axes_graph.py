@@ -7,10 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from test_nodes import FAST_TABLE
 
 from calibration_node.offline import calibrate_bag, calibration_params
-from harness import SCENARIOS
+from harness import FAST_TABLE, SCENARIOS
 from labtwin.bag import open_bag, typestore
 from labtwin.topics import CALIBRATION_RESULT
 from labtwin_cli.commands.study import QUICK, run_case

@@ -11,41 +11,14 @@ import pytest
 from sensor_msgs.msg import JointState
 
 import slowness
-from harness import call, overrides
+from harness import call, collect, feed, foundation_batch, overrides
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
 from turntable_node.node import TurntableNode
 
-RATE = 400.0
 ARCSEC = math.pi / 648000.0  # rad per arc second, by hand
-
-
-def collect(node, topic, msg_type, depth=4000):
-    got = []
-    node.create_subscription(msg_type, topic, got.append, rc.stream_qos(depth))
-    return got
-
-
-def foundation_batch(first: int, count: int, rate=(0.0, 0.0, 0.0)) -> SampleBatch:
-    """A /lab/foundation_state batch as lab_env_node sends it: six (n, 3) channels, constant
-    angular rate (so zero angular acceleration), everything else zero."""
-    zeros = np.zeros((count, 3))
-    channels = {"attitude": (zeros, "rad"),
-                "angular_rate": (np.tile(np.asarray(rate, float), (count, 1)), "rad/s"),
-                "angular_acceleration": (zeros, "rad/s^2"), "position": (zeros, "m"),
-                "velocity": (zeros, "m/s"), "acceleration": (zeros, "m/s^2")}
-    return rc.pack_batch(SampleBatch(), first, RATE, channels)
-
-
-def feed(harness, publisher, first, count, done, rate=(0.0, 0.0, 0.0), batch=40,
-         timeout=10.0):
-    """Publish samples first .. first + count - 1 in batches, spin until done() (asserted
-    within `timeout` s)."""
-    for start in range(first, first + count, batch):
-        publisher.publish(foundation_batch(start, batch, rate))
-    assert harness.spin_until(done, timeout)
 
 
 def true_positions(batches) -> np.ndarray:
