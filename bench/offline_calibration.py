@@ -7,7 +7,7 @@ Without --bag it first records one: `labtwin run scenarios/ideal.yaml` (the full
 six-position calibration, 2 x 245,000 per-sample messages). Target: replay >= 70% of the bare
 read's messages/s.
 
-The replay reads the bag by MCAP chunks (labtwin.bag.BagSource.batches: each chunk's messages
+The replay reads the bag by MCAP chunks (labtwin.bag_source.BagSource.batches: each chunk's messages
 located with numpy through its message index), not one message at a time through rosbags, so
 it can beat the bare rosbags read; the bench also prints that chunk read alone, so the
 replay's own cost (averaging and estimation) shows beside the reading.
@@ -27,12 +27,12 @@ TOPICS = ["/imu/data", "/joint_states"]
 
 def bare_read(bag: Path) -> tuple[int, float]:
     """Messages of the two per-sample topics read through rosbags' index, and the seconds."""
-    from labtwin import bag as bagio
+    from labtwin.bag_source import iter_raw, open_bag
 
     start = time.perf_counter()
-    reader = bagio.open_bag(bag)
+    reader = open_bag(bag)
     try:
-        count = sum(1 for _ in bagio.iter_raw(reader, TOPICS))
+        count = sum(1 for _ in iter_raw(reader, TOPICS))
     finally:
         reader.close()
     return count, time.perf_counter() - start
@@ -40,10 +40,10 @@ def bare_read(bag: Path) -> tuple[int, float]:
 
 def chunk_read(bag: Path) -> tuple[int, float]:
     """The same messages as the replay reads them (by chunks, each as bytes), and the seconds."""
-    from labtwin import bag as bagio
+    from labtwin.bag_source import BagSource
 
     start = time.perf_counter()
-    source = bagio.BagSource(bag)
+    source = BagSource(bag)
     try:
         count = sum(len(batch.raws()) for batch in source.batches(TOPICS))
     finally:

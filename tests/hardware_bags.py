@@ -5,7 +5,7 @@ Why: the twin's own bags share one sample grid (every stream stamped k / rate, l
 stamp), so they cannot show whether the offline calibration copes with what a real lab's
 bag looks like: two streams at different rates, an IMU sampling on its own drifting
 oscillator, host-timer stamps with jitter, receive-time log times, dropped, repeated and
-reordered messages, BEST_EFFORT QoS. Nothing here comes from labtwin.bag.BagWriter,
+reordered messages, BEST_EFFORT QoS. Nothing here comes from labtwin.mcap_writer.BagWriter,
 labtwin.cdr or labtwin.sampling: messages are built with rosbags' type store and written
 with rosbags' Writer; the only twin code used is the kinematics model eq (3)/(4)
 (labtwin.kinematics.uut_motion, tested on its own) and the schedule data (labtwin.schedule).
@@ -58,7 +58,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from labtwin.bag import typestore
+from labtwin.bag_types import typestore
 from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
 from labtwin.schedule import Step
 

@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from labtwin.bag import typestore
+from labtwin.bag_types import typestore
 from labtwin.topics import RECORDED_TOPICS
 
 FOXGLOVE = Path(__file__).resolve().parents[1] / "foxglove"

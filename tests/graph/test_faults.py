@@ -16,7 +16,7 @@ import yaml
 
 import slowness
 from harness import SCENARIOS
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource, iter_raw, open_bag
 from labtwin.sampling import sample_index
 from labtwin_cli import shm
 
@@ -122,9 +122,9 @@ def test_a_killed_node_is_named_the_run_fails_and_the_bag_stays_readable(tmp_pat
     # its cleaning
     locks = {p.with_name(p.name + "_el") for p in segments}
     assert [lock for lock in shm.zombies(min_age_s=0.0) if lock in locks] == []
-    reader = bagio.open_bag(out / "bag")  # closed with its index by the recorder
+    reader = open_bag(out / "bag")  # closed with its index by the recorder
     try:
-        imu = sum(1 for _ in bagio.iter_raw(reader, ["/imu/data"]))
+        imu = sum(1 for _ in iter_raw(reader, ["/imu/data"]))
     finally:
         reader.close()
     assert imu > 400 * FIRST_POSE_S / 3  # the pose done before the kill is in the bag
@@ -141,10 +141,10 @@ def test_ctrl_c_stops_every_node_closes_the_bag_and_reports_interrupted(tmp_path
     assert status(out)["status"] == "interrupted"
     assert not (out / "results.yaml").exists()
     assert not any(alive(pid) for pid in pids.values())
-    reader = bagio.open_bag(out / "bag")
+    reader = open_bag(out / "bag")
     try:
         # the pose done before the stop is in the bag
-        assert sum(1 for _ in bagio.iter_raw(reader, ["/joint_states"])) > 400 * FIRST_POSE_S / 3
+        assert sum(1 for _ in iter_raw(reader, ["/joint_states"])) > 400 * FIRST_POSE_S / 3
     finally:
         reader.close()
 
@@ -166,7 +166,7 @@ def test_a_killed_recorder_leaves_a_bag_that_recovers_what_it_recorded(tmp_path)
     assert status(out)["status"] == "failed" and not (out / "results.yaml").exists()
     produced = int(re.search(r"end of stream after (\d+) samples",
                              (out / "logs" / "lab_env_node.log").read_text()).group(1))
-    source = bagio.BagSource(out / "bag")
+    source = BagSource(out / "bag")
     assert not source.complete  # no index: the recorder never closed it
     stamps = [stamp for _, stamp, _ in source.messages(["/imu/data"])]
     indices = [sample_index(stamp, 400.0) for stamp in stamps]

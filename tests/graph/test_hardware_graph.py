@@ -27,7 +27,7 @@ import pytest
 import yaml
 
 from harness import SCENARIOS
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource
 from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES
 from labtwin_cli.cli import main as labtwin
 from labtwin_cli.run_errors import RunError
@@ -66,7 +66,7 @@ def assert_the_recording_started_first(bag: Path) -> None:
     """The bag's first /imu/data and /joint_states precede the calibration's first command
     (its first /calibration/progress): wait_for_recorder, which the runner sets."""
     first: dict[str, int] = {}
-    for topic, log_ns, _ in bagio.BagSource(bag).messages(
+    for topic, log_ns, _ in BagSource(bag).messages(
             [IMU_DATA, JOINT_STATES, CALIBRATION_PROGRESS]):
         first.setdefault(topic, log_ns)
     assert max(first[IMU_DATA], first[JOINT_STATES]) < first[CALIBRATION_PROGRESS], first
@@ -171,7 +171,7 @@ def test_a_real_lab_run_fails_loudly_when_the_controller_goes_away(tmp_path, mon
     assert sorted(p.name for p in (out / "logs").glob("*.log")) == [
         "acutrol_driver.log", "calibration_node.log", "recorder_node.log"]  # real-lab nodes
     # The bag up to the kill reads back: the driver's joint states and the remapped IMU.
-    source = bagio.BagSource(out / "bag")
+    source = BagSource(out / "bag")
     try:
         counts = {t: sum(1 for _ in source.messages([t])) for t in (IMU_DATA, JOINT_STATES)}
     finally:

@@ -23,8 +23,8 @@ from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import SpinAxis
 from lab_recorder import schema as recorder_schema
 from lab_recorder.node import RecorderNode
-from labtwin import bag as bagio
 from labtwin import ros_common as rc
+from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
 from labtwin.params import ParameterError, validate
 from turntable_node import schema as table_schema
@@ -289,7 +289,7 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
         end = time.time_ns()
         for sub in recorder.stream_subs.values():
             assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-    reader = bagio.open_bag(tmp_path / "bag")
+    reader = open_bag(tmp_path / "bag")
     logged: dict[str, list[tuple[int, int]]] = {}
     for connection, log_ns, raw in reader.messages():
         if connection.topic in (rc.IMU_DATA, rc.JOINT_STATES):

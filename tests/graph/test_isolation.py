@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from harness import DATA
-from labtwin import bag as bagio
+from labtwin.bag_source import open_bag
 from labtwin_cli import scenario_check, spawn
 from labtwin_cli.run_errors import RunError
 from labtwin_cli.spawn import DomainLease, graph_env
@@ -142,7 +142,7 @@ def test_two_runs_at_once_keep_to_their_own_domain_and_samples(tmp_path):
         assert all(doc["run"]["lost_samples"][s] == 0 for s in STREAMS), doc["run"]
         closed = round(doc["run"]["sim_time_s"] * 400)  # the last window's close + the
         assert closed < samples["/imu/data"] <= closed + 6  # lockstep slack (sequencer)
-        reader = bagio.open_bag(tmp_path / name / "bag")
+        reader = open_bag(tmp_path / name / "bag")
         counts = {topic: info.msgcount for topic, info in reader.topics.items()}
         reader.close()
         for stream in STREAMS[:2]:  # per-sample streams: one message per sample, no stranger

@@ -20,7 +20,7 @@ import pytest
 import yaml
 from test_runtime_faults import wait_for
 
-from labtwin.bag import BagSource
+from labtwin.bag_source import BagSource
 from labtwin.sampling import sample_index
 from labtwin.topics import IMU_DATA
 from labtwin_cli import run_errors, scenario_check, supervise

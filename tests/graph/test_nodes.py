@@ -18,8 +18,8 @@ from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, ImuErrors, SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis
 from lab_recorder.node import RecorderNode
-from labtwin import bag as bagio
 from labtwin import ros_common as rc
+from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
 from labtwin.params import ParameterError
 from labtwin.sampling import sample_index
@@ -222,7 +222,7 @@ def test_recorder_writes_what_it_receives_and_closes_on_end_of_stream(ros, tmp_p
         pub.publish(zero_batch(0, 3))
         pub.publish(rc.pack_batch(SampleBatch(), 3, RATE, {}))  # end of stream
     assert ros.spin_until(recorder.done.done)
-    reader = bagio.open_bag(tmp_path / "bag")
+    reader = open_bag(tmp_path / "bag")
     counts = {c.topic: c.msgcount for c in reader.connections}
     reader.close()
     assert counts[rc.IMU_DATA] == 3 and counts[rc.JOINT_STATES] == 3

@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from harness import DATA, SCENARIOS
-from labtwin import bag as bagio
+from labtwin.bag_source import open_bag
 from labtwin_cli.runner import run
 from labtwin_cli.scenario_check import flat_out, validate_scenario
 from labtwin_cli.spawn import executable
@@ -75,7 +75,7 @@ def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
     assert_no_sample_lost(doc)
     on_disk = yaml.safe_load((out / "results.yaml").read_text())
     assert on_disk["error"]["gyro"]["bias"] == doc["error"]["gyro"]["bias"]
-    reader = bagio.open_bag(out / "bag")
+    reader = open_bag(out / "bag")
     topics = {c.topic for c in reader.connections}
     reader.close()
     assert {"/clock", "/imu/injected_errors", "/calibration/result", *STREAMS} <= topics

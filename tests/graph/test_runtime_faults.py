@@ -27,7 +27,7 @@ from acutrol_driver.node import AcutrolDriver
 from harness import overrides
 from lab_interfaces.srv import SpinAxis
 from labtwin import ros_common as rc
-from labtwin.bag import BagSource, open_bag
+from labtwin.bag_source import BagSource, open_bag
 from labtwin_cli import supervise
 from labtwin_cli.scenario_check import validate_scenario
 from labtwin_cli.spawn import Launch, Proc, executable

@@ -11,7 +11,8 @@ from test_nodes import FAST_TABLE
 
 from calibration_node.offline import calibrate_bag, calibration_params
 from harness import SCENARIOS
-from labtwin.bag import open_bag, typestore
+from labtwin.bag_source import open_bag
+from labtwin.bag_types import typestore
 from labtwin.topics import CALIBRATION_RESULT
 from labtwin_cli.commands.study import QUICK, run_case
 

@@ -19,8 +19,9 @@ from sensor_msgs.msg import Imu, JointState
 import slowness
 from harness import DATA, overrides
 from lab_recorder.node import RecorderNode
-from labtwin import bag as bagio
 from labtwin import ros_common as rc
+from labtwin.bag_source import iter_raw, open_bag
+from labtwin.bag_types import typestore
 from labtwin.cdr import parse_joint_states
 from labtwin_cli.runner import run
 
@@ -31,9 +32,9 @@ H = math.sqrt(0.5)
 
 def read(bag: Path, topics: list[str]) -> dict[str, list[tuple[int, bytes]]]:
     """(log time, raw) per topic of a closed bag, in log-time order."""
-    reader = bagio.open_bag(bag)
+    reader = open_bag(bag)
     out: dict[str, list[tuple[int, bytes]]] = {t: [] for t in topics}
-    for topic, log_ns, raw in bagio.iter_raw(reader, topics):
+    for topic, log_ns, raw in iter_raw(reader, topics):
         out[topic].append((log_ns, raw))
     reader.close()
     return out
@@ -47,7 +48,7 @@ def assert_tf_follows_the_joint_states(bag: Path) -> None:
     assert len(tfs) == len(joints) > 0
     stamps, angles, _ = parse_joint_states([raw for _, raw in joints], rc.JOINT_NAMES)
     assert [t for t, _ in tfs] == [t for t, _ in joints]  # the same log times
-    store = bagio.typestore()
+    store = typestore()
     for i in np.linspace(0, len(tfs) - 1, 200).astype(int):
         msg = store.deserialize_cdr(tfs[i][1], "tf2_msgs/msg/TFMessage")
         assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == EDGES
@@ -61,7 +62,7 @@ def assert_tf_follows_the_joint_states(bag: Path) -> None:
 
 
 def latched_topics(bag: Path) -> set[str]:
-    reader = bagio.open_bag(bag)
+    reader = open_bag(bag)
     latched = {c.topic for c in reader.connections
                if [q.durability.name for q in c.ext.offered_qos_profiles] == ["TRANSIENT_LOCAL"]}
     reader.close()
@@ -83,7 +84,7 @@ def test_a_run_records_the_table_in_tf(tmp_path):
     assert len(read(bag, ["/tf"])["/tf"]) == result["run"]["samples"]["/joint_states"]
     assert latched_topics(bag) >= {"/tf_static", "/robot_description"}
 
-    store = bagio.typestore()
+    store = typestore()
     fixed = read(bag, ["/tf_static", "/robot_description"])
     assert len(fixed["/tf_static"]) == len(fixed["/robot_description"]) == 1
     static = store.deserialize_cdr(fixed["/tf_static"][0][1], "tf2_msgs/msg/TFMessage")
@@ -143,7 +144,7 @@ def test_a_wall_time_recording_has_tf_at_the_receive_times(ros, tmp_path):
     tfs = read(bag, ["/tf"])["/tf"]
     assert [t for t, _ in tfs] == [joints[i][0] for i in np.flatnonzero(first_of_slot)]
     assert all(abs(t - time.time_ns()) < 60 * 10**9 for t, _ in tfs)  # host receive times
-    store = bagio.typestore()
+    store = typestore()
     last = store.deserialize_cdr(tfs[-1][1], "tf2_msgs/msg/TFMessage").transforms
     k = int(np.flatnonzero(first_of_slot)[-1])
     assert last[0].header.stamp.sec * 10**9 + last[0].header.stamp.nanosec == stamps[k]

@@ -22,7 +22,7 @@ from calibration_node.node import CalibrationNode
 from harness import overrides, process_env
 from lab_interfaces.msg import RecorderStatus
 from lab_recorder.node import RecorderNode
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource
 from labtwin.ros_common import latched_qos
 from labtwin.streams import CATCHUP_S
 from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES, RECORDER_STATUS
@@ -221,7 +221,7 @@ def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros, tmp_path):
 def first_log_times(bag: Path) -> dict[str, int]:
     """The log time of each topic's first message in a bag."""
     first: dict[str, int] = {}
-    for topic, log_ns, _ in bagio.BagSource(bag).messages(
+    for topic, log_ns, _ in BagSource(bag).messages(
             [IMU_DATA, JOINT_STATES, CALIBRATION_PROGRESS]):
         first.setdefault(topic, log_ns)
     return first

@@ -1,6 +1,6 @@
 """`labtwin allan BAG` on paths that are not a labtwin IMU recording: one clear line on
 stderr naming what is wrong and what was expected, exit 2, nothing on stdout, no output
-directory. Real bags written with labtwin.bag.BagWriter (rosbags MCAP), no mocks."""
+directory. Real bags written with labtwin.mcap_writer.BagWriter (rosbags MCAP), no mocks."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from labtwin.bag import BagWriter, typestore
+from labtwin.bag_types import typestore
+from labtwin.mcap_writer import BagWriter
 from labtwin_cli.cli import main
 
 

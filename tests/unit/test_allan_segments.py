@@ -1,5 +1,5 @@
 """`labtwin allan BAG` on recordings with table moves, a run's scenario and results beside the
-bag, and the kalibr export. Real rosbag2 MCAP bags written with labtwin.bag.BagWriter from
+bag, and the kalibr export. Real rosbag2 MCAP bags written with labtwin.mcap_writer.BagWriter from
 rosbags-serialized templates; the IMU data are numpy white noise and random walks of known
 density, the expected deviations come from allantools applied directly to the known static
 samples (no segment finding) or from the injected densities (IEEE Std 952-1997 Annex C:
@@ -23,7 +23,7 @@ EPOCH_NS = 1_700_000_000 * NS  # host-clock stamps, as a real recording has
 
 
 def _imu_serializer():
-    from labtwin.bag import typestore
+    from labtwin.bag_types import typestore
     from labtwin.cdr import BatchSerializer, locate_double
 
     store = typestore()
@@ -44,7 +44,7 @@ def _imu_serializer():
 
 
 def _joint_serializer():
-    from labtwin.bag import typestore
+    from labtwin.bag_types import typestore
     from labtwin.cdr import BatchSerializer, locate_double
 
     store = typestore()
@@ -62,7 +62,7 @@ def _joint_serializer():
 def _write_bag(path: Path, imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
                js_t: np.ndarray | None = None, js_v: np.ndarray | None = None) -> None:
     """/imu/data (and /joint_states) at times t (s from the first IMU sample)."""
-    from labtwin.bag import BagWriter
+    from labtwin.mcap_writer import BagWriter
 
     topics = [("/imu/data", "sensor_msgs/msg/Imu")]
     if js_t is not None:

@@ -303,7 +303,7 @@ def damaged_copy(run: Path, dest: Path, damage) -> Path:
     """The run with its bag's messages passed through damage(topic, index, raw) -> raw."""
     from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-    from labtwin.bag import typestore
+    from labtwin.bag_types import typestore
 
     dest.mkdir()
     shutil.copyfile(run / "scenario.yaml", dest / "scenario.yaml")
@@ -398,7 +398,7 @@ def test_calibrate_on_fuzzed_bags_never_tracebacks(small_run, tmp_path, capsys):
             assert "labtwin calibrate: " in lines[-1] and "Error" not in lines[-1].split(":")[1]
         named += any("warning: " in ln and "chunk at byte" in ln for ln in lines)
     # the damage was seen: refused messages (1: FAILED naming the bag and message), unreadable
-    # files (2) and damaged chunks or chunk indexes named (labtwin.bag reads around them); a
+    # files (2) and damaged chunks or chunk indexes named (labtwin.bag_source reads around them); a
     # flip inside a value of a bag without chunk CRCs reads as a (wrong) number, exit 0
     assert codes.count(1) >= 10 and codes.count(2) + named >= 2, codes
 

@@ -1,5 +1,5 @@
-"""labtwin.bag.BagWriter: its fast write path gives a bag rosbags and mcap read back exactly,
-and a flushed bag survives its writer's death (issue 6)."""
+"""labtwin.mcap_writer.BagWriter: its fast write path gives a bag rosbags and mcap read back
+exactly, and a flushed bag survives its writer's death (issue 6)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,10 @@ import struct
 import numpy as np
 
 from imu_node.node import imu_serializer
-from labtwin import bag as bagio
 from labtwin import ros_common as rc
+from labtwin.bag_source import BagSource, iter_raw, open_bag
+from labtwin.mcap_chunks import iter_chunk_batches
+from labtwin.mcap_writer import BagWriter
 from labtwin.topics import IMU_DATA, RECORDED_TOPICS
 
 TOPICS = [(t, m) for t, m, _ in RECORDED_TOPICS]
@@ -26,19 +28,19 @@ def imu_messages(first: int, n: int) -> list[tuple[int, bytes]]:
 
 def test_the_fast_path_writes_a_bag_that_reads_back_exactly(tmp_path):
     messages = imu_messages(0, 3000)  # ~1.1 MB: several chunks of CHUNK_BYTES
-    writer = bagio.BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", TOPICS)
     assert writer._storage is not None  # the fast path is in use with the pinned rosbags
     for stamp, raw in messages:
         writer.write(IMU_DATA, stamp, raw)
     writer.close()
-    reader = bagio.open_bag(tmp_path / "bag")
+    reader = open_bag(tmp_path / "bag")
     try:
         assert {c.topic: c.msgcount for c in reader.connections}[IMU_DATA] == len(messages)
-        got = [(t, bytes(raw)) for _, t, raw in bagio.iter_raw(reader, [IMU_DATA])]
+        got = [(t, bytes(raw)) for _, t, raw in iter_raw(reader, [IMU_DATA])]
     finally:
         reader.close()
     assert got == messages
-    streamed = bagio.BagSource(tmp_path / "bag")
+    streamed = BagSource(tmp_path / "bag")
     assert streamed.complete
     stream = [(t, bytes(r)) for _, t, r in streamed._stream(tmp_path / "bag" / "bag.mcap",
                                                             {IMU_DATA})]
@@ -46,7 +48,7 @@ def test_the_fast_path_writes_a_bag_that_reads_back_exactly(tmp_path):
 
 
 def test_what_was_flushed_survives_the_writer_being_killed(tmp_path):
-    writer = bagio.BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", TOPICS)
     flushed, pending = imu_messages(0, 500), imu_messages(500, 40)
     for stamp, raw in flushed:
         writer.write(IMU_DATA, stamp, raw)
@@ -56,13 +58,13 @@ def test_what_was_flushed_survives_the_writer_being_killed(tmp_path):
     # what a SIGKILL leaves: the file as the OS has it, no index, no metadata.yaml
     shutil.copytree(tmp_path / "bag", tmp_path / "killed")
     writer.close()
-    source = bagio.BagSource(tmp_path / "killed")
+    source = BagSource(tmp_path / "killed")
     assert not source.complete
     got = [(t, bytes(raw)) for _, t, raw in source.messages([IMU_DATA])]
     assert got == flushed  # every flushed message, nothing half-written
 
 
-def _topic_messages(source: bagio.BagSource, topics: list[str], batches: bool
+def _topic_messages(source: BagSource, topics: list[str], batches: bool
                     ) -> dict[str, list[bytes]]:
     out: dict[str, list[bytes]] = {t: [] for t in topics}
     if batches:
@@ -76,13 +78,13 @@ def _topic_messages(source: bagio.BagSource, topics: list[str], batches: bool
 
 def test_reading_by_chunks_gives_each_topic_the_messages_rosbags_reads(tmp_path):
     imu, other = imu_messages(0, 2500), imu_messages(7, 1200)  # several chunks, interleaved
-    writer = bagio.BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", TOPICS)
     for k, (stamp, raw) in enumerate(imu):
         writer.write(IMU_DATA, stamp, raw)
         if k < len(other):
             writer.write("/uut/true_motion", other[k][0], other[k][1][:40 + k % 17])
     writer.close()
-    source = bagio.BagSource(tmp_path / "bag")
+    source = BagSource(tmp_path / "bag")
     assert [path for path, _ in source._chunk_readable_files()] == [tmp_path / "bag" / "bag.mcap"]
     topics = [IMU_DATA, "/uut/true_motion"]
     by_chunks = _topic_messages(source, topics, batches=True)
@@ -114,15 +116,15 @@ def test_chunks_without_message_indexes_and_compressed_chunks_are_read(tmp_path)
         chunks = make_reader(stream).get_summary().chunk_indexes
     assert {c.compression for c in chunks} == {"lz4"}
     assert not any(c.message_index_offsets for c in chunks)
-    batches = list(bagio.iter_chunk_batches(path, [IMU_DATA]))
+    batches = list(iter_chunk_batches(path, [IMU_DATA]))
     assert len(batches) > 3 and {b.topic for b in batches} == {IMU_DATA}
     assert [raw for b in batches for raw in b.raws()] == [raw for _, raw in messages]
 
 
 def test_write_stamped_writes_what_write_writes(tmp_path):
     messages = imu_messages(0, 1500)  # several chunks
-    one = bagio.BagWriter(tmp_path / "one", TOPICS)
-    many = bagio.BagWriter(tmp_path / "many", TOPICS)
+    one = BagWriter(tmp_path / "one", TOPICS)
+    many = BagWriter(tmp_path / "many", TOPICS)
     for stamp, raw in messages:
         one.write(IMU_DATA, stamp, raw)
     for lo in range(0, len(messages), 256):
@@ -137,7 +139,7 @@ def test_write_stamped_writes_what_write_writes(tmp_path):
     many.close()
     read = {}
     for name in ("one", "many"):
-        source = bagio.BagSource(tmp_path / name)
+        source = BagSource(tmp_path / name)
         read[name] = [(t, ts, bytes(r)) for t, ts, r in
                       source.messages([IMU_DATA, "/uut/true_motion"])]
         source.close()

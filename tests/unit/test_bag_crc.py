@@ -2,10 +2,10 @@
 data-section and summary CRCs (MCAP spec; rosbags writes 0), the files stay readable by
 rosbags, mcap (its own CRC validation) and mcap_ros2; a bit flipped inside one chunk is
 named (file, byte offset, log-time range, messages lost) and skipped by every reader in
-labtwin.bag, the other chunks read back exactly; an old bag without CRCs reads as before.
+labtwin.bag_source, the other chunks read back exactly; an old bag without CRCs reads as before.
 
 The CRCs are checked here against zlib.crc32 of the bytes as the mcap package's record
-reader (StreamReader) or a plain slice of the file gives them, never through labtwin.bag."""
+reader (StreamReader) or a plain slice of the file gives them, never through labtwin's readers."""
 
 from __future__ import annotations
 
@@ -25,8 +25,10 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from test_bag import TOPICS, imu_messages
 
-from labtwin import bag as bagio
-from labtwin.bag import BagSource, BagWarning
+from labtwin.bag_source import BagSource
+from labtwin.bag_types import BagError, BagWarning, typestore
+from labtwin.mcap_chunks import iter_chunk_batches
+from labtwin.mcap_writer import BagWriter
 from labtwin.topics import IMU_DATA, JOINT_STATES
 
 GROUPS, PER_GROUP = 5, 120  # one chunk per group (flushed), ~44 KB each
@@ -42,7 +44,7 @@ def record(path: Path) -> list[list[tuple[int, bytes]]]:
     """A bag of GROUPS chunks of /imu/data, one per group (BagWriter.flush between);
     returns the groups."""
     written = groups()
-    writer = bagio.BagWriter(path, TOPICS)
+    writer = BagWriter(path, TOPICS)
     assert writer._storage is not None  # the checksummed fast path
     for group in written:
         for stamp, raw in group:
@@ -106,7 +108,7 @@ def test_the_file_is_rosbags_own_but_for_the_crcs(tmp_path):
     written = record(tmp_path / "ours" / "bag")
     with Writer(tmp_path / "theirs" / "bag", version=9,
                 storage_plugin=StoragePlugin.MCAP) as writer:
-        store = bagio.typestore()
+        store = typestore()
         connections = {t: writer.add_connection(t, m, typestore=store) for t, m in TOPICS}
         for group in written:
             for stamp, raw in group:
@@ -156,7 +158,7 @@ def damaged(tmp_path) -> tuple[Path, int, list, list]:
 
 
 def test_a_flipped_bit_is_caught_by_the_mcap_package_and_rosbags(damaged):
-    """The CRC is real: readers that are not labtwin.bag refuse the damaged chunk too."""
+    """The CRC is real: readers that are not labtwin's refuse the damaged chunk too."""
     bag, _, _, _ = damaged
     with (bag / "bag.mcap").open("rb") as stream, pytest.raises(CRCValidationError):
         list(make_reader(stream, validate_crcs=True).iter_messages())
@@ -188,7 +190,7 @@ def test_a_damaged_chunk_is_named_and_skipped_by_every_reader(damaged):
         assert [(t, bytes(r)) for _, t, r in fresh.messages([IMU_DATA])] == kept
     fresh.close()
     with pytest.warns(BagWarning, match=f"chunk at byte {offset} "):
-        direct = [raw for b in bagio.iter_chunk_batches(bag / "bag.mcap", [IMU_DATA])
+        direct = [raw for b in iter_chunk_batches(bag / "bag.mcap", [IMU_DATA])
                   for raw in b.raws()]
     assert direct == [raw for _, raw in kept]
 
@@ -233,7 +235,7 @@ def test_a_bag_without_crcs_reads_as_before(tmp_path):
     written = groups()
     with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         connection = writer.add_connection(IMU_DATA, "sensor_msgs/msg/Imu",
-                                           typestore=bagio.typestore())
+                                           typestore=typestore())
         for group in written:
             for stamp, raw in group:
                 writer.write(connection, stamp, raw)
@@ -375,7 +377,7 @@ def test_random_bit_flips_never_give_a_wrong_message_nor_a_silent_loss(tmp_path)
                 got = (by_batches(source) if read == "batches" else
                        [(t, bytes(r)) for _, t, r in source.messages([IMU_DATA])])
                 source.close()
-            except bagio.BagError:
+            except BagError:
                 outcomes["refused"] += 1
                 continue
             it = iter(expected)
@@ -393,7 +395,7 @@ def test_messages_come_in_rosbags_order(tmp_path):
     the end of the bag): the same order as rosbags' Reader.messages, ties and chunks that
     overlap in time included."""
     imu, other = imu_messages(0, 1500), imu_messages(3, 700)
-    writer = bagio.BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", TOPICS)
     for k, (stamp, raw) in enumerate(imu):
         writer.write(IMU_DATA, stamp if k % 500 else stamp + 2_000_000_000, raw)  # late ones
         if k < len(other):

@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 from test_bag import TOPICS, imu_messages
 
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource
 from labtwin.diskspace import HEADROOM_BYTES
+from labtwin.mcap_writer import CHUNK_BYTES, BagWriter
 from labtwin.topics import IMU_DATA
 
 
@@ -25,20 +26,20 @@ def allocated(path) -> int:
 def test_a_chunk_is_closed_after_chunk_seconds_even_below_chunk_bytes(tmp_path):
     """chunk_seconds 0: every write closes its chunk (a second's wall time, at the default),
     so each message is in the file at once, far below CHUNK_BYTES."""
-    writer = bagio.BagWriter(tmp_path / "bag", TOPICS, chunk_seconds=0.0)
+    writer = BagWriter(tmp_path / "bag", TOPICS, chunk_seconds=0.0)
     mcap = tmp_path / "bag" / "bag.mcap"
     sizes = []
     for stamp, raw in imu_messages(0, 3):
         writer.write(IMU_DATA, stamp, raw)
         sizes.append(mcap.stat().st_size)
-    assert sizes[0] < sizes[1] < sizes[2] < bagio.CHUNK_BYTES
+    assert sizes[0] < sizes[1] < sizes[2] < CHUNK_BYTES
     writer.close()
-    assert [s for _, s, _ in bagio.BagSource(tmp_path / "bag").messages([IMU_DATA])] == [
+    assert [s for _, s, _ in BagSource(tmp_path / "bag").messages([IMU_DATA])] == [
         stamp for stamp, _ in imu_messages(0, 3)]
 
 
 def test_the_bag_holds_headroom_past_its_end_while_written_and_gives_it_back(tmp_path):
-    writer = bagio.BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", TOPICS)
     mcap = tmp_path / "bag" / "bag.mcap"
     if writer._room is None or not writer._room.supported:
         pytest.fail("no fast path or no fallocate here: the headroom is not exercised")
@@ -50,7 +51,7 @@ def test_the_bag_holds_headroom_past_its_end_while_written_and_gives_it_back(tmp
     assert writer.disk_full is None
     writer.close()
     assert allocated(mcap) < mcap.stat().st_size + 64 * 1024  # given back (blocks, metadata)
-    assert bagio.BagSource(tmp_path / "bag").problem is None
+    assert BagSource(tmp_path / "bag").problem is None
 
 
 FULL_DISK = """
@@ -58,10 +59,11 @@ import os, sys
 from pathlib import Path
 sys.path[:0] = [{tests!r}]
 from test_bag import TOPICS, imu_messages
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource
+from labtwin.mcap_writer import BagWriter
 from labtwin.topics import IMU_DATA
 disk = Path({disk!r})
-writer = bagio.BagWriter(disk / "bag", TOPICS, chunk_seconds=3600.0)
+writer = BagWriter(disk / "bag", TOPICS, chunk_seconds=3600.0)
 written, start = 0, 0
 fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)
 try:  # another writer takes every free byte while the bag's chunk is still in memory
@@ -79,7 +81,7 @@ for stamp, raw in imu_messages(start, 50):  # still arriving: held, then salvage
 written += 50
 writer.salvage()
 os.remove(disk / "filler")
-read = [s for _, s, _ in bagio.BagSource(disk / "bag").messages([IMU_DATA])]
+read = [s for _, s, _ in BagSource(disk / "bag").messages([IMU_DATA])]
 assert read == [s for s, _ in imu_messages(0, written)], (len(read), written)
 print(f"disk_full={{writer.disk_full}} written={{written}} read={{len(read)}}")
 """

@@ -5,7 +5,7 @@ rmw_serialize (rclpy.serialization.serialize_message, the template of the twin's
 fast path) pads a message that ends in an empty float64[] by 4 bytes; rosbags' deserializer
 refuses a message with more than 3 bytes left over. The twin therefore fills JointState.effort
 (NaN: not measured). A real driver that pre-serializes its messages the same way, with an
-empty effort, leaves those 4 bytes in its bag: labtwin.cdr, labtwin.bag and the offline
+empty effort, leaves those 4 bytes in its bag: labtwin.cdr, labtwin.bag_source and the offline
 calibration must read such a bag exactly as the unpadded one. The padded bag here is a
 realistic lab recording (tests/hardware_bags.py, serialized by rosbags, unpadded) whose
 /joint_states are re-serialized by rclpy with their empty effort.
@@ -32,8 +32,10 @@ from sensor_msgs.msg import JointState
 
 from calibration_node import offline
 from calibration_node.schema import SCHEMA
-from labtwin.bag import BagSource, chunk_summary, typestore
+from labtwin.bag_source import BagSource
+from labtwin.bag_types import typestore
 from labtwin.cdr import parse_joint_states
+from labtwin.mcap_chunks import chunk_summary
 from labtwin.params import validate
 from labtwin.schedule import builtin
 from turntable_node.node import joint_state_serializer
@@ -136,7 +138,7 @@ def test_labtwin_cdr_reads_padded_joint_states_as_the_unpadded(bags):
 
 
 def chunk_raws(bag: Path) -> list[bytes]:
-    """/joint_states as labtwin.bag's bulk path reads them (by MCAP chunks)."""
+    """/joint_states as labtwin.bag_source's bulk path reads them (by MCAP chunks)."""
     chunk_summary(next(bag.glob("*.mcap")))  # readable by chunks (else BagError)
     source = BagSource(bag)
     try:

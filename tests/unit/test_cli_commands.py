@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from labtwin.bag import BagWarning
+from labtwin.bag_types import BagWarning
 from labtwin_cli.cli import _one_line_warnings, main
 
 DEG_H = 180.0 / math.pi * 3600.0  # (deg/h) per (rad/s)
@@ -172,8 +172,9 @@ def test_allan_scenario_reads_imu_node(capsys: pytest.CaptureFixture[str],
 
 def _write_imu_bag(path: Path, gyro: np.ndarray, accel: np.ndarray, rate_hz: float) -> None:
     """rosbag2 with /imu/data built from a rosbags-serialized template (labtwin.cdr)."""
-    from labtwin.bag import BagWriter, typestore
+    from labtwin.bag_types import typestore
     from labtwin.cdr import BatchSerializer, locate_double
+    from labtwin.mcap_writer import BagWriter
 
     store = typestore()
     types = store.types

@@ -25,7 +25,7 @@ from hardware_bags import (
 from rosbags.interfaces import Connection, QosDurability, QosReliability
 from rosbags.rosbag2 import Reader
 
-from labtwin.bag import typestore
+from labtwin.bag_types import typestore
 from labtwin.schedule import builtin, six_position
 
 RATE = math.radians(90.0)  # rad/s, one turn = 4 s

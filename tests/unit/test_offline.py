@@ -1,5 +1,5 @@
-"""Offline calibration from real MCAP bags written with labtwin.bag.BagWriter: windows by the
-lockstep rule, bad input (missing path, empty dir, not a bag, missing topic, gap in a window)
+"""Offline calibration from real MCAP bags written with labtwin.mcap_writer.BagWriter: windows
+by the lockstep rule, bad input (missing path, empty dir, not a bag, missing topic, gap in a window)
 and truncated recordings (bytes cut off the end of a real .mcap, metadata.yaml gone)."""
 
 from __future__ import annotations
@@ -14,8 +14,10 @@ import yaml
 from calibration_node import offline
 from calibration_node.schema import SCHEMA
 from labtwin.angles import wrap_angle
-from labtwin.bag import BagSource, BagWriter, typestore
+from labtwin.bag_source import BagSource
+from labtwin.bag_types import typestore
 from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.mcap_writer import BagWriter
 from labtwin.params import validate
 from labtwin.sampling import sample_stamp_ns
 from labtwin.schedule import six_position

@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from imu_node.node import imu_serializer
-from labtwin import bag as bagio
 from labtwin import ros_common as rc
+from labtwin.bag_source import BagSource
+from labtwin.mcap_writer import BagWriter
 from labtwin.topics import IMU_DATA, RECORDED_TOPICS
 from labtwin_cli.results import stream_counts
 
@@ -16,7 +17,7 @@ def imu_bag(path, indices) -> None:
     stamps = rc.sample_stamp_ns(np.array(indices), 400.0)
     raws = imu_serializer("uut").build(stamps, {"angular_velocity": np.zeros((len(stamps), 3)),
                                                 "linear_acceleration": np.zeros((len(stamps), 3))})
-    writer = bagio.BagWriter(path, [(t, m) for t, m, _ in RECORDED_TOPICS])
+    writer = BagWriter(path, [(t, m) for t, m, _ in RECORDED_TOPICS])
     for stamp, raw in zip(stamps, raws):
         writer.write(IMU_DATA, int(stamp), raw)
     writer.close()
@@ -25,7 +26,7 @@ def imu_bag(path, indices) -> None:
 def test_a_reordered_stream_loses_nothing(tmp_path):
     indices = [*range(0, 50), 51, 50, *range(52, 100)]  # 50 arrived after 51
     imu_bag(tmp_path / "bag", indices)
-    source = bagio.BagSource(tmp_path / "bag")
+    source = BagSource(tmp_path / "bag")
     samples, lost = stream_counts(source, 400.0)
     source.close()
     assert samples[IMU_DATA] == 100 and lost[IMU_DATA] == 0
@@ -34,7 +35,7 @@ def test_a_reordered_stream_loses_nothing(tmp_path):
 def test_stream_counts_count_a_gap_and_a_repeat(tmp_path):
     indices = [*range(0, 10), *range(12, 3000), 50]  # 10 and 11 missing, 50 twice
     imu_bag(tmp_path / "bag", indices)
-    source = bagio.BagSource(tmp_path / "bag")
+    source = BagSource(tmp_path / "bag")
     samples, lost = stream_counts(source, 400.0)
     source.close()
     assert samples[IMU_DATA] == 2999  # 3000 - 2 + 1

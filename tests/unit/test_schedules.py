@@ -21,7 +21,7 @@ from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import Sequencer, SettleRule
 from imu_node.error_model import apply_simplified
 from labtwin.angles import wrap_angle
-from labtwin.bag import typestore
+from labtwin.bag_types import typestore
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.estimation import UnderdeterminedError, design_matrix, estimate_triad
 from labtwin.kinematics import Lab, Mount

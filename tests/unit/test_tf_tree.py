@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from labtwin import tf_tree as tt
-from labtwin.bag import typestore
+from labtwin.bag_types import typestore
 from labtwin.kinematics import JointMotion, Lab, gimbal_rates, rot_zyx
 from labtwin.topics import DERIVED_TOPICS, RECORDED_TOPICS
 from labtwin_cli.scenario_check import recorder_mount, validate_scenario

@@ -38,7 +38,8 @@ from calibration_node.plan import resolve_schedule_file
 from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import STREAMS, Event, ImuTransform, Sequencer, run_block
 from calibration_node.sequencer_setup import sequencer_from_params
-from labtwin.bag import BagError, BagSource, imu_errors_block, typestore
+from labtwin.bag_source import BagSource
+from labtwin.bag_types import BagError, imu_errors_block, typestore
 from labtwin.cdr import CdrError
 from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.params import ParameterError, load_scenario, validate

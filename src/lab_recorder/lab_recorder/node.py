@@ -2,8 +2,8 @@
 with MCAP storage, passing the serialized messages through as they arrive (raw subscriptions:
 no decode/encode). Grants flow credit like any final consumer, so the clock never runs ahead
 of what has been written by more than `credit_window_s`. The bag is flushed every
-`flush_period_s` of wall time (at least every bag.CHUNK_SECONDS), so a SIGKILL loses at most
-that much (labtwin.bag.BagSource reads such a bag back). A disk that fills loses nothing
+`flush_period_s` of wall time (at least every mcap_writer.CHUNK_SECONDS), so a SIGKILL loses at most
+that much (labtwin.bag_source.BagSource reads such a bag back). A disk that fills loses nothing
 received before: the bag's headroom takes what is in memory (BagWriter.salvage).
 
 Per-sample messages are held in a list per topic and written WRITE_BATCH at a time
@@ -35,10 +35,10 @@ from lab_interfaces.msg import FlowCredit, RecorderStatus
 from lab_recorder.robot_tf import RobotTf
 from lab_recorder.schema import SCHEMA, credit_window_samples, validate_extra
 from labtwin import ros_common as rc
-from labtwin.bag import CHUNK_SECONDS, BagWriter
 from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.diskspace import EXIT_DISK_FULL, disk_error
+from labtwin.mcap_writer import CHUNK_SECONDS, BagWriter
 from labtwin.sampling import sample_index
 from labtwin.topics import BATCH_TOPICS, DERIVED_TOPICS, JOINT_STATES, SAMPLE_TOPICS
 
@@ -86,7 +86,8 @@ class RecorderNode(Node):
                                                 rc.latched_qos())
         self.status_streams: list[str] = []  # per-sample topics with a message in the bag
         rc.steady_timer(self, 0.1, self.housekeeping)
-        # A killed recorder keeps every chunk closed before its death (labtwin.bag.BagWriter).
+        # A killed recorder keeps every chunk closed before its death
+        # (labtwin.mcap_writer.BagWriter).
         rc.steady_timer(self, min(self.p["flush_period_s"], CHUNK_SECONDS), self.flush)
         self.batch_samples = dict.fromkeys(BATCH_TOPICS, 0)  # received (diagnostics)
         self.unmatched: list[str] = []  # stream topics whose publishers' QoS matches not
@@ -280,7 +281,7 @@ class RecorderNode(Node):
         (writer.disk_full): every message held is written into it (salvage). A write that
         failed itself (ENOSPC, EDQUOT, EFBIG: no headroom on this filesystem, or a file size
         limit) leaves the bag its whole chunks. Either way no summary is written
-        (labtwin.bag.BagSource reads such a bag)."""
+        (labtwin.bag_source.BagSource reads such a bag)."""
         try:
             write(*args)
         except OSError as exc:

@@ -19,8 +19,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String
 
 from labtwin import ros_common as rc
-from labtwin.bag import BagWriter, typestore
+from labtwin.bag_types import typestore
 from labtwin.cdr import CdrError, parse_joint_states
+from labtwin.mcap_writer import BagWriter
 from labtwin.tf_tree import (
     JOINT_NAMES,
     JointTfSerializer,

@@ -4,7 +4,7 @@ runner and the recorder share it.
 
 ENOSPC (no space left), EDQUOT (quota) and EFBIG (file size limit, RLIMIT_FSIZE: CPython
 ignores SIGXFSZ, so the write fails instead of killing the process) all end a recording the
-same way: the bag keeps its whole chunks (labtwin.bag.BagSource reads such a bag).
+same way: the bag keeps its whole chunks (labtwin.bag_source.BagSource reads such a bag).
 
 `Headroom`: blocks a writer holds ahead of its file's end, so that what it still has in memory
 lands when another writer takes every free byte (the runner's once-a-second check is too
@@ -48,7 +48,7 @@ def mib(n: float) -> str:
 
 
 HEADROOM_BYTES = 4 * 1024 * 1024  # a bag's blocks ahead of its end: what it holds in memory
-# (a chunk of labtwin.bag.CHUNK_BYTES, the recorder's held messages) fits in half of it
+# (a chunk of labtwin.mcap_writer.CHUNK_BYTES, the recorder's held messages) fits in half of it
 FALLOC_FL_KEEP_SIZE = 0x01
 
 

@@ -34,7 +34,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 
 
 def _one_line_warnings(command: str) -> None:
-    """Warnings the commands raise for the user (labtwin.bag.BagWarning: a damaged chunk
+    """Warnings the commands raise for the user (labtwin.bag_types.BagWarning: a damaged chunk
     skipped) as one line each, `labtwin <command>: warning: ...`, not Python's two-line form
     with the source line."""
     def show(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource, iter_batches
 from labtwin.topics import TRUE_UUT_MOTION
 from labtwin.units import DEG_H_PER_RAD_S, MG
 
@@ -22,11 +22,11 @@ RATE, FORCE = "disturbance_angular_rate", "disturbance_specific_force"
 MG_PER_M_S2 = 1.0 / MG  # mg per (m/s^2)
 
 
-def read_disturbance(source: bagio.BagSource) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def read_disturbance(source: BagSource) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run; None when the bag's
     true-motion stream carries no disturbance channels."""
     times, rates, forces = [], [], []
-    for first, rate_hz, channels in bagio.iter_batches(source, TRUE_UUT_MOTION):
+    for first, rate_hz, channels in iter_batches(source, TRUE_UUT_MOTION):
         if RATE not in channels or FORCE not in channels:
             return None
         times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
@@ -70,7 +70,7 @@ def plot(time_s: np.ndarray, rate_dph: np.ndarray, accel_mg: np.ndarray, path: P
 
 def report(bag_dir: Path, out: Path, title: str) -> dict | None:
     """The `environment` block (and environment.png when the lab moved), or None."""
-    source = bagio.BagSource(bag_dir)
+    source = BagSource(bag_dir)
     try:
         data = read_disturbance(source)
     finally:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource, iter_batches
 from labtwin.cdr import parse_imu
 from labtwin.estimation import BLOCKS, estimate_triad
 from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
@@ -54,11 +54,11 @@ def _trapezoid_weights(index: np.ndarray, lo: int, hi: int) -> np.ndarray:
     return np.where((index == lo) | (index == hi), 0.5, 1.0)
 
 
-def _true_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]) -> list[np.ndarray]:
+def _true_means(source: BagSource, windows: list[tuple[str, int, int]]) -> list[np.ndarray]:
     """Mean true angular rate (rate poses) or specific force (static poses) per window."""
     sums = [np.zeros(3) for _ in windows]
     counts = [0] * len(windows)
-    for first, _, channels in bagio.iter_batches(source, TRUE_UUT_MOTION):
+    for first, _, channels in iter_batches(source, TRUE_UUT_MOTION):
         last = first + len(channels["angular_rate"]) - 1
         for w, (kind, lo, hi) in enumerate(windows):
             if hi < first or lo > last:
@@ -71,7 +71,7 @@ def _true_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]) ->
     return [s / c if c else s * np.nan for s, c in zip(sums, counts)]
 
 
-def _measured_means(source: bagio.BagSource, windows: list[tuple[str, int, int]],
+def _measured_means(source: BagSource, windows: list[tuple[str, int, int]],
                     rate_hz: float) -> list[np.ndarray]:
     """Mean IMU output per window (gyro for rate poses, accelerometer for static poses)."""
     raws: list[list[bytes]] = [[] for _ in windows]
@@ -94,7 +94,7 @@ def _measured_means(source: bagio.BagSource, windows: list[tuple[str, int, int]]
 def true_motion_calibration(bag_dir: Path, results: dict) -> dict:
     """gyro / accel estimates (bias, scale_factor, misalignment) from the true motion."""
     windows = _windows(results)
-    source = bagio.BagSource(bag_dir)
+    source = BagSource(bag_dir)
     try:
         truth = _true_means(source, windows)
         measured = _measured_means(source, windows, results["run"]["sample_rate_hz"])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource, iter_batches
 from labtwin.estimation import BLOCKS, SENSORS
 from labtwin.params import load_scenario
 from labtwin.topics import TRUE_UUT_MOTION
@@ -104,11 +104,11 @@ def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    source = bagio.BagSource(bag_dir)
+    source = BagSource(bag_dir)
     try:
         batches = [((first + np.arange(len(ch["angular_rate"]))) / rate_hz, ch["angular_rate"],
                     ch["specific_force"])
-                   for first, rate_hz, ch in bagio.iter_batches(source, TRUE_UUT_MOTION)]
+                   for first, rate_hz, ch in iter_batches(source, TRUE_UUT_MOTION)]
     finally:
         source.close()
     if not batches:
@@ -150,7 +150,7 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     pose = max(static, key=lambda p: p["samples"])
     rate = doc["run"]["sample_rate_hz"]
     first = round(pose["start_time_s"] * rate)
-    source = bagio.BagSource(bag_dir)
+    source = BagSource(bag_dir)
     try:
         raws = []
         for batch in source.batches([IMU_DATA]):

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from labtwin import bag as bagio
+from labtwin.bag_source import BagSource
+from labtwin.bag_types import imu_errors_block
 from labtwin.cdr import parse_batch_header
 from labtwin.estimation import BLOCKS, SENSORS
 from labtwin.sampling import IndexCount
@@ -27,17 +28,17 @@ class ResultsError(RuntimeError):
     """The run left no valid calibration to report."""
 
 
-def injected_errors(source: bagio.BagSource) -> dict | None:
+def injected_errors(source: BagSource) -> dict | None:
     """truth block from the first /imu/injected_errors message, or None if not recorded."""
     for _, _, raw in source.messages([IMU_INJECTED_ERRORS]):
-        return bagio.imu_errors_block(raw)
+        return imu_errors_block(raw)
     return None
 
 
-def stream_counts(source: bagio.BagSource, rate_hz: float) -> tuple[dict, dict]:
+def stream_counts(source: BagSource, rate_hz: float) -> tuple[dict, dict]:
     """Samples per stream and how many are missing or repeated between the first and last
     (labtwin.sampling.IndexCount, as the offline replay counts; read by chunks:
-    labtwin.bag.BagSource.batches)."""
+    labtwin.bag_source.BagSource.batches)."""
     counts = {t: IndexCount() for t in SAMPLE_TOPICS + BATCH_TOPICS}
     for batch in source.batches(list(counts)):
         if batch.topic in SAMPLE_TOPICS:
@@ -59,7 +60,7 @@ def assemble(calibration_yaml: Path, bag_dir: Path, scenario: Path, seed: int | 
     if not calibration_yaml.is_file():
         raise ResultsError(f"the calibration node wrote no {calibration_yaml.name}")
     doc = yaml.safe_load(calibration_yaml.read_text())
-    source = bagio.BagSource(bag_dir)
+    source = BagSource(bag_dir)
     try:
         truth = injected_errors(source)
         samples, lost = stream_counts(source, doc["run"]["sample_rate_hz"])

@@ -119,7 +119,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def classify(path: str | None) -> str:
     """'synthetic' (no path), 'scenario' (a .yaml/.yml path that is no directory), else 'bag'
-    (labtwin.bag.BagSource then names whatever is wrong with the path)."""
+    (labtwin.bag_source.BagSource then names whatever is wrong with the path)."""
     if path is None:
         return "synthetic"
     p = Path(path)
@@ -225,9 +225,10 @@ class Recording:
 
 def read_bag(path: str) -> Recording:
     """The IMU samples and joint velocities of a bag; a bag killed before its index is
-    streamed (labtwin.bag.BagSource). AllanError/BagError, one line, for anything not such
+    streamed (labtwin.bag_source.BagSource). AllanError/BagError, one line, for anything not such
     a bag."""
-    from labtwin.bag import BagError, BagSource
+    from labtwin.bag_source import BagSource
+    from labtwin.bag_types import BagError
 
     try:
         source = BagSource(path, warn=False)  # damaged chunks: in the notes
@@ -293,7 +294,7 @@ def _not_imu_bag(path: str, types: dict[str, str]) -> str:
 def _parse_streams(batches: Iterable[Any]) -> tuple[
         tuple[np.ndarray, ...], tuple[np.ndarray, ...] | None, str | None]:
     """(IMU stamps, gyro, accel), (joint stamps, positions, velocities) or None, and a note
-    when the joint states cannot be used, from labtwin.bag.MessageBatch es (read by MCAP
+    when the joint states cannot be used, from labtwin.bag_batches.MessageBatch es (read by MCAP
     chunks); labtwin.cdr parsers in blocks of about PARSE_BLOCK messages, so a 2 h recording
     never sits in memory as Python bytes objects."""
     from labtwin.cdr import CdrError, parse_imu, parse_joint_states
