@@ -1,5 +1,5 @@
 """A bag's IMU recording as arrays: the /imu/data stamps, gyro and accel samples and the
-/joint_states velocities, each in stamp order, read by MCAP chunks (labtwin.bag.BagSource,
+/joint_states velocities, each in stamp order, read by MCAP chunks (labtwin.bag_source.BagSource,
 a bag killed before its index streamed) with the labtwin.cdr parsers. No rclpy.
 """
 
@@ -24,7 +24,7 @@ class RecordingError(ValueError):
 
 
 class NotABagError(RecordingError):
-    """A path labtwin.bag.BagSource refuses: missing, empty or not a rosbag2 bag."""
+    """A path labtwin.bag_source.BagSource refuses: missing, empty or not a rosbag2 bag."""
 
 
 @dataclass
@@ -48,9 +48,10 @@ class Recording:
 
 def read_bag(path: str) -> Recording:
     """The IMU samples (at least MIN_SAMPLES) and joint velocities of a bag; a bag killed
-    before its index is streamed (labtwin.bag.BagSource). NotABagError for a path that is no
+    before its index is streamed (labtwin.bag_source.BagSource). NotABagError for a path that is no
     bag, RecordingError/BagError, one line, for a bag without such a recording."""
-    from labtwin.bag import BagError, BagSource
+    from labtwin.bag_source import BagSource
+    from labtwin.bag_types import BagError
 
     try:
         source = BagSource(path, warn=False)  # damaged chunks: in the notes
@@ -114,7 +115,7 @@ def _not_imu_bag(path: str, types: dict[str, str]) -> str:
 def _parse_streams(batches: Iterable[Any]) -> tuple[
         tuple[np.ndarray, ...], tuple[np.ndarray, ...] | None, str | None]:
     """(IMU stamps, gyro, accel), (joint stamps, positions, velocities) or None, and a note
-    when the joint states cannot be used, from labtwin.bag.MessageBatch es (read by MCAP
+    when the joint states cannot be used, from labtwin.bag_batches.MessageBatch es (read by MCAP
     chunks); labtwin.cdr parsers in blocks of about PARSE_BLOCK messages, so a 2 h recording
     never sits in memory as Python bytes objects."""
     from labtwin.cdr import CdrError, parse_imu, parse_joint_states

@@ -99,7 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def classify(path: str | None) -> str:
     """'synthetic' (no path), 'scenario' (a .yaml/.yml path that is no directory), else 'bag'
-    (labtwin.bag.BagSource then names whatever is wrong with the path)."""
+    (labtwin.bag_source.BagSource then names whatever is wrong with the path)."""
     if path is None:
         return "synthetic"
     p = Path(path)
