@@ -6,29 +6,17 @@ from __future__ import annotations
 import shutil
 import struct
 
-import numpy as np
+from bag_inputs import ALL_TOPICS, imu_messages
 
-from imu_node.node import imu_serializer
-from labtwin import ros_common as rc
 from labtwin.bag_source import BagSource, iter_raw, open_bag
 from labtwin.mcap_chunks import iter_chunk_batches
 from labtwin.mcap_writer import BagWriter
-from labtwin.topics import IMU_DATA, RECORDED_TOPICS
-
-TOPICS = [(t, m) for t, m, _ in RECORDED_TOPICS]
-
-
-def imu_messages(first: int, n: int) -> list[tuple[int, bytes]]:
-    stamps = rc.sample_stamp_ns(first + np.arange(n), 400.0)
-    rng = np.random.default_rng(first)
-    bufs = imu_serializer("uut").build(stamps, {"angular_velocity": rng.normal(size=(n, 3)),
-                                                "linear_acceleration": rng.normal(size=(n, 3))})
-    return [(int(s), bytes(b)) for s, b in zip(stamps, bufs)]
+from labtwin.topics import IMU_DATA
 
 
 def test_the_fast_path_writes_a_bag_that_reads_back_exactly(tmp_path):
     messages = imu_messages(0, 3000)  # ~1.1 MB: several chunks of CHUNK_BYTES
-    writer = BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", ALL_TOPICS)
     assert writer._storage is not None  # the fast path is in use with the pinned rosbags
     for stamp, raw in messages:
         writer.write(IMU_DATA, stamp, raw)
@@ -48,7 +36,7 @@ def test_the_fast_path_writes_a_bag_that_reads_back_exactly(tmp_path):
 
 
 def test_what_was_flushed_survives_the_writer_being_killed(tmp_path):
-    writer = BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", ALL_TOPICS)
     flushed, pending = imu_messages(0, 500), imu_messages(500, 40)
     for stamp, raw in flushed:
         writer.write(IMU_DATA, stamp, raw)
@@ -78,7 +66,7 @@ def _topic_messages(source: BagSource, topics: list[str], batches: bool
 
 def test_reading_by_chunks_gives_each_topic_the_messages_rosbags_reads(tmp_path):
     imu, other = imu_messages(0, 2500), imu_messages(7, 1200)  # several chunks, interleaved
-    writer = BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", ALL_TOPICS)
     for k, (stamp, raw) in enumerate(imu):
         writer.write(IMU_DATA, stamp, raw)
         if k < len(other):
@@ -123,8 +111,8 @@ def test_chunks_without_message_indexes_and_compressed_chunks_are_read(tmp_path)
 
 def test_write_stamped_writes_what_write_writes(tmp_path):
     messages = imu_messages(0, 1500)  # several chunks
-    one = BagWriter(tmp_path / "one", TOPICS)
-    many = BagWriter(tmp_path / "many", TOPICS)
+    one = BagWriter(tmp_path / "one", ALL_TOPICS)
+    many = BagWriter(tmp_path / "many", ALL_TOPICS)
     for stamp, raw in messages:
         one.write(IMU_DATA, stamp, raw)
     for lo in range(0, len(messages), 256):

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_inputs import ALL_TOPICS, imu_messages
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import Chunk, DataEnd, Footer
 from mcap.stream_reader import CRCValidationError, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
-from test_bag import TOPICS, imu_messages
 
 from labtwin.bag_source import BagSource
 from labtwin.bag_types import BagError, BagWarning, typestore
@@ -44,7 +44,7 @@ def record(path: Path) -> list[list[tuple[int, bytes]]]:
     """A bag of GROUPS chunks of /imu/data, one per group (BagWriter.flush between);
     returns the groups."""
     written = groups()
-    writer = BagWriter(path, TOPICS)
+    writer = BagWriter(path, ALL_TOPICS)
     assert writer._storage is not None  # the checksummed fast path
     for group in written:
         for stamp, raw in group:
@@ -109,7 +109,7 @@ def test_the_file_is_rosbags_own_but_for_the_crcs(tmp_path):
     with Writer(tmp_path / "theirs" / "bag", version=9,
                 storage_plugin=StoragePlugin.MCAP) as writer:
         store = typestore()
-        connections = {t: writer.add_connection(t, m, typestore=store) for t, m in TOPICS}
+        connections = {t: writer.add_connection(t, m, typestore=store) for t, m in ALL_TOPICS}
         for group in written:
             for stamp, raw in group:
                 writer.write(connections[IMU_DATA], stamp, raw)
@@ -273,9 +273,9 @@ def test_labtwin_calibrate_names_the_damaged_chunk_and_the_pose_it_empties(tmp_p
     refused by the existing missing-data rule (a gap of exactly the chunk's time range),
     results.yaml says partial and lists it."""
     import yaml
+    from bag_inputs import RATE, scenario_next_to, write_bag
     from mcap.records import Message
     from mcap.stream_reader import breakup_chunk
-    from test_offline import RATE, scenario_next_to, write_bag
 
     from labtwin_cli.cli import main
 
@@ -395,7 +395,7 @@ def test_messages_come_in_rosbags_order(tmp_path):
     the end of the bag): the same order as rosbags' Reader.messages, ties and chunks that
     overlap in time included."""
     imu, other = imu_messages(0, 1500), imu_messages(3, 700)
-    writer = BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", ALL_TOPICS)
     for k, (stamp, raw) in enumerate(imu):
         writer.write(IMU_DATA, stamp if k % 500 else stamp + 2_000_000_000, raw)  # late ones
         if k < len(other):

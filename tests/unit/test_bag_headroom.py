@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from test_bag import TOPICS, imu_messages
+from bag_inputs import ALL_TOPICS, imu_messages
 
 from labtwin.bag_source import BagSource
 from labtwin.diskspace import HEADROOM_BYTES
@@ -26,7 +26,7 @@ def allocated(path) -> int:
 def test_a_chunk_is_closed_after_chunk_seconds_even_below_chunk_bytes(tmp_path):
     """chunk_seconds 0: every write closes its chunk (a second's wall time, at the default),
     so each message is in the file at once, far below CHUNK_BYTES."""
-    writer = BagWriter(tmp_path / "bag", TOPICS, chunk_seconds=0.0)
+    writer = BagWriter(tmp_path / "bag", ALL_TOPICS, chunk_seconds=0.0)
     mcap = tmp_path / "bag" / "bag.mcap"
     sizes = []
     for stamp, raw in imu_messages(0, 3):
@@ -39,7 +39,7 @@ def test_a_chunk_is_closed_after_chunk_seconds_even_below_chunk_bytes(tmp_path):
 
 
 def test_the_bag_holds_headroom_past_its_end_while_written_and_gives_it_back(tmp_path):
-    writer = BagWriter(tmp_path / "bag", TOPICS)
+    writer = BagWriter(tmp_path / "bag", ALL_TOPICS)
     mcap = tmp_path / "bag" / "bag.mcap"
     if writer._room is None or not writer._room.supported:
         pytest.fail("no fast path or no fallocate here: the headroom is not exercised")
@@ -58,12 +58,12 @@ FULL_DISK = """
 import os, sys
 from pathlib import Path
 sys.path[:0] = [{tests!r}]
-from test_bag import TOPICS, imu_messages
+from bag_inputs import ALL_TOPICS, imu_messages
 from labtwin.bag_source import BagSource
 from labtwin.mcap_writer import BagWriter
 from labtwin.topics import IMU_DATA
 disk = Path({disk!r})
-writer = BagWriter(disk / "bag", TOPICS, chunk_seconds=3600.0)
+writer = BagWriter(disk / "bag", ALL_TOPICS, chunk_seconds=3600.0)
 written, start = 0, 0
 fd = os.open(disk / "filler", os.O_WRONLY | os.O_CREAT)
 try:  # another writer takes every free byte while the bag's chunk is still in memory

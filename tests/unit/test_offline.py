@@ -4,80 +4,26 @@ and truncated recordings (bytes cut off the end of a real .mcap, metadata.yaml g
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from bag_inputs import (
+    BIAS,
+    HOLD,
+    RATE,
+    SIX_POSITION_TOPICS,
+    WINDOW,
+    params,
+    scenario_next_to,
+    write_bag,
+)
 
 from calibration_node import offline
-from calibration_node.schema import SCHEMA
-from labtwin.angles import wrap_angle
 from labtwin.bag_source import BagSource
-from labtwin.bag_types import typestore
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
-from labtwin.mcap_writer import BagWriter
-from labtwin.params import validate
-from labtwin.sampling import sample_stamp_ns
-from labtwin.schedule import six_position
-from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_NAMES, JOINT_STATES
+from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES
 from labtwin_cli.cli import main
-
-RATE = 400.0
-HOLD = 40  # settle_hold_s 0.1 s
-WINDOW = 100  # static_window_s 0.25 s
-BIAS = np.array([1e-3, -2e-3, 3e-3])  # accelerometer bias injected into the generated bag
-PARAMS = {"schedule": "six_position", "static_window_s": WINDOW / RATE,
-          "settle_hold_s": HOLD / RATE}
-TOPICS = [(IMU_DATA, "sensor_msgs/msg/Imu"), (JOINT_STATES, "sensor_msgs/msg/JointState"),
-          (IMU_INJECTED_ERRORS, "lab_interfaces/msg/ImuErrors")]
-
-
-def params(**extra) -> dict:
-    return validate("calibration_node", SCHEMA, {**PARAMS, **extra})
-
-
-def _time(stamp_ns: int):
-    sec, nsec = divmod(int(stamp_ns), 10**9)
-    return typestore().types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
-
-
-def _header(stamp_ns: int, frame: str):
-    return typestore().types["std_msgs/msg/Header"](stamp=_time(stamp_ns), frame_id=frame)
-
-
-def imu_cdr(stamp_ns: int, omega: np.ndarray, force: np.ndarray) -> bytes:
-    t = typestore().types
-    vec = t["geometry_msgs/msg/Vector3"]
-    cov = np.zeros(9)
-    msg = t["sensor_msgs/msg/Imu"](
-        header=_header(stamp_ns, "uut"), orientation=t["geometry_msgs/msg/Quaternion"](
-            x=0.0, y=0.0, z=0.0, w=1.0),
-        orientation_covariance=np.array([-1.0, *[0.0] * 8]),
-        angular_velocity=vec(x=omega[0], y=omega[1], z=omega[2]), angular_velocity_covariance=cov,
-        linear_acceleration=vec(x=force[0], y=force[1], z=force[2]),
-        linear_acceleration_covariance=cov)
-    return bytes(typestore().serialize_cdr(msg, "sensor_msgs/msg/Imu"))
-
-
-def joints_cdr(stamp_ns: int, position: np.ndarray, names=JOINT_NAMES) -> bytes:
-    msg = typestore().types["sensor_msgs/msg/JointState"](
-        header=_header(stamp_ns, "turntable_base"), name=list(names),
-        position=np.asarray(wrap_angle(position), dtype=float), velocity=np.zeros(3),
-        effort=np.zeros(0))
-    return bytes(typestore().serialize_cdr(msg, "sensor_msgs/msg/JointState"))
-
-
-def errors_cdr() -> bytes:
-    t = typestore().types
-    zero = t["lab_interfaces/msg/SensorErrors"](bias=np.zeros(3), scale_factor=np.zeros(3),
-                                                misalignment=np.zeros(9))
-    accel = t["lab_interfaces/msg/SensorErrors"](bias=BIAS, scale_factor=np.zeros(3),
-                                                 misalignment=np.zeros(9))
-    msg = t["lab_interfaces/msg/ImuErrors"](header=_header(0, ""), gyro=zero, accel=accel)
-    return bytes(typestore().serialize_cdr(msg, "lab_interfaces/msg/ImuErrors"))
-
 
 SLACK = 4  # lockstep.lockstep_slack of these short windows
 
@@ -95,40 +41,6 @@ def expected_windows(window: int = WINDOW, steps: int = 6, lockstep: bool = Fals
         out.append((lo, lo + window))
         after = lo + window + (SLACK - 1 if lockstep else 0)
     return out
-
-
-def write_bag(path: Path, *, window: int = WINDOW, drop: set[tuple[str, int]] = frozenset(),
-              topics=TOPICS, tail: int = 20, names=JOINT_NAMES, joints_late: bool = False
-              ) -> list[tuple[str, int, bytes]]:
-    """A static six-position run of an ideal table (each pose reached at its command sample)
-    and an IMU with only an accelerometer bias; `drop` removes (topic, sample) pairs;
-    `joints_late` writes every joint state after the last IMU sample (as a recorder that
-    logs receive time might). Returns what was written, in write order."""
-    p = params(static_window_s=window / RATE)
-    lab = Lab(math.radians(p["survey.latitude_deg"]), p["survey.gravity"])
-    mount = Mount(np.eye(3), np.zeros(3))
-    poses = [np.array([s.positions[a] for a in JOINT_NAMES])
-             for s in six_position(window / RATE)]
-    n_pose = HOLD + window
-    kept = {t for t, _ in topics}
-    writer, written = BagWriter(path, topics), []
-    if IMU_INJECTED_ERRORS in kept:
-        written.append((IMU_INJECTED_ERRORS, 0, errors_cdr()))
-    zeros = np.zeros((len(poses), 3))
-    omega, force = uut_motion(JointMotion(np.array(poses), zeros, zeros), lab, mount)
-    for k in range(len(poses) * n_pose + tail):
-        i = min(k // n_pose, len(poses) - 1)
-        stamp = int(sample_stamp_ns(k, RATE))
-        for topic, raw in ((JOINT_STATES, joints_cdr(stamp, poses[i], names)),
-                           (IMU_DATA, imu_cdr(stamp, omega[i], force[i] + BIAS))):
-            if topic in kept and (topic, k) not in drop:
-                written.append((topic, stamp, raw))
-    if joints_late:
-        written.sort(key=lambda message: message[0] == JOINT_STATES)
-    for topic, stamp, raw in written:
-        writer.write(topic, stamp, raw)
-    writer.close()
-    return written
 
 
 def starts(doc: dict) -> list[int]:
@@ -233,7 +145,7 @@ def test_bad_bag_paths_give_one_clear_line(tmp_path, capsys, case):
 
 @pytest.mark.parametrize("missing", [IMU_DATA, JOINT_STATES])
 def test_bag_without_a_stream_is_refused(tmp_path, missing):
-    write_bag(tmp_path / "bag", topics=[t for t in TOPICS if t[0] != missing])
+    write_bag(tmp_path / "bag", topics=[t for t in SIX_POSITION_TOPICS if t[0] != missing])
     with pytest.raises(offline.OfflineError, match=f"has no {missing} topic: expected"):
         offline.calibrate_bag(tmp_path / "bag", params())
 
@@ -242,14 +154,6 @@ def test_bag_of_another_robot_names_the_joints(tmp_path):
     write_bag(tmp_path / "bag", names=("a", "b", "c"))
     with pytest.raises(offline.OfflineError, match=r"names \['a', 'b', 'c'\], expected"):
         offline.calibrate_bag(tmp_path / "bag", params())
-
-
-def scenario_next_to(bag: Path, window: int) -> None:
-    """The run's copy of the scenario, where `labtwin calibrate` looks by default."""
-    block = {"schedule": "six_position", "static_window_s": window / RATE,
-             "settle_hold_s": HOLD / RATE}
-    (bag.parent / "scenario.yaml").write_text(yaml.safe_dump(
-        {"calibration_node": {"ros__parameters": block}}))
 
 
 def test_a_wrong_nominal_rate_is_named(tmp_path):
