@@ -4,7 +4,7 @@ SCENARIO ?= scenarios/ideal.yaml
 OUT ?= runs/$(basename $(notdir $(SCENARIO)))
 PYTEST_ARGS ?=
 
-.PHONY: install run test lint bench clean
+.PHONY: install run test lint docs bench clean
 
 install:
 	@bash scripts/install.sh
@@ -18,6 +18,9 @@ test: install
 
 lint: install
 	$(VENV)/bin/ruff check src tests bench
+
+docs: install
+	$(VENV)/bin/python -m labtwin_cli.parameters_doc > docs/parameters.md
 
 bench: install
 	$(VENV)/bin/python bench/graph_rtf.py
