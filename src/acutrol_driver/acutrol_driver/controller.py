@@ -17,6 +17,14 @@ from dataclasses import dataclass, replace
 from acutrol_driver import acl
 from acutrol_driver.acl import AxisLimits, ProtocolError
 from acutrol_driver.transport import Transport, TransportError
+from labtwin.table_interface import (
+    move_refusal,
+    rate_text,
+    request_axes,
+    spin_refusal,
+    stop_refusal,
+    unknown_axis,
+)
 
 __all__ = ["Acutrol3000", "AxisLimits", "CommandRefused", "ControllerError", "Identity",
            "TableState", "TransportError", "targets_from_request"]
@@ -49,17 +57,13 @@ class TableState:
     interlocks: dict[str, str] | None = None  # closed / open / fault, when read
 
 
-def _rate_text(value: float) -> str:
-    return f"{value:.6g} rad/s ({math.degrees(value):.6g} deg/s)"
-
-
 def targets_from_request(joints: Sequence[str], axes: Sequence[str],
                          positions: Sequence[float]) -> dict[str, float]:
     """A MoveAxes request (empty axes = all joints) -> {joint: rad}; CommandRefused on a
-    length mismatch."""
-    axes = list(axes) or list(joints)
+    length mismatch (labtwin.table_interface)."""
+    axes = request_axes(axes, joints)
     if len(axes) != len(positions):
-        raise CommandRefused(f"{len(axes)} axes but {len(positions)} positions")
+        raise CommandRefused(move_refusal(axes, positions, joints))
     return dict(zip(axes, (float(p) for p in positions)))
 
 
@@ -204,41 +208,32 @@ class Acutrol3000:
         self.demands = {j: ("off", 0.0) for j in self.joints}
 
     # --- commands -----------------------------------------------------------------------
-    def _check_joint(self, joint: str) -> None:
-        if joint not in self.axis_map:
-            raise CommandRefused(f"unknown axis '{joint}': expected one of "
-                                 f"{', '.join(self.joints)}")
-
     def move(self, targets: Mapping[str, float]) -> None:
         """Move each joint to its angle (rad; least path), all in one message."""
-        if not targets:
-            raise CommandRefused("move names no axis")
-        for joint, target in targets.items():
-            self._check_joint(joint)
-            if not math.isfinite(target):
-                raise CommandRefused(f"position of axis '{joint}' is {target}: expected a "
-                                     "finite angle (rad)")
+        reason = move_refusal(list(targets), list(targets.values()), self.joints)
+        if reason is not None:
+            raise CommandRefused(reason)
         self._command(acl.move({self.axis_map[j]: acl.demand_deg(t) for j, t in targets.items()}))
         for joint, target in targets.items():
             self.demands[joint] = ("position", acl.position_rad(math.degrees(target)))
 
     def spin(self, joint: str, rate: float) -> None:
         """Spin one joint at `rate` (rad/s), within the controller's Rate-mode limit."""
-        self._check_joint(joint)
-        if joint not in self.limits:
+        reason = unknown_axis(joint, self.joints)
+        if reason is None and joint not in self.limits:
             raise TransportError(self.resource, "not connected (limits not read yet)")
-        limit = self.limits[joint].rate_rate
-        if not math.isfinite(rate) or not abs(rate) <= limit:
-            raise CommandRefused(f"rate {rate} rad/s ({math.degrees(rate):.6g} deg/s) of axis "
-                                 f"'{joint}' exceeds the rate limit {_rate_text(limit)}")
+        reason = reason or spin_refusal(joint, rate, self.limits[joint].rate_rate, self.joints)
+        if reason is not None:
+            raise CommandRefused(reason)
         self._command(acl.spin(self.axis_map[joint], math.degrees(rate)))
         self.demands[joint] = ("rate", rate)
 
     def stop(self, joints: Sequence[str]) -> None:
         """Controlled stop to zero rate (:MODE:OFF), servo kept on."""
-        joints = list(joints) or list(self.joints)
-        for joint in joints:
-            self._check_joint(joint)
+        joints = request_axes(joints, self.joints)
+        reason = stop_refusal(joints, self.joints)
+        if reason is not None:
+            raise CommandRefused(reason)
         self._command(acl.mode_off(self._numbers(joints)))
         for joint in joints:
             self.demands[joint] = ("off", 0.0)
@@ -308,7 +303,7 @@ class Acutrol3000:
             if abort is not None and abort():
                 raise ControllerError(f"{self.resource}: waiting for rest abandoned")
             if time.monotonic() > deadline:
-                rates = ", ".join(f"{j} {_rate_text(v)}" for j, v in turning.items())
+                rates = ", ".join(f"{j} {rate_text(v)}" for j, v in turning.items())
                 raise ControllerError(f"{self.resource}: not at rest {timeout_s:g} s after "
                                       f":MODE:OFF: {rates}")
             time.sleep(poll_s)

@@ -36,6 +36,7 @@ from labtwin.angles import wrap_angle
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.kinematics import AxisTilts, BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
+from labtwin.table_interface import move_refusal, request_axes, spin_refusal, stop_refusal
 from turntable_node import acl_grammar, acl_params, acl_tcp, config
 from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
@@ -287,22 +288,11 @@ class TurntableNode(Node):
         started = self.next_index > 0 or not self.p["use_sim_time"]
         return request_refusal(request, table_state(self.acl is not None, self.ended, started))
 
-    def _axis_error(self, axis: str) -> str | None:
-        if axis not in self.servos:
-            return f"unknown axis '{axis}': expected one of {', '.join(rc.JOINT_NAMES)}"
-        return None
-
     def on_move(self, request: MoveAxes.Request, response: MoveAxes.Response
                 ) -> MoveAxes.Response:
-        axes = list(request.axes) or list(rc.JOINT_NAMES)
+        axes = request_axes(request.axes, rc.JOINT_NAMES)
         positions = list(request.positions)
-        reason = self._refusal("move")
-        if reason is None and len(axes) != len(positions):
-            reason = f"{len(axes)} axes but {len(positions)} positions"
-        for axis, target in zip(axes, positions):
-            reason = reason or self._axis_error(axis)
-            if reason is None and not math.isfinite(target):
-                reason = f"position of axis '{axis}' is {target}: expected a finite angle (rad)"
+        reason = self._refusal("move") or move_refusal(axes, positions, rc.JOINT_NAMES)
         if reason is None:
             t0 = self.command_s
             for axis, target in zip(axes, positions):
@@ -311,21 +301,18 @@ class TurntableNode(Node):
 
     def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response
                 ) -> SpinAxis.Response:
-        reason = self._refusal("spin") or self._axis_error(request.axis)
-        if reason is None:
-            limit = self.servos[request.axis].limits.max_rate
-            if not math.isfinite(request.rate) or abs(request.rate) > limit:
-                reason = (f"rate {request.rate} rad/s of axis '{request.axis}' exceeds the rate "
-                          f"limit {limit:.6g} rad/s ({math.degrees(limit):.6g} deg/s)")
+        servo = self.servos.get(request.axis)
+        limit = servo.limits.max_rate if servo is not None else None
+        reason = self._refusal("spin") or spin_refusal(request.axis, request.rate, limit,
+                                                       rc.JOINT_NAMES)
         if reason is None:
             self.servos[request.axis].spin(self.command_s, request.rate)
         return self._respond(response, reason, f"spin {request.axis} at {request.rate} rad/s")
 
     def on_stop(self, request: StopAxes.Request, response: StopAxes.Response
                 ) -> StopAxes.Response:
-        axes = list(request.axes) or list(rc.JOINT_NAMES)
-        reason = self._refusal("stop") or next((r for r in map(self._axis_error, axes) if r),
-                                               None)
+        axes = request_axes(request.axes, rc.JOINT_NAMES)
+        reason = self._refusal("stop") or stop_refusal(axes, rc.JOINT_NAMES)
         if reason is None:
             t0 = self.command_s
             for axis in axes:
