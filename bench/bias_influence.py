@@ -1,7 +1,7 @@
 """Influence of each table error on the six-rate / six-position calibration, through the pure
 cores (issue 17, items 1 and 2): which mechanism makes the twin's gyro bias influence what it
 is, whether a data-sheet-class table error brings it above 0.003 deg/h, and what the acentric
-UUT's load (turntable_node.imperfections.Unbalance) does.
+UUT's load (turntable_node.unbalance.Unbalance) does.
 
 Each pose of the schedule is simulated at 400 Hz over its averaging window as the graph runs
 it: commanded trajectory -> true joint motion (rate stability, tracking, the unbalance's
@@ -31,21 +31,22 @@ from pathlib import Path
 
 import numpy as np
 
+from labtwin.axis_errors import Gimbals
 from labtwin.estimation import estimate_triad
-from labtwin.kinematics import Gimbals, JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.schedule import AXES, Step, builtin
 from labtwin.units import ARCSEC
 from labtwin_cli.scenario_check import validate_scenario
 from turntable_node import config
 from turntable_node.imperfections import (
-    AxisCompliance,
     AxisImperfections,
     Imperfections,
     RateStability,
     ResolverError,
-    Unbalance,
     apply,
 )
+from turntable_node.unbalance import AxisCompliance, Unbalance
 
 RATE_HZ = 400.0
 LAB = Lab(math.radians(48.26675), 9.80745)

@@ -59,7 +59,8 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from labtwin.bag_types import typestore
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.schedule import Step
 
 IMU_TOPIC = "/imu/data"

@@ -47,7 +47,8 @@ from hardware_bags import GRAVITY, LATITUDE_DEG, SensorErrors  # noqa: E402
 
 from lab_interfaces.msg import CalibrationProgress  # noqa: E402
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes  # noqa: E402
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion  # noqa: E402
+from labtwin.kinematics import uut_motion  # noqa: E402
+from labtwin.lab_motion import JointMotion, Lab, Mount  # noqa: E402
 
 AXES = ("outer", "middle", "inner")
 DEG = math.pi / 180.0

@@ -15,7 +15,8 @@ from imu_node.node import imu_serializer
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.bag_types import typestore
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.mcap_writer import BagWriter
 from labtwin.params import validate
 from labtwin.sampling import sample_stamp_ns

@@ -1,7 +1,7 @@
-"""The acentric UUT's load on the table (issue 17, turntable_node.imperfections.Unbalance):
+"""The acentric UUT's load on the table (issue 17, turntable_node.unbalance.Unbalance):
 gravity and centrifugal torques on the gimbal servos, the angle errors they leave (seen by
 the resolver and not), the bearings' elastic tilt, and its entry into eq (3)/(4)
-(kinematics.AxisTilts). Every expected value is a hand calculation; 1 kg at 0.1 m along x_t1
+(axis_errors.AxisTilts). Every expected value is a hand calculation; 1 kg at 0.1 m along x_t1
 as in the paper's 'UUT positioning' case."""
 
 from __future__ import annotations
@@ -12,13 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from labtwin.kinematics import AxisTilts, JointMotion, Lab, Mount, uut_motion
+from labtwin.axis_errors import AxisTilts
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.params import ParameterError
 from labtwin_cli.commands.study import CASES
 from labtwin_cli.scenario_check import validate_scenario
 from turntable_node import config
-from turntable_node.imperfections import AxisCompliance, Imperfections, Unbalance, apply
+from turntable_node.imperfections import Imperfections, apply
 from turntable_node.schema import SCHEMA
+from turntable_node.unbalance import AxisCompliance, Unbalance
 
 G = 9.80745
 LAB = Lab(math.radians(48.26675), G)
@@ -133,7 +136,7 @@ def test_the_bearing_tilt_under_the_moment_and_its_offset():
 
 
 def test_a_bearing_tilt_enters_eq_3_and_4():
-    """kinematics.AxisTilts: an inner tilt tau about y_t2 turns the static specific force
+    """axis_errors.AxisTilts: an inner tilt tau about y_t2 turns the static specific force
     g z into [-g sin tau, 0, g cos tau] (passive Ry); a tilt rate of 1e-3 rad/s about x_t2
     adds 1e-3 rad/s to w_x; zero tilts change nothing (to the bit)."""
     joints = pose()

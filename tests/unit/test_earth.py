@@ -9,16 +9,17 @@ import numpy as np
 import pytest
 
 from labtwin import earth
-from labtwin import kinematics as k
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount, earth_rate_enu
 
 DEG = math.pi / 180.0
 ARCSEC = DEG / 3600.0
 DEG_H = DEG / 3600.0
 
 
-def _at_rest(lab: k.Lab) -> tuple[np.ndarray, np.ndarray]:
-    joints = k.JointMotion(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
-    w, f = k.uut_motion(joints, lab, k.Mount())
+def _at_rest(lab: Lab) -> tuple[np.ndarray, np.ndarray]:
+    joints = JointMotion(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+    w, f = uut_motion(joints, lab, Mount())
     return w[0], f[0]
 
 
@@ -76,7 +77,7 @@ def test_latitude_error_from_position_error() -> None:
     told = earth.surveyed(site, earth.Survey(position=(110.0, 0.0, 0.0)))
     assert (site.latitude - told.latitude) / DEG == pytest.approx(9.89e-4, rel=1e-3)
     # the Earth rate computed by the calibration tilts by the same angle
-    w_true, w_told = k.earth_rate_enu(site.latitude), k.earth_rate_enu(told.latitude)
+    w_true, w_told = earth_rate_enu(site.latitude), earth_rate_enu(told.latitude)
     angle = math.acos(np.dot(w_true, w_told) / (np.linalg.norm(w_true) ** 2))
     assert angle == pytest.approx(site.latitude - told.latitude, rel=1e-4)
 
@@ -84,7 +85,7 @@ def test_latitude_error_from_position_error() -> None:
 def test_site_on_a_level_table_reads_earth_rate_and_local_gravity() -> None:
     site = earth.Site(xi=0.0, eta=0.0)
     lab = earth.lab(site)
-    assert lab == k.Lab(site.latitude, 9.80745)
+    assert lab == Lab(site.latitude, 9.80745)
     w, f = _at_rest(lab)
     assert w / DEG_H == pytest.approx([0.0, 10.012, 11.224], abs=1e-3)
     assert f == pytest.approx([0.0, 0.0, 9.80745], abs=1e-15)
@@ -106,7 +107,7 @@ def test_levelling_to_gravity_under_deflection_of_the_vertical() -> None:
     assert w == pytest.approx(earth.EARTH_RATE * np.array(
         [wx / earth.EARTH_RATE, math.cos(phi_a), math.sin(phi_a)]), abs=1e-14)  # 2nd order
     # the same gravity seen by a base aligned to the ellipsoid normal is tilted by 2.869"
-    _, f_ell = _at_rest(k.Lab(site.latitude, site.gravity, deflection=(site.xi, site.eta)))
+    _, f_ell = _at_rest(Lab(site.latitude, site.gravity, deflection=(site.xi, site.eta)))
     tilt = math.atan2(math.hypot(f_ell[0], f_ell[1]), f_ell[2])
     assert tilt / ARCSEC == pytest.approx(math.hypot(2.70, 0.97), rel=1e-9)
     assert (f_ell[0] / f_ell[2], f_ell[1] / f_ell[2]) == pytest.approx((site.eta, site.xi),
@@ -116,7 +117,7 @@ def test_levelling_to_gravity_under_deflection_of_the_vertical() -> None:
 def test_astronomic_north_gives_the_astronomic_earth_rate() -> None:
     site = earth.Site(astronomic_north=True)
     r = earth.levelled_frame(site.xi, site.eta, site.latitude, astronomic_north=True)
-    w = r @ k.earth_rate_enu(site.latitude)
+    w = r @ earth_rate_enu(site.latitude)
     phi_a = site.latitude + site.xi
     assert w == pytest.approx(earth.EARTH_RATE * np.array([0.0, math.cos(phi_a),
                                                            math.sin(phi_a)]), abs=1e-14)
@@ -147,7 +148,7 @@ def test_true_and_surveyed_site() -> None:
     assert told.height == 473.0
     assert told.longitude > true.longitude  # 50 m west error -> surveyed east of the truth
     lab_told = earth.lab(told)
-    assert lab_told == k.Lab(told.latitude, told.gravity)  # the plain ideal lab
+    assert lab_told == Lab(told.latitude, told.gravity)  # the plain ideal lab
     lab_true = earth.lab(true)
     assert lab_true.deflection == (true.xi, true.eta) and any(lab_true.base_misalignment)
     # normal-gravity sites stay model based unless a gravity error is given

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from labtwin.kinematics import JointMotion
+from labtwin.lab_motion import JointMotion
 from turntable_node import imperfections as im
 
 DEG = math.pi / 180.0

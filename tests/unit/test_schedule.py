@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.schedule import AXES, builtin, rate_window
 
 LAB = Lab(math.radians(48.26675), 9.80745)

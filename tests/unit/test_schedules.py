@@ -24,7 +24,7 @@ from labtwin.angles import wrap_angle
 from labtwin.bag_types import typestore
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.estimation import UnderdeterminedError, design_matrix, estimate_triad
-from labtwin.kinematics import Lab, Mount
+from labtwin.lab_motion import Lab, Mount
 from labtwin.params import ParameterError, validate
 from labtwin.schedule import (
     Defaults,

@@ -12,15 +12,10 @@ import pytest
 from calibration_node import procedure
 from calibration_node.plan import check_schedule, nominal_mean, pose_joints
 from calibration_node.schema import SCHEMA
+from labtwin.axis_errors import AxisErrors, Gimbals
 from labtwin.estimation import UnderdeterminedError, estimate_triad
-from labtwin.kinematics import (
-    AxisErrors,
-    Gimbals,
-    JointMotion,
-    Lab,
-    Mount,
-    uut_motion,
-)
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.params import validate
 from labtwin.schedule import ScheduleError, builtin, load_schedule, rate_step
 from labtwin.table_axes import corrected_force, estimate_with_axes, pose_effect

@@ -15,7 +15,9 @@ import yaml
 
 from labtwin import tf_tree as tt
 from labtwin.bag_types import typestore
-from labtwin.kinematics import JointMotion, Lab, gimbal_rates, rot_zyx
+from labtwin.kinematics import gimbal_rates
+from labtwin.lab_motion import JointMotion, Lab
+from labtwin.rotations import rot_zyx
 from labtwin.topics import DERIVED_TOPICS, RECORDED_TOPICS
 from labtwin_cli.scenario_check import recorder_mount, validate_scenario
 

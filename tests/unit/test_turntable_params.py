@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from calibration_node.procedure import SettleDetector
-from labtwin.kinematics import JointMotion, Lab
+from labtwin.lab_motion import JointMotion, Lab
 from labtwin.params import ParameterError, validate
 from labtwin.schedule import AXES, six_position, six_rate
 from labtwin_cli.scenario_check import validate_scenario
@@ -65,7 +65,7 @@ def test_levelling_and_north_errors_tilt_the_true_base():
 
 
 def test_deflection_with_a_levelled_base():
-    # a base levelled to gravity is tilted from l by (-xi, eta, 0) (kinematics.Lab doc)
+    # a base levelled to gravity is tilted from l by (-xi, eta, 0) (lab_motion.Lab doc)
     lab = config.true_lab(params(**{"lab.deflection_arcsec": [-2.70, -0.97]}))
     assert lab.deflection == pytest.approx((-2.70 * ARCSEC, -0.97 * ARCSEC), rel=1e-15)
     np.testing.assert_allclose(lab.base_misalignment, [2.70 * ARCSEC, -0.97 * ARCSEC, 0.0],

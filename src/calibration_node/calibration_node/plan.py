@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from labtwin.estimation import UnderdeterminedError, check_design
-from labtwin.kinematics import JointMotion, Lab, Mount, rot_zyx, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
+from labtwin.rotations import rot_zyx
 from labtwin.schedule import AXES, Defaults, ScheduleError, Step, builtin, load_schedule
 from labtwin.table_axes import check_axes_design
 

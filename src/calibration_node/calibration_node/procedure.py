@@ -14,7 +14,8 @@ import numpy as np
 from calibration_node.plan import lab_and_mount, pose_joints
 from labtwin.angles import wrap_angle
 from labtwin.estimation import TriadEstimate, UnderdeterminedError, estimate_triad
-from labtwin.kinematics import JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.schedule import AXES, Step
 from labtwin.table_axes import AxesEstimate, estimate_accel, estimate_with_axes
 from labtwin.units import ARCSEC

@@ -58,7 +58,7 @@ from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
 from calibration_node.schema import SCHEMA
 from calibration_node.stream_buffer import StreamBuffer
 from labtwin.cdr import parse_imu, parse_joint_states
-from labtwin.kinematics import Lab, Mount
+from labtwin.lab_motion import Lab, Mount
 from labtwin.schedule import AXES, Step
 from labtwin.streams import GAP_PERIODS, Gap, StreamStats
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from labtwin.kinematics import rows_times
+from labtwin.rotations import rows_times
 
 
 def error_matrix(scale_factor: np.ndarray, misalignment: np.ndarray) -> np.ndarray:

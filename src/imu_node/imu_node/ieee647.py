@@ -30,7 +30,7 @@ from imu_node.noise import (
     sample_variance,
 )
 from labtwin.estimation import SENSORS
-from labtwin.kinematics import rows_times
+from labtwin.rotations import rows_times
 
 
 def _zeros3() -> np.ndarray:

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from labtwin.estimation import SENSORS
-from labtwin.kinematics import rows_times
 from labtwin.params import ParameterError, load_yaml
+from labtwin.rotations import rows_times
 
 CONDITION_LIMIT = 1e6  # (I + S + M) worse conditioned than this cannot be a calibration
 
@@ -44,7 +44,7 @@ class TriadCorrection:
 
     def apply(self, measured: np.ndarray, force: np.ndarray | None = None) -> np.ndarray:
         """(I + S + M)^-1 (measured - b [- A force]) for (N, 3) or (3,) samples; row by row
-        elementwise (kinematics.rows_times), so a result never depends on the batch size."""
+        elementwise (rotations.rows_times), so a result never depends on the batch size."""
         x = np.asarray(measured, dtype=float)
         rows = np.atleast_2d(x) - self.bias
         if self.g_sensitivity is not None and force is not None:

@@ -11,7 +11,7 @@ Every `Survey` error is TRUE minus SURVEYED, so `surveyed()` subtracts it:
     true = Site(levelling=(ARCSEC, 0.0))                  # real table: 1" residual tilt about E
     told = surveyed(true, Survey(levelling=(ARCSEC, 0.0),  # the survey believes it is level
                                  position=(110.0, 0.0, 0.0), ignore_deflection=True))
-    lab(true), lab(told)                                  # kinematics.Lab for each side
+    lab(true), lab(told)                                  # lab_motion.Lab for each side
 
 Frames: l = ellipsoidal ENU at the geodetic latitude/longitude (the kinematics' l frame).
 Levelling devices use local gravity as reference, so a perfectly levelled base is the
@@ -32,14 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from labtwin.kinematics import (
-    SMALL_ANGLE_LIMIT,
-    Lab,
-    earth_rate_enu,
-    rot_vec,
-    rot_z,
-    rotation_vector,
-)
+from labtwin.lab_motion import Lab, earth_rate_enu
+from labtwin.rotations import SMALL_ANGLE_LIMIT, rot_vec, rot_z, rotation_vector
 from labtwin.units import ARCSEC, ARCSEC_PER_RAD, DEG, EARTH_RATE, STANDARD_GRAVITY
 
 __all__ = [
@@ -285,7 +279,7 @@ def levelled_frame(xi: float, eta: float, latitude: float = 0.0,
     """Passive R_g_l from ellipsoidal ENU l to the gravity-levelled frame g (section 4).
 
     Tilt rot_vec([-xi, eta, 0]): its z axis is the plumb line, ~[eta, xi, 1] in l (the same
-    plumb line as kinematics.Lab.gravity_enu). With astronomic_north a rotation by the Laplace
+    plumb line as lab_motion.Lab.gravity_enu). With astronomic_north a rotation by the Laplace
     term eta tan(phi) about the plumb line follows; the Earth rate in g is then
     W [0, cos Phi, sin Phi] (first order), Phi = phi + xi the astronomic latitude.
     """
@@ -327,7 +321,7 @@ def surveyed(true_site: Site, survey: Survey) -> Site:
 
 
 def lab(site: Site) -> Lab:
-    """kinematics.Lab of a site: latitude, gravity, deflection and R_t0_l as a rotation vector.
+    """lab_motion.Lab of a site: latitude, gravity, deflection and R_t0_l as a rotation vector.
     A site with no deflection and perfect alignment gives the plain ideal Lab(latitude, g)."""
     gravity = site_gravity(site)
     if (site.xi, site.eta, site.levelling, site.north) == (0.0, 0.0, (0.0, 0.0), 0.0):

@@ -2,7 +2,7 @@
 
 The calibration's reference motion assumes an ideal table (eq (3)/(4)); the table's three
 pairwise non-orthogonality angles nu = (outer-middle, middle-inner, inner-outer)
-(`kinematics.Gimbals.pairwise`, Figure 9a) then enter the estimate. Pose means of a gyro
+(`axis_errors.Gimbals.pairwise`, Figure 9a) then enter the estimate. Pose means of a gyro
 with bias b and K = S + M (eq (7)):
 
     y_p = b + (I + K) (x_p + d_p(nu)) [+ A f_p],    d_p(nu) = m_p(nu) - m_p(0),
@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from labtwin.axis_errors import Gimbals
 from labtwin.estimation import (
     RANK_TOL,
     TriadEstimate,
@@ -58,7 +59,8 @@ from labtwin.estimation import (
     estimate_triad,
     regressor_names,
 )
-from labtwin.kinematics import Gimbals, JointMotion, Lab, Mount, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import JointMotion, Lab, Mount
 
 ANGLES = ("outer_middle", "middle_inner", "inner_outer")  # Gimbals.pairwise order
 STEP = 1e-5  # rad: central-difference step of the Jacobian (exact to ~1e-10 relative)

@@ -7,10 +7,10 @@ arcseconds and is left out) -> t3 (outer gimbal, about z) -> t2 (middle gimbal, 
 origin at the table's centre of rotation, where the three axes meet.
 
 A TF transform parent -> child carries the child frame's pose in the parent, i.e. the ACTIVE
-rotation. kinematics.py uses passive matrices (R_t3_l = rot_z(gamma) etc.), so a joint at
-angle theta about the unit axis e is the quaternion (e sin(theta/2), cos(theta/2)) and
-R_active = R_passive^T; the UUT mount (uut.mount_rpy_deg: roll, pitch, yaw about the fixed
-axes x, y, z, URDF's rpy) is R_active = Rz(yaw) Ry(pitch) Rx(roll) = kinematics.rot_zyx^T.
+rotation. kinematics.py uses passive matrices (R_t3_l = rot_z(gamma) etc., rotations.py), so
+a joint at angle theta about the unit axis e is the quaternion (e sin(theta/2), cos(theta/2))
+and R_active = R_passive^T; the UUT mount (uut.mount_rpy_deg: roll, pitch, yaw about the fixed
+axes x, y, z, URDF's rpy) is R_active = Rz(yaw) Ry(pitch) Rx(roll) = rotations.rot_zyx^T.
 
 Serialization: tf2_msgs/msg/TFMessage in little-endian CDR, N messages at once by patching a
 template that rosbags serialized (stamps and quaternions at offsets found by marker values,

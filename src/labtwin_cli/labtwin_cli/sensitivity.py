@@ -1,14 +1,15 @@
 """Schedule check (issue 7): the linearised influence of each table and levelling error on
 each estimated parameter, for a schedule, through the pure cores (no graph, no noise).
 
-For one small error d at a time (1 arcsec), every pose of the schedule is simulated: the
-true UUT motion from eq (3)/(4) with that error (labtwin.kinematics: Gimbals for the axes'
-non-orthogonality and wobble, Lab.base_misalignment for levelling and north), an ideal
-sensor (measured = true), and the reference motion from the same joint angles with the ideal
-table and lab, as the calibration node computes it. The least-squares estimate from those
-pose means is the influence of d; divided by d it is the sensitivity. A rate pose averages
-one whole turn (whole turns give the same mean), a static pose its one attitude
-(calibration_node.plan.pose_joints, as the design check of a schedule uses them).
+For one small error d at a time (1 arcsec), every pose of the schedule is simulated: the true
+UUT motion from eq (3)/(4) with that error (labtwin.kinematics; labtwin.axis_errors' Gimbals
+for the axes' non-orthogonality and wobble, labtwin.lab_motion's Lab.base_misalignment for
+levelling and north), an ideal sensor (measured = true), and the reference motion from the same
+joint angles with the ideal table and lab, as the calibration node computes it. The
+least-squares estimate from those pose means is the influence of d; divided by d it is the
+sensitivity. A rate pose averages one whole turn (whole turns give the same mean), a static
+pose its one attitude (calibration_node.plan.pose_joints, as the design check of a schedule
+uses them).
 
 With `table_axes` the estimate is labtwin.table_axes.estimate_with_axes (the three
 non-orthogonality angles fitted with the gyro's errors, calibration_node.estimate_table_axes):
@@ -20,15 +21,10 @@ from __future__ import annotations
 import math
 
 from calibration_node.plan import pose_joints
+from labtwin.axis_errors import AxisErrors, Gimbals, Wobble
 from labtwin.estimation import estimate_triad
-from labtwin.kinematics import (
-    AxisErrors,
-    Gimbals,
-    Lab,
-    Mount,
-    Wobble,
-    uut_motion,
-)
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import Lab, Mount
 from labtwin.schedule import Step
 from labtwin.table_axes import estimate_with_axes
 from labtwin.units import ARCSEC

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from labtwin.kinematics import JointMotion
+from labtwin.lab_motion import JointMotion
 from labtwin.topics import JOINT_NAMES
 from turntable_node.acl_controller import AclController, Measure
 from turntable_node.acl_tcp import AclServer

@@ -14,20 +14,20 @@ from typing import Any
 import numpy as np
 
 from labtwin import earth
+from labtwin.axis_errors import AxisErrors, Gimbals, Wobble
 from labtwin.gimbals import NAMES as AXES
-from labtwin.kinematics import AxisErrors, BaseMotion, Gimbals, Lab, Wobble
+from labtwin.lab_motion import BaseMotion, Lab
 from labtwin.params import ParameterError
 from labtwin.units import ARCSEC, PPM
 from turntable_node.imperfections import (
-    AxisCompliance,
     AxisImperfections,
     Imperfections,
     RateStability,
     ResolverError,
     TrackingError,
-    Unbalance,
 )
 from turntable_node.servo import AxisLimits, AxisServo
+from turntable_node.unbalance import AxisCompliance, Unbalance
 
 NODE = "turntable_node"
 
@@ -167,7 +167,7 @@ FOUNDATION_FIELDS = (("attitude", "attitude"), ("angular_rate", "rate"),
 
 def base_motion(channels: Mapping[str, np.ndarray], center_height: float
                 ) -> BaseMotion | None:
-    """kinematics.BaseMotion of a /lab/foundation_state batch (frame l, at the mount point);
+    """lab_motion.BaseMotion of a /lab/foundation_state batch (frame l, at the mount point);
     the table's centre of rotation sits `center_height` (m) above it (lever arm [0, 0, h] in l,
     exact to first order in the foundation's tilt). None when every channel is exactly zero
     (the ideal path, bit-identical). position and velocity do not enter eq (3)/(4)."""

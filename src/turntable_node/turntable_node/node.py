@@ -33,9 +33,12 @@ from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
+from labtwin.axis_errors import AxisTilts
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
-from labtwin.kinematics import AxisTilts, BaseMotion, JointMotion, Mount, rot_zyx, uut_motion
+from labtwin.kinematics import uut_motion
+from labtwin.lab_motion import BaseMotion, JointMotion, Mount
+from labtwin.rotations import rot_zyx
 from labtwin.table_interface import move_refusal, request_axes, spin_refusal, stop_refusal
 from turntable_node import acl_grammar, acl_params, acl_tcp, config
 from turntable_node.hardware import defer_responses, drop_generator

@@ -102,7 +102,7 @@ def _axis_params(axis: str) -> dict[str, Param]:
 
 SCHEMA.update({name: spec for axis in AXES for name, spec in _axis_params(axis).items()})
 
-# The acentric UUT's load on a compliant table (issue 17; turntable_node.imperfections.
+# The acentric UUT's load on a compliant table (issue 17; turntable_node.unbalance.
 # Unbalance): the UUT of mass uut.mass_kg at uut.lever_arm_m. Values per axis outer, middle,
 # inner; every default ASSUMED for an AC3350-class table, not from a data sheet.
 SCHEMA.update({
