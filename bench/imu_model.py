@@ -3,7 +3,7 @@
 Run: /tmp/probe/bin/python bench/imu_model.py   (any Python with numpy, scipy)
 
 The vectorised path is imu_node.ieee647.ImuModel; the loop is the same model (eq 5/6 plus the
-noise recursions of imu_node.noise) written one sample at a time in plain Python/numpy.
+noise recursions of imu_node.noise_synthesis) written one sample at a time in plain Python/numpy.
 """
 
 from __future__ import annotations
@@ -26,12 +26,8 @@ sys.path.insert(0, str(ROOT / "src" / "imu_node"))
 
 from imu_node.grades import preset
 from imu_node.ieee647 import ImuModel, ImuModelParams, SensorParams
-from imu_node.noise import (
-    NoiseGenerator,
-    accel_noise,
-    fit_bias_instability,
-    gyro_noise,
-)
+from imu_node.noise import accel_noise, fit_bias_instability, gyro_noise
+from imu_node.noise_synthesis import NoiseGenerator
 
 RATE_HZ = 400.0
 VECTOR_SAMPLES = 1_000_000

@@ -1,4 +1,5 @@
-"""Floating foundation (lab_env_node.foundation) against hand calculations / closed forms."""
+"""Floating foundation (lab_env_node.foundation, its soil lab_env_node.soil) against hand
+calculations / closed forms."""
 
 import json
 import math
@@ -6,15 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from lab_env_node.foundation import (
-    Foundation,
-    FoundationParams,
+from lab_env_node.foundation import Foundation, FoundationParams
+from lab_env_node.foundation_report import foundation_table, plot_sweep
+from lab_env_node.soil import (
     equivalent_radii,
     gazetas_embedment_factors,
     gazetas_surface_stiffness,
     lysmer_stiffness,
 )
-from lab_env_node.foundation_report import foundation_table, plot_sweep
 
 G, NU, RHO_S = 10e6, 0.3, 1900.0
 M_TOTAL = 2400 * 4.5 * 3.5 * 2.0 + 1500.0  # 75600 kg block + 1500 kg table = 77100 kg

@@ -1,4 +1,5 @@
-"""Allan-deviation noise synthesis (imu_node.noise, imu_node.allan) against independent numbers.
+"""Allan-deviation noise synthesis (imu_node.noise, imu_node.noise_synthesis, imu_node.allan)
+against independent numbers.
 
 Expected levels are written out from IEEE Std 952-1997 Annex C, not taken from the module:
 ARW N at tau = 1 s, quantisation Q at tau = sqrt(3) s, rate random walk K at tau = 3 s,
@@ -14,6 +15,7 @@ import pytest
 
 from imu_node import noise
 from imu_node.allan import overlapping_adev, plot_allan
+from imu_node.noise_synthesis import NoiseGenerator
 
 RATES_HZ = (100.0, 400.0)
 DURATION_S = 2 * 3600.0
@@ -60,7 +62,7 @@ ALL_TERMS = noise.NoiseParams(
 @pytest.mark.parametrize("term", sorted(SINGLE_TERMS))
 def test_two_hour_adev_matches_each_term_alone(term: str, rate_hz: float) -> None:
     params, checks = SINGLE_TERMS[term]
-    static = noise.NoiseGenerator(params, rate_hz, seed=2024).generate(int(DURATION_S * rate_hz))
+    static = NoiseGenerator(params, rate_hz, seed=2024).generate(int(DURATION_S * rate_hz))
     taus, adev = overlapping_adev(static, rate_hz, [tau for tau, _ in checks])
     for (tau, expected), used_tau, row in zip(checks, taus, adev):
         assert used_tau == pytest.approx(tau, abs=0.5 / rate_hz)
@@ -125,30 +127,30 @@ def test_datasheet_builders_convert_every_term() -> None:
 
 
 def test_same_seed_same_stream_different_seed_different_axes_independent() -> None:
-    first = noise.NoiseGenerator(ALL_TERMS, 200.0, seed=11).generate(4000)
-    again = noise.NoiseGenerator(ALL_TERMS, 200.0, seed=11).generate(4000)
-    other = noise.NoiseGenerator(ALL_TERMS, 200.0, seed=12).generate(4000)
+    first = NoiseGenerator(ALL_TERMS, 200.0, seed=11).generate(4000)
+    again = NoiseGenerator(ALL_TERMS, 200.0, seed=11).generate(4000)
+    other = NoiseGenerator(ALL_TERMS, 200.0, seed=12).generate(4000)
     assert np.array_equal(first, again)
     assert not np.allclose(first, other)
-    white = noise.NoiseGenerator(noise.NoiseParams(random_walk=N_SI), 200.0, 11).generate(20000)
+    white = NoiseGenerator(noise.NoiseParams(random_walk=N_SI), 200.0, 11).generate(20000)
     correlation = np.corrcoef(white.T)
     assert np.all(np.abs(correlation[np.triu_indices(3, 1)]) < 0.05)
 
 
 def test_chunked_generation_equals_one_shot() -> None:
-    one_shot = noise.NoiseGenerator(ALL_TERMS, 400.0, seed=5).generate(10_000)
-    streaming = noise.NoiseGenerator(ALL_TERMS, 400.0, seed=5)
+    one_shot = NoiseGenerator(ALL_TERMS, 400.0, seed=5).generate(10_000)
+    streaming = NoiseGenerator(ALL_TERMS, 400.0, seed=5)
     chunks = [streaming.generate(n) for n in (1, 0, 2499, 5000, 2500)]
     assert np.array_equal(one_shot, np.vstack(chunks))
-    halves = noise.NoiseGenerator(ALL_TERMS, 400.0, seed=5)
+    halves = NoiseGenerator(ALL_TERMS, 400.0, seed=5)
     assert np.array_equal(one_shot, np.vstack([halves.generate(5000), halves.generate(5000)]))
 
 
 def test_switching_a_term_on_leaves_the_other_streams_unchanged() -> None:
     both = noise.NoiseParams(random_walk=N_SI, bias_instability=B_SI)
     alone = [noise.NoiseParams(random_walk=N_SI), noise.NoiseParams(bias_instability=B_SI)]
-    total = noise.NoiseGenerator(both, 100.0, seed=3).generate(3000)
-    parts = [noise.NoiseGenerator(p, 100.0, seed=3).generate(3000) for p in alone]
+    total = NoiseGenerator(both, 100.0, seed=3).generate(3000)
+    parts = [NoiseGenerator(p, 100.0, seed=3).generate(3000) for p in alone]
     assert np.array_equal(total, parts[0] + parts[1])
 
 
@@ -165,16 +167,16 @@ def test_switching_a_term_on_leaves_the_other_streams_unchanged() -> None:
 )
 def test_out_of_range_parameters_are_refused_by_name(changes: dict, named: str) -> None:
     with pytest.raises(ValueError, match=named.replace("[", r"\[").replace("]", r"\]")):
-        noise.NoiseGenerator(noise.NoiseParams(**changes), 100.0)
+        NoiseGenerator(noise.NoiseParams(**changes), 100.0)
 
 
 def test_non_positive_rate_is_refused() -> None:
     with pytest.raises(ValueError, match="rate_hz"):
-        noise.NoiseGenerator(ALL_TERMS, 0.0)
+        NoiseGenerator(ALL_TERMS, 0.0)
 
 
 def test_overlapping_adev_shapes_and_plot(tmp_path) -> None:
-    samples = noise.NoiseGenerator(ALL_TERMS, 100.0, seed=1).generate(20_000)
+    samples = NoiseGenerator(ALL_TERMS, 100.0, seed=1).generate(20_000)
     taus, triad = overlapping_adev(samples, 100.0)
     _, single = overlapping_adev(samples[:, 0], 100.0, taus)
     assert triad.shape == (len(taus), 3)

@@ -9,8 +9,8 @@ then rounding to the LSB (resolution) and clipping to the measurement range. ome
 the TRUE body rate (rad/s) and specific force (m/s^2), (N, 3). b = fixed bias + turn-on bias
 (drawn once per run from the seed), A_w the gyro g-sensitivity (rad/s per m/s^2), K2 the
 quadratic scale-factor non-linearity per axis (the f() term of eq 5/6, 1/(rad/s) or
-1/(m/s^2)) and nu the noise of noise.py. With A_w, K2, noise, range and resolution off the
-model is exactly apply_simplified.
+1/(m/s^2)) and nu the noise of noise.py (synthesised by noise_synthesis.py). With A_w, K2,
+noise, range and resolution off the model is exactly apply_simplified.
 """
 
 from __future__ import annotations
@@ -21,14 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from imu_node.error_model import apply_simplified
-from imu_node.noise import (
-    NoiseGenerator,
-    NoiseParams,
-    as_seed_sequence,
-    check_range,
-    child_seed,
-    sample_variance,
-)
+from imu_node.noise import NoiseParams, check_range, sample_variance
+from imu_node.noise_synthesis import NoiseGenerator, as_seed_sequence, child_seed
 from labtwin.estimation import SENSORS
 from labtwin.rotations import rows_times
 
