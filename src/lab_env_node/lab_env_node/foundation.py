@@ -54,6 +54,8 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import lfilter
 
+from labtwin.rotations import skew
+
 from .soil import (
     analog_damping,
     gazetas_embedment_factors,
@@ -137,11 +139,6 @@ def soil_stiffness(p: FoundationParams) -> np.ndarray:
 
 
 # --- rigid body -------------------------------------------------------------------
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrix: skew(a) @ b == a x b."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
 
 def _shift_inertia(inertia: np.ndarray, mass: float, offset: np.ndarray) -> np.ndarray:
     """Parallel-axis theorem: inertia about a point at -offset from the CG."""
