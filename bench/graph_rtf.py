@@ -40,12 +40,13 @@ from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from lab_interfaces.msg import FlowCredit
 from labtwin import ros_common as rc
+from labtwin.sampling import sample_stamp_ns
 from imu_node.node import imu_serializer
 from turntable_node.node import joint_state_serializer
 n, window, topics, consumers = (int(a) for a in sys.argv[1:5])
 rclpy.init(); node = rclpy.create_node("ceiling_pub")
 qos = rc.stream_qos(2 * window + 10)
-stamps = rc.sample_stamp_ns(np.arange(n), 400.0)
+stamps = sample_stamp_ns(np.arange(n), 400.0)
 zeros = np.zeros((n, 3))
 streams = [(node.create_publisher(Imu, "/ceiling/imu", qos), imu_serializer("uut").build(
     stamps, {"angular_velocity": zeros, "linear_acceleration": zeros}))]

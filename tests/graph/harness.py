@@ -143,6 +143,23 @@ IMU_ERRORS = {
 FAST_TABLE = {"max_rate_deg_s": [2000.0] * 3, "max_accel_deg_s2": [20000.0] * 3}
 
 
+def assert_timer_rate(rate_hz: float, nominal_hz: float, over: float = 1e-2) -> None:
+    """A stream paced by an rclpy timer at wall time: the timer skips the periods it misses,
+    so on a loaded host the stream is slower, never faster than nominal (by at most `over`:
+    the ends of a short measurement), and above half of it: its own rate, not another's."""
+    assert 0.5 * nominal_hz < rate_hz <= nominal_hz * (1.0 + over), (rate_hz, nominal_hz)
+
+
+def stamp_ns(msg) -> int:
+    """A message's header stamp in ns."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def stamp_rate_hz(stamps_ns: np.ndarray) -> float:
+    """Samples per second of a stream's stamps (ns), first to last."""
+    return (len(stamps_ns) - 1) / ((stamps_ns[-1] - stamps_ns[0]) * 1e-9)
+
+
 def collect(node: Node, topic: str, msg_type, depth: int = 4000) -> list:
     """Every message of `topic` that `node` (a probe, spun by the harness) receives."""
     got: list = []

@@ -14,6 +14,13 @@ from harness import call, collect, feed, overrides
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import MoveAxes
 from labtwin import ros_common as rc
+from labtwin.topics import (
+    FOUNDATION_STATE,
+    JOINT_STATES,
+    SRV_MOVE,
+    TRUE_JOINT_STATES,
+    TRUE_UUT_MOTION,
+)
 from turntable_node.node import TurntableNode
 
 G = 9.80745
@@ -33,11 +40,11 @@ def test_the_payload_droops_under_its_weight_and_the_resolver_sees_the_servo_par
         "use_sim_time": True, "uut.mass_kg": 1.0, "uut.lever_arm_m": [0.1, 0.0, 0.0],
         "acentric.enabled": True})))
     probe = ros.node("probe")
-    joints = collect(probe, rc.JOINT_STATES, JointState)
-    truth = collect(probe, rc.TRUE_JOINT_STATES, SampleBatch, 200)
-    motion = collect(probe, rc.TRUE_UUT_MOTION, SampleBatch, 200)
-    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
-    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
+    joints = collect(probe, JOINT_STATES, JointState)
+    truth = collect(probe, TRUE_JOINT_STATES, SampleBatch, 200)
+    motion = collect(probe, TRUE_UUT_MOTION, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
+    move = probe.create_client(MoveAxes, SRV_MOVE)
     assert call(ros, move, MoveAxes.Request(axes=["middle"], positions=[math.pi / 2])).success
     # the 90 deg move takes 2 sqrt(90 / 500) = 0.85 s of the 1.2 s fed
     feed(ros, pub, 0, 480, lambda: len(joints) == 480 and len(motion) == 12)

@@ -20,10 +20,19 @@ from sensor_msgs.msg import JointState
 
 import slowness
 from acutrol_driver.node import AcutrolDriver
-from harness import ACCEL_DEG, RATE_DEG, call, driver_params, leased_harness, overrides
+from harness import (
+    ACCEL_DEG,
+    RATE_DEG,
+    call,
+    driver_params,
+    leased_harness,
+    overrides,
+    stamp_ns,
+)
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
+from labtwin.topics import JOINT_NAMES, JOINT_STATES, SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP
 from labtwin_cli.spawn import DomainLease
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer
@@ -31,7 +40,7 @@ from turntable_node.servo import AxisLimits, AxisServo
 
 pytestmark = pytest.mark.graph
 
-JOINTS = list(rc.JOINT_NAMES)
+JOINTS = list(JOINT_NAMES)
 
 
 class Clients:
@@ -40,14 +49,14 @@ class Clients:
     def __init__(self, ros) -> None:
         self.ros = ros
         probe = ros.node("probe")
-        self.move = probe.create_client(MoveAxes, rc.SRV_MOVE)
-        self.spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
-        self.stop = probe.create_client(StopAxes, rc.SRV_STOP)
-        self.status = probe.create_client(GetAxesStatus, rc.SRV_STATUS)
+        self.move = probe.create_client(MoveAxes, SRV_MOVE)
+        self.spin = probe.create_client(SpinAxis, SRV_SPIN)
+        self.stop = probe.create_client(StopAxes, SRV_STOP)
+        self.status = probe.create_client(GetAxesStatus, SRV_STATUS)
         self.get_state = probe.create_client(GetState, "/acutrol_driver/get_state")
         self.change_state = probe.create_client(ChangeState, "/acutrol_driver/change_state")
         self.joints: list[JointState] = []
-        probe.create_subscription(JointState, rc.JOINT_STATES, self.joints.append,
+        probe.create_subscription(JointState, JOINT_STATES, self.joints.append,
                                   rc.named_qos("reliable_volatile", 1000))
 
     def call(self, client, request):
@@ -69,10 +78,6 @@ class Clients:
                 return status
             assert time.monotonic() < deadline, f"not settled: {status}"
             self.ros.spin_for(0.02)
-
-
-def stamp_ns(msg: JointState) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def emulated(server: AclServer) -> dict[str, tuple[str, str, float]]:

@@ -16,7 +16,7 @@ import yaml
 
 import slowness
 from calibration_node.node import CalibrationNode
-from harness import IMU_ERRORS, node_processes, overrides
+from harness import IMU_ERRORS, assert_timer_rate, node_processes, overrides
 
 DEG_H = math.radians(1 / 3600)  # rad/s per deg/h
 UG = 9.80665e-6
@@ -74,7 +74,7 @@ def test_wall_time_calibration_of_hardware_like_streams(ros, tmp_path):
     # slower on a loaded host (97 Hz seen at normal speed, 94 Hz beside a flat-out run in the
     # other xdist worker). The point: the joint stream is measured at its own rate, not
     # taken for the IMU's 250 Hz.
-    assert 50.0 < joints["rate_hz"] <= 100.0 * (1 + 1e-3)
+    assert_timer_rate(joints["rate_hz"], 100.0, over=1e-3)
     assert joints["jitter_p99_s"] > 1e-6  # host-timer stamps: not on a grid
     assert imu["jitter_p99_s"] > 1e-5  # the 50 us stamp noise
     assert 0 < run["duration_s"] < 300  # a duration, not epoch seconds

@@ -16,6 +16,7 @@ from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
+from labtwin.topics import CALIBRATION_RESULT, IMU_DATA, JOINT_STATES
 from turntable_node.node import TurntableNode
 
 RATE_POSES = [("+x", "{outer: 0, inner: 0}", "middle"), ("+y", "{middle: 90, inner: 0}", "outer"),
@@ -113,8 +114,8 @@ def test_startup_timeout_names_a_publisher_with_incompatible_qos(ros):
                              durability=DurabilityPolicy.VOLATILE)
 
     def publishers(probe):
-        probe.create_publisher(Imu, rc.IMU_DATA, best_effort)
-        probe.create_publisher(JointState, rc.JOINT_STATES, rc.stream_qos(4000))  # compatible
+        probe.create_publisher(Imu, IMU_DATA, best_effort)
+        probe.create_publisher(JointState, JOINT_STATES, rc.stream_qos(4000))  # compatible
 
     reason = startup_failure(ros, publishers, stream_qos="reliable_transient_local")
     assert ("topic /imu/data (publisher(s) with incompatible QoS: node '/probe' offers "
@@ -187,7 +188,7 @@ def test_g_sensitivity_is_estimated_online_and_published_with_its_sigma(ros, tmp
         "results_path": str(tmp_path / "results.yaml")}))
     results = []
     probe = ros.node("probe")
-    probe.create_subscription(CalibrationResult, rc.CALIBRATION_RESULT, results.append,
+    probe.create_subscription(CalibrationResult, CALIBRATION_RESULT, results.append,
                               rc.latched_qos())
     run_with_the_graph(ros, calib, timeout=180.0)
     assert ros.spin_until(lambda: bool(results), timeout=5.0)

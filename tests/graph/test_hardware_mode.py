@@ -16,7 +16,7 @@ from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
 import slowness
-from harness import Harness, overrides
+from harness import Harness, assert_timer_rate, overrides, stamp_ns, stamp_rate_hz
 from imu_node import schema as imu_schema
 from imu_node.node import ImuNode
 from lab_interfaces.msg import SampleBatch
@@ -27,16 +27,13 @@ from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
 from labtwin.params import ParameterError, validate
+from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES, SRV_SPIN, TRUE_UUT_MOTION
 from turntable_node import schema as table_schema
 from turntable_node.node import TurntableNode
 
 WALL = {"use_sim_time": False}
 TABLE_HW = {**WALL, "hardware.enabled": True, "wall_batch_size": 4}
 IMU_HW = {**WALL, "hardware.enabled": True}
-
-
-def stamp_ns(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
 def listen(node, msg_type, topic: str, qos: str = "reliable_volatile", depth: int = 4000):
@@ -113,8 +110,8 @@ def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:
     Returns (header stamps ns, true host times s, messages) of what it sent."""
     imu = ros.add(ImuNode(context=ros.context, **overrides({**IMU_HW, **values})))
     probe = ros.node("probe")
-    got, sub = listen(probe, Imu, rc.IMU_DATA)
-    feed = probe.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION, rc.stream_qos(200))
+    got, sub = listen(probe, Imu, IMU_DATA)
+    feed = probe.create_publisher(SampleBatch, TRUE_UUT_MOTION, rc.stream_qos(200))
     assert ros.spin_until(lambda: feed.get_subscription_count() and sub.get_publisher_count())
     t = np.arange(801) / 400.0
     ramp = np.column_stack([t, np.zeros_like(t), np.zeros_like(t)])
@@ -124,7 +121,7 @@ def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:
     until_quiet(ros, got)  # one burst: every covered sample at the IMU's next 10 ms tick
     # and every message it sent has arrived (on a loaded host a repair round may pause the
     # burst for longer than the quiet time)
-    assert ros.spin_until(lambda: len(got) == imu.counts[rc.IMU_DATA],
+    assert ros.spin_until(lambda: len(got) == imu.counts[IMU_DATA],
                           timeout=slowness.scaled(10.0)), (len(got), imu.counts)
     remove_nodes(ros, imu, probe)
     return (np.array([stamp_ns(m) for m in got]),
@@ -173,8 +170,8 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     and stamped by the 'driver' on the way out: both at wall time, neither on a k / rate
     grid, both rates measured from the received stamps."""
     probe = Node("probe", context=ros.context)
-    joints, _ = listen(probe, JointState, rc.JOINT_STATES)
-    imu, _ = listen(probe, Imu, rc.IMU_DATA)
+    joints, _ = listen(probe, JointState, JOINT_STATES)
+    imu, _ = listen(probe, Imu, IMU_DATA)
     with EventsRunner(ros.context, probe, TurntableNode(context=ros.context, **overrides(
             TABLE_HW)), ImuNode(context=ros.context, **overrides(
                 {**IMU_HW, "hardware.rate_hz": 250.0, "hardware.stamp": "host"}))) as run:
@@ -184,12 +181,11 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     js = np.array([stamp_ns(m) for m in joints])
     im = np.array([stamp_ns(m) for m in imu])
     js, im = js[js >= start], im[im >= start]
-    # the table's timer: spacing 10 ms (the median: a loaded machine skips a tick now and then;
-    # on a slow host the timer's jitter grows with it: 5 % on the reference machine)
-    assert 1e9 / np.median(np.diff(js)) == pytest.approx(100.0, rel=min(0.05 * slowness.factor(),
-                                                                       0.3))
+    # the table's own 100 Hz timer (a loaded host: slower, never faster; 84.5 Hz seen in a
+    # run beside two busy loops and two other xdist workers)
+    assert_timer_rate(stamp_rate_hz(js), 100.0)
     # the IMU sends every device sample, in bursts as the true motion comes in
-    assert (len(im) - 1) / ((im[-1] - im[0]) * 1e-9) == pytest.approx(250.0, rel=0.08)
+    assert stamp_rate_hz(im) == pytest.approx(250.0, rel=0.08)
     for stamps, period_ns in ((js, 10_000_000), (im, 4_000_000)):
         assert np.all(np.diff(stamps) > 0)
         assert np.ptp(np.diff(stamps)) > 10_000  # real timer jitter: spacing varies
@@ -197,7 +193,7 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     assert stamps[-1] <= time.time_ns()  # host clock, never ahead
     # the twin's values still: a table at rest, gravity up the UUT's z axis
     assert imu[-1].linear_acceleration.z == pytest.approx(9.80745, abs=1e-6)
-    assert list(joints[-1].name) == list(rc.JOINT_NAMES)
+    assert list(joints[-1].name) == list(JOINT_NAMES)
 
 
 def test_best_effort_joint_states_reach_only_best_effort_subscribers_and_drop(ros):
@@ -205,8 +201,8 @@ def test_best_effort_joint_states_reach_only_best_effort_subscribers_and_drop(ro
         {**TABLE_HW, "hardware.qos": "best_effort", "hardware.joint_rate_hz": 200.0,
          "hardware.drop_probability": 0.3, "hardware.seed": 3}))
     probe = Node("probe", context=ros.context)
-    best_effort, be_sub = listen(probe, JointState, rc.JOINT_STATES, "best_effort")
-    reliable, rel_sub = listen(probe, JointState, rc.JOINT_STATES, "reliable_volatile")
+    best_effort, be_sub = listen(probe, JointState, JOINT_STATES, "best_effort")
+    reliable, rel_sub = listen(probe, JointState, JOINT_STATES, "reliable_volatile")
     ticks = TickCounter(table)
     with EventsRunner(ros.context, table, probe) as run:
         assert run.spin_until(lambda: best_effort)
@@ -240,8 +236,8 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
     values = {**TABLE_HW, "hardware.answer_delay_s": 1.0}
     table = TurntableNode(context=ros.context, **overrides(values))
     probe = Node("probe", context=ros.context)
-    joints, _ = listen(probe, JointState, rc.JOINT_STATES)
-    spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
+    joints, _ = listen(probe, JointState, JOINT_STATES)
+    spin = probe.create_client(SpinAxis, SRV_SPIN)
     if executor == "events":
         run = EventsRunner(ros.context, table, probe)
     else:
@@ -281,8 +277,8 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
         assert run.spin_until(lambda: len(recorder.stream_subs) == 2)
         start = time.time_ns()
         # the event it means: 1.5 s of both streams received (400 and 100 Hz)
-        assert run.spin_until(lambda: recorder.taken(rc.IMU_DATA) > 600
-                              and recorder.taken(rc.JOINT_STATES) > 150,
+        assert run.spin_until(lambda: recorder.taken(IMU_DATA) > 600
+                              and recorder.taken(JOINT_STATES) > 150,
                               timeout=slowness.scaled(30.0))
         recorder.on_signal(2)  # a flag: the bag closes at the next housekeeping (0.1 s)
         assert run.spin_until(recorder.done.done)
@@ -292,10 +288,10 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
     reader = open_bag(tmp_path / "bag")
     logged: dict[str, list[tuple[int, int]]] = {}
     for connection, log_ns, raw in reader.messages():
-        if connection.topic in (rc.IMU_DATA, rc.JOINT_STATES):
+        if connection.topic in (IMU_DATA, JOINT_STATES):
             logged.setdefault(connection.topic, []).append((log_ns, header_stamp_ns(raw)))
     reader.close()
-    imu, joints = (np.array(logged[t]) for t in (rc.IMU_DATA, rc.JOINT_STATES))
+    imu, joints = (np.array(logged[t]) for t in (IMU_DATA, JOINT_STATES))
     assert len(imu) > 600 and len(joints) > 150  # every message it received
     late = [(log, stamp) for log, stamp in np.vstack([imu, joints]) if log >= start]
     assert late and all(log <= end for log, _ in late)  # host clock at receipt
@@ -308,7 +304,7 @@ def test_recorder_keeps_the_twins_stream_qos_for_the_twins_publishers(ros, tmp_p
     recorder = ros.add(RecorderNode(context=ros.context, **overrides(
         {"bag_path": str(tmp_path / "bag"), "use_sim_time": True})))
     probe = ros.node("probe")
-    for topic, msg_type in ((rc.IMU_DATA, Imu), (rc.JOINT_STATES, JointState)):
+    for topic, msg_type in ((IMU_DATA, Imu), (JOINT_STATES, JointState)):
         probe.create_publisher(msg_type, topic, rc.stream_qos(4000))
     assert ros.spin_until(lambda: len(recorder.stream_subs) == 2)
     for sub in recorder.stream_subs.values():

@@ -15,6 +15,7 @@ from harness import overrides
 from imu_corrector.node import ImuCorrector
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
+from labtwin.topics import IMU_DATA
 from labtwin_cli.spawn import executable
 
 # I + S + M = [[1.5, 0.5, 0], [0, 2, 0], [0.25, 0, 4]] and [[0.75, 0, 0.125], [0, 1.25, 0],
@@ -57,12 +58,12 @@ def test_raw_imu_comes_out_corrected_with_header_and_covariance_kept(ros, tmp_pa
     probe = ros.node("probe")
     got: list[Imu] = []
     probe.create_subscription(Imu, "/imu/corrected", got.append, 10)
-    pub = probe.create_publisher(Imu, rc.IMU_DATA, rc.named_qos(profile, 10))
+    pub = probe.create_publisher(Imu, IMU_DATA, rc.named_qos(profile, 10))
     assert ros.spin_until(lambda: node.subscription is not None)  # discovered: auto QoS
     qos = node.subscription.qos_profile
     assert qos.reliability == pub.qos_profile.reliability
     assert qos.durability == pub.qos_profile.durability
-    assert ros.spin_until(lambda: probe.count_subscribers(rc.IMU_DATA) == 1)
+    assert ros.spin_until(lambda: probe.count_subscribers(IMU_DATA) == 1)
     assert ros.spin_until(lambda: (got or pub.publish(raw_imu())) and bool(got))
     out = got[0]
     w, f = out.angular_velocity, out.linear_acceleration
@@ -110,7 +111,7 @@ def test_the_installed_executable_corrects_across_processes_and_ends_on_sigint(r
         probe = ros.node("probe")
         got: list[Imu] = []
         probe.create_subscription(Imu, "/imu/corrected", got.append, 10)
-        pub = probe.create_publisher(Imu, rc.IMU_DATA, 10)
+        pub = probe.create_publisher(Imu, IMU_DATA, 10)
         assert ros.spin_until(lambda: (got or pub.publish(raw_imu())) and bool(got), 20.0)
         w = got[0].angular_velocity
         assert (w.x, w.y, w.z) == pytest.approx(TRUE_RATE, abs=1e-12)

@@ -13,6 +13,7 @@ from harness import overrides
 from imu_node.node import ImuNode
 from lab_interfaces.msg import SampleBatch
 from labtwin import ros_common as rc
+from labtwin.topics import IMU_DATA, TRUE_UUT_MOTION
 
 RATE = 400.0
 SAMPLES = 4000  # 10 s at rest: the sample variance within ~2 % (1-sigma)
@@ -22,8 +23,8 @@ def test_the_navigation_grade_states_its_quantisation_in_the_covariance(ros):
     ros.add(ImuNode(context=ros.context, **overrides({"grade": "navigation_rlg", "seed": 11})))
     probe = ros.node("probe")
     got: list[Imu] = []
-    probe.create_subscription(Imu, rc.IMU_DATA, got.append, rc.stream_qos(SAMPLES))
-    feed = probe.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION, rc.stream_qos(200))
+    probe.create_subscription(Imu, IMU_DATA, got.append, rc.stream_qos(SAMPLES))
+    feed = probe.create_publisher(SampleBatch, TRUE_UUT_MOTION, rc.stream_qos(200))
     assert ros.spin_until(lambda: feed.get_subscription_count() > 0)
     still = np.zeros((SAMPLES, 3))
     gravity = np.tile([0.0, 0.0, 9.80745], (SAMPLES, 1))

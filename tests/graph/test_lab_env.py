@@ -14,6 +14,7 @@ from lab_env_node.node import LabEnvNode, propagate
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
+from labtwin.topics import FLOW_CREDIT, FOUNDATION_STATE, GROUND_MOTION, TRUE_JOINT_STATES
 
 WALKING = {"environment.enabled": True, "environment.ground.road.enabled": False,
            "environment.ground.subway.enabled": False,
@@ -37,9 +38,9 @@ def test_the_node_publishes_the_environment_model_sample_for_sample(ros):
         {"batch_size": 40, "consumers": ["calibration_node"], **WALKING})))
     probe = ros.node("probe")
     probe = ros.nodes[-1]
-    foundation = collect(probe, rc.FOUNDATION_STATE, SampleBatch, 200)
-    ground = collect(probe, rc.GROUND_MOTION, SampleBatch, 200)
-    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+    foundation = collect(probe, FOUNDATION_STATE, SampleBatch, 200)
+    ground = collect(probe, GROUND_MOTION, SampleBatch, 200)
+    credit = probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
     for limit in (130, 133, 400):  # credits that split the batches at odd samples
         grant(ros, credit, limit)
         assert ros.spin_until(lambda n=limit: sum(b.count for b in foundation) == n
@@ -61,9 +62,9 @@ def test_the_unbalance_load_waits_for_the_true_joint_states(ros):
     ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 40, "consumers": ["calibration_node"], **UNBALANCE})))
     probe = ros.node("probe")
-    foundation = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
-    joints = probe.create_publisher(SampleBatch, rc.TRUE_JOINT_STATES, rc.stream_qos(200))
-    grant(ros, probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos()), 4000)
+    foundation = collect(ros.nodes[-1], FOUNDATION_STATE, SampleBatch, 200)
+    joints = probe.create_publisher(SampleBatch, TRUE_JOINT_STATES, rc.stream_qos(200))
+    grant(ros, probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos()), 4000)
     assert ros.spin_until(lambda: sum(b.count for b in foundation) == 40)
     wait = slowness.scaled(0.3)
     ros.spin_for(wait)

@@ -31,7 +31,22 @@ from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
 from labtwin.params import ParameterError
-from labtwin.sampling import sample_index
+from labtwin.sampling import sample_index, sample_stamp_ns
+from labtwin.topics import (
+    FLOW_CREDIT,
+    FOUNDATION_STATE,
+    GROUND_MOTION,
+    IMU_DATA,
+    IMU_INJECTED_ERRORS,
+    JOINT_NAMES,
+    JOINT_STATES,
+    RECORDED_TOPICS,
+    SRV_MOVE,
+    SRV_SPIN,
+    SRV_STATUS,
+    TRUE_JOINT_STATES,
+    TRUE_UUT_MOTION,
+)
 from turntable_node.node import TurntableNode
 
 TINY = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 0.25, "settle_hold_s": 0.1,
@@ -42,11 +57,11 @@ FAST = {**TINY, "rate_deg_s": 720.0}  # one turn = 0.5 s: 200 intervals, 201 sam
 def test_turntable_services_drive_the_gimbals_and_refusals_change_nothing(ros):
     ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
-    joints = collect(ros.nodes[-1], rc.JOINT_STATES, JointState)
-    feed = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
-    spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
-    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
-    status = probe.create_client(GetAxesStatus, rc.SRV_STATUS)
+    joints = collect(ros.nodes[-1], JOINT_STATES, JointState)
+    feed = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
+    spin = probe.create_client(SpinAxis, SRV_SPIN)
+    move = probe.create_client(MoveAxes, SRV_MOVE)
+    status = probe.create_client(GetAxesStatus, SRV_STATUS)
     rate = math.radians(40.0)
     assert call(ros, spin, SpinAxis.Request(axis="inner", rate=rate)).success
     for first in range(0, 400, 40):  # 1 s of sim time
@@ -79,10 +94,10 @@ def test_turntable_services_drive_the_gimbals_and_refusals_change_nothing(ros):
 def test_imu_applies_eq7_and_publishes_its_errors(ros):
     ros.add(ImuNode(context=ros.context, **overrides(IMU_ERRORS)))
     probe = ros.node("probe")
-    imu = collect(ros.nodes[-1], rc.IMU_DATA, Imu)
+    imu = collect(ros.nodes[-1], IMU_DATA, Imu)
     truth = []
-    probe.create_subscription(ImuErrors, rc.IMU_INJECTED_ERRORS, truth.append, rc.latched_qos())
-    feed = probe.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION, rc.stream_qos(200))
+    probe.create_subscription(ImuErrors, IMU_INJECTED_ERRORS, truth.append, rc.latched_qos())
+    feed = probe.create_publisher(SampleBatch, TRUE_UUT_MOTION, rc.stream_qos(200))
     omega = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
     force = np.array([[0.0, 0.0, 9.8], [0.0, 0.0, 0.0]])
     feed.publish(rc.pack_batch(SampleBatch(), 8, RATE, {"angular_rate": (omega, "rad/s"),
@@ -110,8 +125,8 @@ def test_imu_refuses_a_diagonal_misalignment(ros):
 def test_env_produces_exactly_the_credit_then_ends_the_stream(ros):
     env = ros.add(LabEnvNode(context=ros.context, **overrides({"batch_size": 40})))
     probe = ros.node("probe")
-    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
-    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+    batches = collect(ros.nodes[-1], FOUNDATION_STATE, SampleBatch, 200)
+    credit = probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
 
     def grant(calibration: int, recorder: int) -> None:
         credit.publish(FlowCredit(consumer="calibration_node", credit=calibration))
@@ -120,7 +135,7 @@ def test_env_produces_exactly_the_credit_then_ends_the_stream(ros):
     def produced() -> int:
         return sum(b.count for b in batches)
 
-    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+    assert ros.spin_until(lambda: probe.count_subscribers(FLOW_CREDIT) > 0)
     grant(100, 1000)
     assert ros.spin_until(lambda: produced() == 100)
     wait = slowness.scaled(0.3)
@@ -183,17 +198,17 @@ def test_recorder_writes_what_it_receives_and_closes_on_end_of_stream(ros, tmp_p
                                     **overrides({"bag_path": str(tmp_path / "bag")})))
     probe = ros.node("probe")
     pubs = {topic: probe.create_publisher(SampleBatch, topic, rc.stream_qos(200))
-            for topic in (rc.GROUND_MOTION, rc.FOUNDATION_STATE, rc.TRUE_JOINT_STATES,
-                          rc.TRUE_UUT_MOTION)}
-    imu_pub = probe.create_publisher(Imu, rc.IMU_DATA, rc.stream_qos(100))
-    js_pub = probe.create_publisher(JointState, rc.JOINT_STATES, rc.stream_qos(100))
-    assert ros.spin_until(lambda: probe.count_subscribers(rc.IMU_DATA) > 0)
+            for topic in (GROUND_MOTION, FOUNDATION_STATE, TRUE_JOINT_STATES,
+                          TRUE_UUT_MOTION)}
+    imu_pub = probe.create_publisher(Imu, IMU_DATA, rc.stream_qos(100))
+    js_pub = probe.create_publisher(JointState, JOINT_STATES, rc.stream_qos(100))
+    assert ros.spin_until(lambda: probe.count_subscribers(IMU_DATA) > 0)
     for k in range(3):
-        stamp = rc.sample_stamp_ns(k, RATE)
+        stamp = sample_stamp_ns(k, RATE)
         msg = Imu()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), 10**9)
         imu_pub.publish(msg)
-        js = JointState(name=list(rc.JOINT_NAMES), position=[0.0] * 3, velocity=[0.0] * 3)
+        js = JointState(name=list(JOINT_NAMES), position=[0.0] * 3, velocity=[0.0] * 3)
         js.header.stamp = msg.header.stamp
         js_pub.publish(js)
     for pub in pubs.values():
@@ -203,8 +218,8 @@ def test_recorder_writes_what_it_receives_and_closes_on_end_of_stream(ros, tmp_p
     reader = open_bag(tmp_path / "bag")
     counts = {c.topic: c.msgcount for c in reader.connections}
     reader.close()
-    assert counts[rc.IMU_DATA] == 3 and counts[rc.JOINT_STATES] == 3
-    assert counts[rc.TRUE_UUT_MOTION] == 2
+    assert counts[IMU_DATA] == 3 and counts[JOINT_STATES] == 3
+    assert counts[TRUE_UUT_MOTION] == 2
 
 
 def test_a_paced_env_produces_whole_blocks(ros):
@@ -212,9 +227,9 @@ def test_a_paced_env_produces_whole_blocks(ros):
     batch_size: as many messages per credit window as flat out."""
     ros.add(LabEnvNode(context=ros.context, **overrides({"batch_size": 40, "pace_rtf": 2.0})))
     probe = ros.node("probe")
-    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
-    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
-    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+    batches = collect(ros.nodes[-1], FOUNDATION_STATE, SampleBatch, 200)
+    credit = probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
+    assert ros.spin_until(lambda: probe.count_subscribers(FLOW_CREDIT) > 0)
     for consumer in ("calibration_node", "recorder_node"):
         credit.publish(FlowCredit(consumer=consumer, credit=200))
     assert ros.spin_until(lambda: sum(b.count for b in batches) == 200)
@@ -241,13 +256,13 @@ def test_late_matched_intermediate_subscriptions_lose_nothing(ros, tmp_path):
     imu = ImuNode(context=ros.context, **overrides({**sim, **IMU_ERRORS}))
     env = LabEnvNode(context=ros.context, **overrides(
         {"consumers": ["calibration_node"], "batch_size": 10}))
-    late = [unsubscribe(turntable, rc.FOUNDATION_STATE), unsubscribe(imu, rc.TRUE_UUT_MOTION)]
+    late = [unsubscribe(turntable, FOUNDATION_STATE), unsubscribe(imu, TRUE_UUT_MOTION)]
     for node in (calib, turntable, imu, env):
         ros.add(node)
     probe = ros.node("probe")
-    foundation = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
-    streams = {topic: [] for topic in (rc.JOINT_STATES, rc.IMU_DATA)}
-    for topic, msg_type in ((rc.JOINT_STATES, JointState), (rc.IMU_DATA, Imu)):
+    foundation = collect(ros.nodes[-1], FOUNDATION_STATE, SampleBatch, 200)
+    streams = {topic: [] for topic in (JOINT_STATES, IMU_DATA)}
+    for topic, msg_type in ((JOINT_STATES, JointState), (IMU_DATA, Imu)):
         probe.create_subscription(msg_type, topic, streams[topic].append,
                                   rc.stream_qos(100_000), raw=True)
     assert ros.spin_until(lambda: sum(b.count for b in foundation) == calib.window)
@@ -275,9 +290,9 @@ def test_env_refuses_a_credit_window_its_batch_history_cannot_cover(ros):
     env = ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 10, "batch_topic_depth": 10})))
     probe = ros.node("probe")
-    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch, 200)
-    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
-    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+    batches = collect(ros.nodes[-1], FOUNDATION_STATE, SampleBatch, 200)
+    credit = probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
+    assert ros.spin_until(lambda: probe.count_subscribers(FLOW_CREDIT) > 0)
     credit.publish(FlowCredit(consumer="recorder_node", credit=90))  # 9 (+1) batches: fits
     wait = slowness.scaled(0.3)
     ros.spin_for(wait)
@@ -296,8 +311,8 @@ def test_recorder_grants_its_first_credit_once_every_stream_has_a_publisher(ros,
         {"bag_path": str(tmp_path / "bag"), "discovery_timeout_s": max(10.0, 5 * wait)})))
     probe = ros.node("probe")
     credits: list[FlowCredit] = []
-    probe.create_subscription(FlowCredit, rc.FLOW_CREDIT, credits.append, rc.credit_qos())
-    streams = [(t, m) for t, m, kind in rc.RECORDED_TOPICS if kind in ("sample", "batch")]
+    probe.create_subscription(FlowCredit, FLOW_CREDIT, credits.append, rc.credit_qos())
+    streams = [(t, m) for t, m, kind in RECORDED_TOPICS if kind in ("sample", "batch")]
     for topic, msgtype in streams[:-1]:
         probe.create_publisher(rc.message_class(msgtype), topic, rc.stream_qos(10))
     ros.spin_for(wait)
@@ -313,7 +328,7 @@ def test_recorder_without_truth_publishers_grants_after_its_discovery_timeout(ro
         {"bag_path": str(tmp_path / "bag"), "discovery_timeout_s": 0.5})))
     probe = ros.node("probe")
     credits: list[FlowCredit] = []
-    probe.create_subscription(FlowCredit, rc.FLOW_CREDIT, credits.append, rc.credit_qos())
+    probe.create_subscription(FlowCredit, FLOW_CREDIT, credits.append, rc.credit_qos())
     assert ros.spin_until(lambda: credits, timeout=5.0)
     assert recorder.granted == recorder.window
 
@@ -323,9 +338,9 @@ def graded_imu_run(ros, values: dict, samples: int = 200):
     probe = ros.node("probe")
     got: list[Imu] = []
     truth: list[ImuErrors] = []
-    probe.create_subscription(Imu, rc.IMU_DATA, got.append, rc.stream_qos(4000))
-    probe.create_subscription(ImuErrors, rc.IMU_INJECTED_ERRORS, truth.append, rc.latched_qos())
-    feed = probe.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION, rc.stream_qos(200))
+    probe.create_subscription(Imu, IMU_DATA, got.append, rc.stream_qos(4000))
+    probe.create_subscription(ImuErrors, IMU_INJECTED_ERRORS, truth.append, rc.latched_qos())
+    feed = probe.create_publisher(SampleBatch, TRUE_UUT_MOTION, rc.stream_qos(200))
     still = np.zeros((samples, 3))
     gravity = np.tile([0.0, 0.0, 9.80745], (samples, 1))
     assert ros.spin_until(lambda: feed.get_subscription_count() > 0)

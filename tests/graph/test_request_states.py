@@ -16,7 +16,16 @@ from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
-from labtwin.topics import DIAGNOSTICS
+from labtwin.topics import (
+    DIAGNOSTICS,
+    FLOW_CREDIT,
+    FOUNDATION_STATE,
+    JOINT_STATES,
+    SRV_MOVE,
+    SRV_SPIN,
+    SRV_STATUS,
+    SRV_STOP,
+)
 from turntable_node.node import TurntableNode
 
 pytestmark = pytest.mark.graph
@@ -24,18 +33,18 @@ RATE = 400.0  # the default sample_rate_hz
 
 
 def table_clients(probe):
-    return {"move": probe.create_client(MoveAxes, rc.SRV_MOVE, qos_profile=rc.service_qos()),
-            "spin": probe.create_client(SpinAxis, rc.SRV_SPIN, qos_profile=rc.service_qos()),
-            "stop": probe.create_client(StopAxes, rc.SRV_STOP, qos_profile=rc.service_qos()),
-            "status": probe.create_client(GetAxesStatus, rc.SRV_STATUS,
+    return {"move": probe.create_client(MoveAxes, SRV_MOVE, qos_profile=rc.service_qos()),
+            "spin": probe.create_client(SpinAxis, SRV_SPIN, qos_profile=rc.service_qos()),
+            "stop": probe.create_client(StopAxes, SRV_STOP, qos_profile=rc.service_qos()),
+            "status": probe.create_client(GetAxesStatus, SRV_STATUS,
                                           qos_profile=rc.service_qos())}
 
 
 def test_commands_after_the_end_of_stream_are_answered_with_the_reason(ros):
     table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
-    joints = collect(ros.nodes[-1], rc.JOINT_STATES, JointState)
-    feed = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    joints = collect(ros.nodes[-1], JOINT_STATES, JointState)
+    feed = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
     srv = table_clients(probe)
     rate = math.radians(40.0)
     # before the first batch (clock at sample 0) a command is taken: it acts from sample 0
@@ -104,12 +113,12 @@ def test_bad_credits_move_no_sample_and_are_counted_on_diagnostics(ros):
     env = ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 40, "batch_topic_depth": 50, "consumers": ["calibration_node"]})))
     probe = ros.node("probe")
-    batches = collect(ros.nodes[-1], rc.FOUNDATION_STATE, SampleBatch)
+    batches = collect(ros.nodes[-1], FOUNDATION_STATE, SampleBatch)
     diagnostics: list[DiagnosticArray] = []
     probe.create_subscription(DiagnosticArray, DIAGNOSTICS, diagnostics.append,
                               rc.control_qos())
-    credit = probe.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
-    assert ros.spin_until(lambda: probe.count_subscribers(rc.FLOW_CREDIT) > 0)
+    credit = probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
+    assert ros.spin_until(lambda: probe.count_subscribers(FLOW_CREDIT) > 0)
 
     def produced() -> int:
         return sum(b.count for b in batches)

@@ -9,6 +9,7 @@ import math
 import time
 from collections.abc import Iterator
 
+import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -19,13 +20,21 @@ from sensor_msgs.msg import JointState
 import slowness
 from acutrol_driver.node import AcutrolDriver
 from calibration_node.node import CalibrationNode
-from harness import call, overrides
+from harness import assert_timer_rate, call, overrides, stamp_ns, stamp_rate_hz
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import CalibrationResult, FlowCredit
 from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
+from labtwin.topics import (
+    CALIBRATION_RESULT,
+    DIAGNOSTICS,
+    FLOW_CREDIT,
+    IMU_DATA,
+    JOINT_NAMES,
+    JOINT_STATES,
+)
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer
 from turntable_node.node import TurntableNode
@@ -140,7 +149,7 @@ def test_a_runtime_set_of_startup_timeout_applies(ros):
     ros.add(CalibrationNode(context=ros.context))
     probe = ros.node("probe")
     results: list[CalibrationResult] = []
-    probe.create_subscription(CalibrationResult, rc.CALIBRATION_RESULT, results.append,
+    probe.create_subscription(CalibrationResult, CALIBRATION_RESULT, results.append,
                               rc.latched_qos())
     assert set_remote(ros, "calibration_node", "startup_timeout_s", double(0.5)).successful
     bound = slowness.scaled(5.0)  # far below the 30 s it would wait without the set
@@ -158,7 +167,7 @@ class Diagnostics:
     def __init__(self, ros) -> None:
         self.history: dict[str, list[DiagnosticStatus]] = {}
         ros.node("diagnostics_probe").create_subscription(
-            DiagnosticArray, rc.DIAGNOSTICS, self.on_array, rc.control_qos())
+            DiagnosticArray, DIAGNOSTICS, self.on_array, rc.control_qos())
 
     def on_array(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -200,12 +209,13 @@ def test_diagnostics_of_a_wall_clock_twin_say_state_rates_and_qos(ros, tmp_path)
     assert ros.spin_until(lambda: all(diag.count.get(n, 0) >= 6 for n in names), 20.0)
     table = diag.values("turntable_node: status")
     assert table["mode"] == "wall clock" and table["lost_samples"] == "0"
-    assert diag.mean_rate("turntable_node: status", "/joint_states rate_hz") == pytest.approx(
-        400.0, rel=0.25)
+    # rates of 1 s windows at wall time (in-process timers: slower on a loaded host)
+    assert_timer_rate(diag.mean_rate("turntable_node: status", "/joint_states rate_hz"), 400.0,
+                      over=0.25)
     imu = diag.values("imu_node: status")
     assert imu["grade"] == "ideal" and imu["lost_samples"] == "0"
-    assert diag.mean_rate("imu_node: status", "/imu/data rate_hz") == pytest.approx(
-        400.0, rel=0.25)
+    assert_timer_rate(diag.mean_rate("imu_node: status", "/imu/data rate_hz"), 400.0,
+                      over=0.25)
     recorder = diag.values("recorder_node: status")
     assert recorder["state"] == "recording"
     assert diag.mean_rate("recorder_node: status", "/imu/data rate_hz") > 0.0  # see below
@@ -213,7 +223,7 @@ def test_diagnostics_of_a_wall_clock_twin_say_state_rates_and_qos(ros, tmp_path)
     assert diag.latest["recorder_node: status"].level == DiagnosticStatus.WARN
     cal = diag.values("calibration_node: status")
     assert cal["phase"] in ("command", "settle", "window") and cal["lockstep"] == "false"
-    for topic in (rc.IMU_DATA, rc.JOINT_STATES):  # from the stamps: k / 400 s exactly
+    for topic in (IMU_DATA, JOINT_STATES):  # from the stamps: k / 400 s exactly
         assert float(cal[f"{topic} stamp_rate_hz"]) == pytest.approx(400.0, rel=1e-5)
         assert cal[f"{topic} lost_samples"] == "0" and cal[f"{topic} gaps"] == "0"
         assert cal[f"{topic} qos"].startswith("RELIABLE, TRANSIENT_LOCAL")
@@ -233,7 +243,7 @@ def test_diagnostics_of_the_clock_master_name_who_holds_it(ros):
     assert ros.spin_until(lambda: name in diag.latest, 3.0)
     assert diag.values(name)["state"] == ("waiting for the first credit of calibration_node, "
                                           "recorder_node")
-    credits = ros.nodes[0].create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
+    credits = ros.nodes[0].create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
     credits.publish(FlowCredit(consumer="calibration_node", credit=2000, processed=0))
     credits.publish(FlowCredit(consumer="recorder_node", credit=1200, processed=0))
     assert ros.spin_until(lambda: diag.values(name)["state"].startswith("held"), 5.0)
@@ -247,7 +257,7 @@ def test_diagnostics_of_the_clock_master_name_who_holds_it(ros):
 @pytest.fixture
 def emulator() -> Iterator[AclServer]:
     servos = {n: AxisServo(AxisLimits(math.radians(200.0), math.radians(2000.0)))
-              for n in rc.JOINT_NAMES}
+              for n in JOINT_NAMES}
     server = AclServer(AclController(servos), port=0)
     server.start()
     yield server
@@ -260,15 +270,15 @@ def test_the_driver_reports_its_link_and_applies_a_new_poll_rate(ros, emulator):
     driver = ros.add(AcutrolDriver(context=ros.context, **overrides({
         "resource": resource, "reply_timeout_s": 0.3, "reconnect_backoff_s": [0.1, 0.4]})))
     joints: list[JointState] = []
-    ros.nodes[0].create_subscription(JointState, rc.JOINT_STATES, joints.append,
+    ros.nodes[0].create_subscription(JointState, JOINT_STATES, joints.append,
                                      rc.named_qos("reliable_volatile", 1000))
     name = "acutrol_driver: ACUTROL3000 link"
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
     assert set_remote(ros, "acutrol_driver", "poll_rate_hz", double(20.0)).successful
-    ros.spin_for(0.3)  # the new period is in effect
-    joints.clear()
-    ros.spin_for(2.0)
-    assert 30 <= len(joints) <= 44  # 20 Hz for 2 s, not 100 Hz
+    changed = len(joints)  # the events it means: the polls after the change
+    assert ros.spin_until(lambda: len(joints) >= changed + 42, 60.0)
+    stamps = np.array([stamp_ns(m) for m in joints[changed + 2:]])  # past the restart
+    assert_timer_rate(stamp_rate_hz(stamps), 20.0)  # 20 Hz now, not 100 Hz
     before = diag.count.get(name, 0)
     assert ros.spin_until(lambda: diag.count.get(name, 0) > before, 2.0)
     values = diag.values(name)

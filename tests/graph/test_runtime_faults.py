@@ -23,6 +23,7 @@ from harness import RATE_DEG, driver_params, overrides, wait_for
 from lab_interfaces.srv import SpinAxis
 from labtwin import ros_common as rc
 from labtwin.bag_source import BagSource, open_bag
+from labtwin.topics import IMU_DATA, SRV_SPIN
 from labtwin_cli import supervise
 from labtwin_cli.scenario_check import validate_scenario
 from labtwin_cli.spawn import Launch, Proc, executable
@@ -58,14 +59,14 @@ def check_answers(responses: list) -> None:
 def test_a_burst_of_1000_requests_to_the_twin_is_answered_in_full(ros):
     ros.add(TurntableNode(context=ros.context, **overrides({
         "use_sim_time": False, "wall_batch_size": 20, "max_rate_deg_s": [100.0] * 3})))
-    client = ros.node("burst").create_client(SpinAxis, rc.SRV_SPIN, qos_profile=rc.service_qos())
+    client = ros.node("burst").create_client(SpinAxis, SRV_SPIN, qos_profile=rc.service_qos())
     check_answers(burst(ros, client, math.radians(100.0)))
 
 
 def test_a_burst_of_1000_requests_to_the_acutrol_driver_is_answered_in_full(ros, emulator):
     driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
-    client = ros.node("burst").create_client(SpinAxis, rc.SRV_SPIN, qos_profile=rc.service_qos())
+    client = ros.node("burst").create_client(SpinAxis, SRV_SPIN, qos_profile=rc.service_qos())
     check_answers(burst(ros, client, math.radians(RATE_DEG)))
 
 
@@ -83,7 +84,7 @@ def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_
     rng = random.Random(18)
     env = {**os.environ, "ROS_DOMAIN_ID": str(ros.context.get_domain_id()),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOG_DIR": str(tmp_path / "log")}
-    pub = ros.node("imu_source").create_publisher(Imu, rc.IMU_DATA, rc.stream_qos(4000))
+    pub = ros.node("imu_source").create_publisher(Imu, IMU_DATA, rc.stream_qos(4000))
     exe = str(executable("lab_recorder", "recorder_node"))
     sent = 0
     recorded: dict[int, int] = {}
@@ -134,7 +135,7 @@ def test_recorders_interrupted_early_while_data_flows_all_exit_cleanly(ros, tmp_
             assert popen.returncode == 0, out
             assert BagSource(tmp_path / f"bag{n}").problem is None, out  # closed: indexed
             reader = open_bag(tmp_path / f"bag{n}")
-            recorded[n] = sum(c.msgcount for c in reader.connections if c.topic == rc.IMU_DATA)
+            recorded[n] = sum(c.msgcount for c in reader.connections if c.topic == IMU_DATA)
             reader.close()
     late = [recorded[n] for n in range(WAVE, RECORDERS)]
     assert min(late) > 0 and max(recorded.values()) <= sent, recorded

@@ -23,6 +23,7 @@ from labtwin import ros_common as rc
 from labtwin.bag_source import iter_raw, open_bag
 from labtwin.bag_types import typestore
 from labtwin.cdr import parse_joint_states
+from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 from labtwin_cli.runner import run
 
 EDGES = [("t0", "t3"), ("t3", "t2"), ("t2", "t1")]
@@ -46,7 +47,7 @@ def assert_tf_follows_the_joint_states(bag: Path) -> None:
     got = read(bag, ["/joint_states", "/tf"])
     joints, tfs = got["/joint_states"], got["/tf"]
     assert len(tfs) == len(joints) > 0
-    stamps, angles, _ = parse_joint_states([raw for _, raw in joints], rc.JOINT_NAMES)
+    stamps, angles, _ = parse_joint_states([raw for _, raw in joints], JOINT_NAMES)
     assert [t for t, _ in tfs] == [t for t, _ in joints]  # the same log times
     store = typestore()
     for i in np.linspace(0, len(tfs) - 1, 200).astype(int):
@@ -123,13 +124,13 @@ def test_a_wall_time_recording_has_tf_at_the_receive_times(ros, tmp_path):
          "tf_rate_hz": 50.0})))
     probe = ros.node("driver")
     qos = rc.named_qos("best_effort", 100)
-    pub = probe.create_publisher(JointState, rc.JOINT_STATES, qos)
-    probe.create_publisher(Imu, rc.IMU_DATA, qos)
+    pub = probe.create_publisher(JointState, JOINT_STATES, qos)
+    probe.create_publisher(Imu, IMU_DATA, qos)
     assert ros.spin_until(lambda: len(recorder.stream_subs) == 2 and
-                          recorder.stream_subs[rc.JOINT_STATES].get_publisher_count(), 10.0)
+                          recorder.stream_subs[JOINT_STATES].get_publisher_count(), 10.0)
     start = 1_700_000_000 * 10**9
     for i in range(60):
-        msg = JointState(name=list(rc.JOINT_NAMES), position=[0.01 * i, -0.02 * i, 0.5],
+        msg = JointState(name=list(JOINT_NAMES), position=[0.01 * i, -0.02 * i, 0.5],
                          velocity=[0.0, 0.0, 0.0])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(start + i * 5_000_000, 10**9)
         pub.publish(msg)
@@ -138,7 +139,7 @@ def test_a_wall_time_recording_has_tf_at_the_receive_times(ros, tmp_path):
     recorder.close(0)
     joints = read(bag, ["/joint_states", "/tf"])["/joint_states"]
     assert len(joints) >= 50  # best effort, in process: hardly any loss
-    stamps, _, _ = parse_joint_states([raw for _, raw in joints], rc.JOINT_NAMES)
+    stamps, _, _ = parse_joint_states([raw for _, raw in joints], JOINT_NAMES)
     slots = (stamps - start) // 20_000_000
     first_of_slot = np.concatenate([[True], slots[1:] > slots[:-1]])
     tfs = read(bag, ["/tf"])["/tf"]

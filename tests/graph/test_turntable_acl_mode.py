@@ -18,6 +18,7 @@ from harness import overrides
 from lab_interfaces.msg import SampleBatch
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError, validate
+from labtwin.topics import JOINT_STATES, TRUE_JOINT_STATES, TRUE_UUT_MOTION
 from turntable_node import schema as table_schema
 from turntable_node.node import TurntableNode
 
@@ -51,15 +52,15 @@ def test_acl_mode_serves_acl_instead_of_services_and_moves_the_true_gimbal(ros, 
     probe = ros.node("probe")
     true_js: list[SampleBatch] = []
     motion: list[SampleBatch] = []
-    probe.create_subscription(SampleBatch, rc.TRUE_JOINT_STATES, true_js.append,
+    probe.create_subscription(SampleBatch, TRUE_JOINT_STATES, true_js.append,
                               rc.stream_qos(200))
-    probe.create_subscription(SampleBatch, rc.TRUE_UUT_MOTION, motion.append,
+    probe.create_subscription(SampleBatch, TRUE_UUT_MOTION, motion.append,
                               rc.stream_qos(200))
     assert ros.spin_until(lambda: true_js and motion)
     # the graph: the truth streams are there (discovery works), the driver's interface not
-    assert probe.count_publishers(rc.TRUE_UUT_MOTION) == 1
-    assert probe.count_publishers(rc.TRUE_JOINT_STATES) == 1
-    assert probe.count_publishers(rc.JOINT_STATES) == 0
+    assert probe.count_publishers(TRUE_UUT_MOTION) == 1
+    assert probe.count_publishers(TRUE_JOINT_STATES) == 1
+    assert probe.count_publishers(JOINT_STATES) == 0
     services = [name for name, _ in probe.get_service_names_and_types()]
     assert any(name.startswith("/turntable_node/") for name in services)  # its parameters
     assert not [name for name in services if name.startswith("/turntable/")], services

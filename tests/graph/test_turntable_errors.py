@@ -16,6 +16,16 @@ from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
+from labtwin.topics import (
+    FOUNDATION_STATE,
+    JOINT_STATES,
+    SRV_MOVE,
+    SRV_SPIN,
+    SRV_STATUS,
+    SRV_STOP,
+    TRUE_JOINT_STATES,
+    TRUE_UUT_MOTION,
+)
 from turntable_node.node import TurntableNode
 
 ARCSEC = math.pi / 648000.0  # rad per arc second, by hand
@@ -32,11 +42,11 @@ def test_joint_states_carry_the_resolver_view_of_the_true_angle(ros):
         "imperfections.inner.resolver.amplitude_arcsec": [2.0],
         "imperfections.inner.resolver.phase_deg": [0.0]})))
     probe = ros.node("probe")
-    joints = collect(probe, rc.JOINT_STATES, JointState)
-    truth = collect(probe, rc.TRUE_JOINT_STATES, SampleBatch, 200)
-    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
-    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
-    status = probe.create_client(GetAxesStatus, rc.SRV_STATUS)
+    joints = collect(probe, JOINT_STATES, JointState)
+    truth = collect(probe, TRUE_JOINT_STATES, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
+    move = probe.create_client(MoveAxes, SRV_MOVE)
+    status = probe.create_client(GetAxesStatus, SRV_STATUS)
     assert call(ros, move, MoveAxes.Request(axes=["inner"], positions=[math.pi / 6])).success
     # the 30 deg move takes 2 sqrt(30 / 500) = 0.49 s of the 1 s fed
     feed(ros, pub, 0, 400, lambda: len(joints) == 400)
@@ -54,9 +64,9 @@ def test_joint_states_carry_the_resolver_view_of_the_true_angle(ros):
 def test_foundation_rate_appears_in_the_disturbance_channels(ros):
     ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
-    motion = collect(probe, rc.TRUE_UUT_MOTION, SampleBatch, 200)
-    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
-    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
+    motion = collect(probe, TRUE_UUT_MOTION, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
+    move = probe.create_client(MoveAxes, SRV_MOVE)
     w = (1e-4, -2e-4, 3e-4)  # rad/s, constant: no angular acceleration
     # table at zero angles: R_b_l = I, so the disturbance rate is w itself; the centre of
     # rotation 1 m above the mount (table.center_height_m default) feels w x (w x rho) =
@@ -89,8 +99,8 @@ ERRORS = {"imperfections.inner.resolver.orders": [1.0, 2.0],
           "imperfections.inner.rate.orders": [1.0], "imperfections.inner.rate.ripple_ppm": [10.0],
           "imperfections.inner.rate.phase_deg": [0.0]}
 REF = "/ref"  # a twin table on remapped names that never sees the refused requests
-REMAPS = (rc.JOINT_STATES, rc.TRUE_JOINT_STATES, rc.TRUE_UUT_MOTION, rc.SRV_MOVE, rc.SRV_SPIN,
-          rc.SRV_STOP, rc.SRV_STATUS)
+REMAPS = (JOINT_STATES, TRUE_JOINT_STATES, TRUE_UUT_MOTION, SRV_MOVE, SRV_SPIN,
+          SRV_STOP, SRV_STATUS)
 
 
 def reference_table(ros):
@@ -105,15 +115,15 @@ def test_refused_requests_leave_the_motion_unchanged(ros):
     ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True, **ERRORS})))
     ros.add(reference_table(ros))
     probe = ros.node("probe")
-    joints = collect(probe, rc.JOINT_STATES, JointState)
-    ref = collect(probe, REF + rc.JOINT_STATES, JointState)
-    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
-    spin = probe.create_client(SpinAxis, rc.SRV_SPIN)
-    move = probe.create_client(MoveAxes, rc.SRV_MOVE)
-    stop = probe.create_client(StopAxes, rc.SRV_STOP)
+    joints = collect(probe, JOINT_STATES, JointState)
+    ref = collect(probe, REF + JOINT_STATES, JointState)
+    pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
+    spin = probe.create_client(SpinAxis, SRV_SPIN)
+    move = probe.create_client(MoveAxes, SRV_MOVE)
+    stop = probe.create_client(StopAxes, SRV_STOP)
     for name in ("", REF):
         request = SpinAxis.Request(axis="inner", rate=math.radians(40.0))
-        assert call(ros, probe.create_client(SpinAxis, name + rc.SRV_SPIN), request).success
+        assert call(ros, probe.create_client(SpinAxis, name + SRV_SPIN), request).success
     feed(ros, pub, 0, 200, lambda: len(joints) == 200)
     refusals = [(spin, SpinAxis.Request(axis="inner", rate=math.radians(2000.0)), "rate limit"),
                 (spin, SpinAxis.Request(axis="outer", rate=math.nan), "rate limit"),
@@ -162,8 +172,8 @@ def test_bad_imperfection_parameters_are_refused_at_construction(ros, params, me
 def test_a_corrupt_foundation_batch_stops_the_table_with_a_clear_error(ros):
     table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
-    motion = collect(probe, rc.TRUE_UUT_MOTION, SampleBatch, 200)
-    pub = probe.create_publisher(SampleBatch, rc.FOUNDATION_STATE, rc.stream_qos(200))
+    motion = collect(probe, TRUE_UUT_MOTION, SampleBatch, 200)
+    pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0)
     wait = slowness.scaled(0.2)
     # positive control: within the wait below, a good batch is computed and arrives

@@ -11,6 +11,7 @@ from harness import overrides
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
+from labtwin.topics import SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP, TRUE_JOINT_STATES
 from turntable_node.node import TurntableNode
 
 MAX_RATE_DEG_S, MAX_ACCEL_DEG_S2 = 300.0, 200.0
@@ -51,12 +52,12 @@ def test_a_thousand_random_requests_neither_crash_nor_overdrive_the_table(ros):
         "use_sim_time": False, "wall_batch_size": 20,
         "max_rate_deg_s": [MAX_RATE_DEG_S] * 3, "max_accel_deg_s2": [MAX_ACCEL_DEG_S2] * 3})))
     client_node = ros.node("fuzzer")
-    clients = {"move": client_node.create_client(MoveAxes, rc.SRV_MOVE),
-               "spin": client_node.create_client(SpinAxis, rc.SRV_SPIN),
-               "stop": client_node.create_client(StopAxes, rc.SRV_STOP),
-               "status": client_node.create_client(GetAxesStatus, rc.SRV_STATUS)}
+    clients = {"move": client_node.create_client(MoveAxes, SRV_MOVE),
+               "spin": client_node.create_client(SpinAxis, SRV_SPIN),
+               "stop": client_node.create_client(StopAxes, SRV_STOP),
+               "status": client_node.create_client(GetAxesStatus, SRV_STATUS)}
     true_joints: list[SampleBatch] = []
-    client_node.create_subscription(SampleBatch, rc.TRUE_JOINT_STATES, true_joints.append,
+    client_node.create_subscription(SampleBatch, TRUE_JOINT_STATES, true_joints.append,
                                     rc.stream_qos(200))
     for client in clients.values():
         assert ros.spin_until(client.service_is_ready, 10.0)

@@ -12,7 +12,6 @@ import yaml
 
 from calibration_node.schema import SCHEMA
 from imu_node.node import imu_serializer
-from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.bag_types import typestore
 from labtwin.kinematics import uut_motion
@@ -34,7 +33,7 @@ ALL_TOPICS = [(t, m) for t, m, _ in RECORDED_TOPICS]
 
 
 def imu_messages(first: int, n: int) -> list[tuple[int, bytes]]:
-    stamps = rc.sample_stamp_ns(first + np.arange(n), 400.0)
+    stamps = sample_stamp_ns(first + np.arange(n), 400.0)
     rng = np.random.default_rng(first)
     bufs = imu_serializer("uut").build(stamps, {"angular_velocity": rng.normal(size=(n, 3)),
                                                 "linear_acceleration": rng.normal(size=(n, 3))})

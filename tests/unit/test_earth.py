@@ -11,6 +11,7 @@ import pytest
 from labtwin import earth
 from labtwin.kinematics import uut_motion
 from labtwin.lab_motion import JointMotion, Lab, Mount, earth_rate_enu
+from labtwin.units import EARTH_RATE, STANDARD_GRAVITY
 
 DEG = math.pi / 180.0
 ARCSEC = DEG / 3600.0
@@ -56,7 +57,7 @@ def test_free_air_gradient_at_the_site() -> None:
     site = earth.Site()
     grad = earth.normal_gravity_gradient(site.latitude, site.height)
     # paper eq (2): -3.14e-4 mg/m, mg = 1e-3 * 9.80665 m/s^2 -> -3.08e-6 s^-2 (0.3085 mGal/m)
-    assert grad / (1e-3 * earth.STANDARD_GRAVITY) == pytest.approx(-3.14e-4, abs=0.01e-4)
+    assert grad / (1e-3 * STANDARD_GRAVITY) == pytest.approx(-3.14e-4, abs=0.01e-4)
     assert grad == pytest.approx(-3.0846e-6, rel=1e-4)
     # the gradient is the derivative of eq 4-3 (central difference over +/- 10 m)
     fd = (earth.normal_gravity(site.latitude, 486.0)
@@ -102,10 +103,10 @@ def test_levelling_to_gravity_under_deflection_of_the_vertical() -> None:
     assert f[2] == pytest.approx(site.gravity, rel=1e-15)
     # ... but the Earth rate is tilted: the base is at astronomic latitude phi + xi (N, U) and
     # sees -eta W sin(phi) toward east (first order)
-    wx = -site.eta * earth.EARTH_RATE * math.sin(site.latitude)
+    wx = -site.eta * EARTH_RATE * math.sin(site.latitude)
     phi_a = site.latitude + site.xi
-    assert w == pytest.approx(earth.EARTH_RATE * np.array(
-        [wx / earth.EARTH_RATE, math.cos(phi_a), math.sin(phi_a)]), abs=1e-14)  # 2nd order
+    assert w == pytest.approx(EARTH_RATE * np.array(
+        [wx / EARTH_RATE, math.cos(phi_a), math.sin(phi_a)]), abs=1e-14)  # 2nd order
     # the same gravity seen by a base aligned to the ellipsoid normal is tilted by 2.869"
     _, f_ell = _at_rest(Lab(site.latitude, site.gravity, deflection=(site.xi, site.eta)))
     tilt = math.atan2(math.hypot(f_ell[0], f_ell[1]), f_ell[2])
@@ -119,7 +120,7 @@ def test_astronomic_north_gives_the_astronomic_earth_rate() -> None:
     r = earth.levelled_frame(site.xi, site.eta, site.latitude, astronomic_north=True)
     w = r @ earth_rate_enu(site.latitude)
     phi_a = site.latitude + site.xi
-    assert w == pytest.approx(earth.EARTH_RATE * np.array([0.0, math.cos(phi_a),
+    assert w == pytest.approx(EARTH_RATE * np.array([0.0, math.cos(phi_a),
                                                            math.sin(phi_a)]), abs=1e-14)
     # the Laplace rotation is about the plumb line: gravity stays vertical
     _, f = _at_rest(earth.lab(site))

@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 
 from imu_node.node import imu_serializer
-from labtwin import ros_common as rc
 from labtwin.bag_source import BagSource
 from labtwin.mcap_writer import BagWriter
+from labtwin.sampling import sample_stamp_ns
 from labtwin.topics import IMU_DATA, RECORDED_TOPICS
 from labtwin_cli.results import stream_counts
 
 
 def imu_bag(path, indices) -> None:
-    stamps = rc.sample_stamp_ns(np.array(indices), 400.0)
+    stamps = sample_stamp_ns(np.array(indices), 400.0)
     raws = imu_serializer("uut").build(stamps, {"angular_velocity": np.zeros((len(stamps), 3)),
                                                 "linear_acceleration": np.zeros((len(stamps), 3))})
     writer = BagWriter(path, [(t, m) for t, m, _ in RECORDED_TOPICS])

@@ -18,7 +18,8 @@ import pytest
 from calibration_node.plan import check_schedule, nominal_mean
 from calibration_node.procedure import WindowMean, pose_mean
 from calibration_node.schema import SCHEMA, validate_extra
-from calibration_node.sequencer import Sequencer, SettleRule
+from calibration_node.sequencer import Sequencer
+from calibration_node.settle import SettleRule
 from imu_node.error_model import apply_simplified
 from labtwin.angles import wrap_angle
 from labtwin.bag_types import typestore

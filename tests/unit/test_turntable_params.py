@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calibration_node.procedure import SettleDetector
+from calibration_node.settle import SettleDetector
 from labtwin.lab_motion import JointMotion, Lab
 from labtwin.params import ParameterError, validate
 from labtwin.schedule import AXES, six_position, six_rate

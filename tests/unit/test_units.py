@@ -26,6 +26,8 @@ def test_rate_units_read_the_earth_rate_of_table_1():
     assert units.EARTH_RATE == 7.292115e-5  # WGS84, NIMA TR8350.2
     assert units.EARTH_RATE * units.DEG_H_PER_RAD_S == pytest.approx(15.041067, abs=1e-6)
     assert units.EARTH_RATE / units.DEG_H == pytest.approx(15.041067, abs=1e-6)
+    assert units.HOUR == 60 * 60  # s
+    assert units.DEG / units.HOUR == pytest.approx(units.ARCSEC, rel=1e-15)  # deg/h = "/s
 
 
 def test_gravity_units_are_the_cgpm_standard_gravity():

@@ -37,6 +37,8 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.params import ParameterError
+from labtwin.ros_params import read_parameters
+from labtwin.topics import JOINT_NAMES, JOINT_STATES, SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 INACTIVE_WATCH_S = 1.0  # while inactive the link is still checked, this often
@@ -74,7 +76,7 @@ class AcutrolDriver(LifecycleNode):
                          **node_options)
         self.lifecycle_state = "unconfigured"  # kept by the transition callbacks
         try:
-            self.p = rc.read_parameters(self, SCHEMA, on_change=self.on_parameter)
+            self.p = read_parameters(self, SCHEMA, on_change=self.on_parameter)
             validate_extra(self.p)
         except ParameterError:
             LifecycleNode.destroy_node(self)  # frees the name for a corrected retry in-process
@@ -83,18 +85,18 @@ class AcutrolDriver(LifecycleNode):
         self.resource = self.p["resource"]
         self.ctl = Acutrol3000(
             Transport(self.resource, self.p["reply_timeout_s"]),
-            dict(zip(rc.JOINT_NAMES, (int(a) for a in self.p["axis_map"]))),
+            dict(zip(JOINT_NAMES, (int(a) for a in self.p["axis_map"]))),
             math.radians(self.p["settle_position_tol_deg"]),
             math.radians(self.p["settle_rate_tol_deg_s"]),
-            dict(zip(rc.JOINT_NAMES, (math.radians(r) for r in self.p["max_rate_deg_s"]))))
+            dict(zip(JOINT_NAMES, (math.radians(r) for r in self.p["max_rate_deg_s"]))))
         self.pub_js: Any = None  # created on the first activation (see on_activate)
-        self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move,
+        self.create_service(MoveAxes, SRV_MOVE, self.on_move,
                             qos_profile=rc.service_qos())
-        self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin,
+        self.create_service(SpinAxis, SRV_SPIN, self.on_spin,
                             qos_profile=rc.service_qos())
-        self.create_service(StopAxes, rc.SRV_STOP, self.on_stop,
+        self.create_service(StopAxes, SRV_STOP, self.on_stop,
                             qos_profile=rc.service_qos())
-        self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status,
+        self.create_service(GetAxesStatus, SRV_STATUS, self.on_status,
                             qos_profile=rc.service_qos())
         self.lost: str | None = None  # the cause, while the link is down (configured only)
         self.autostart = self.p["autostart"]
@@ -136,7 +138,7 @@ class AcutrolDriver(LifecycleNode):
                   f"lost: {self.lost}" if self.lost is not None else "closed",
                   "interlocks": dict(self.interlocks_seen) or None,
                   "poll_rate_hz": self.p["poll_rate_hz"], "last_fault": self.logged_fault}
-        counts = {rc.JOINT_STATES: self.published}
+        counts = {JOINT_STATES: self.published}
         if self.lost is not None:
             return Report(ERROR, f"lost the connection to {self.resource}: {self.lost}",
                           values, counts)
@@ -256,12 +258,12 @@ class AcutrolDriver(LifecycleNode):
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(state.stamp_ns, 1_000_000_000)
         msg.header.frame_id = self.p["frame_id"]
-        msg.name = list(rc.JOINT_NAMES)
-        msg.position = [state.position[j] for j in rc.JOINT_NAMES]
-        msg.velocity = [state.velocity[j] for j in rc.JOINT_NAMES]
+        msg.name = list(JOINT_NAMES)
+        msg.position = [state.position[j] for j in JOINT_NAMES]
+        msg.velocity = [state.velocity[j] for j in JOINT_NAMES]
         # NaN = not measured: the ACL subset reads no drive torque. Filled, not empty, so the
         # message ends without CDR padding whichever serializer writes it.
-        msg.effort = [math.nan] * len(rc.JOINT_NAMES)
+        msg.effort = [math.nan] * len(JOINT_NAMES)
         self.pub_js.publish(msg)
         self.published += 1
 
@@ -312,7 +314,7 @@ class AcutrolDriver(LifecycleNode):
             # Only now: a client that waits for /joint_states and the services (the
             # calibration) must not start commanding a driver that has never been active.
             self.pub_js = self.create_lifecycle_publisher(
-                JointState, rc.JOINT_STATES,
+                JointState, JOINT_STATES,
                 rc.named_qos(self.p["joint_states_qos"], self.p["joint_states_depth"]))
         self.get_logger().info("active: interlocks reset, every axis servoing")
         return super().on_activate(state)  # enables the lifecycle publisher
@@ -426,7 +428,7 @@ class AcutrolDriver(LifecycleNode):
                 ) -> MoveAxes.Response:
         axes, positions = list(request.axes), list(request.positions)
         return self.serve(response, f"move {axes or 'all'} to {positions} rad", lambda: (
-            self.ctl.move(targets_from_request(rc.JOINT_NAMES, axes, positions))))
+            self.ctl.move(targets_from_request(JOINT_NAMES, axes, positions))))
 
     def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response
                 ) -> SpinAxis.Response:
@@ -453,11 +455,11 @@ class AcutrolDriver(LifecycleNode):
             response.all_settled = False
             return response
         settled = self.ctl.settled(state)
-        response.axes = list(rc.JOINT_NAMES)
-        response.modes = [state.modes[j] for j in rc.JOINT_NAMES]
-        response.settled = [settled[j] for j in rc.JOINT_NAMES]
-        response.position = [state.position[j] for j in rc.JOINT_NAMES]
-        response.velocity = [state.velocity[j] for j in rc.JOINT_NAMES]
+        response.axes = list(JOINT_NAMES)
+        response.modes = [state.modes[j] for j in JOINT_NAMES]
+        response.settled = [settled[j] for j in JOINT_NAMES]
+        response.position = [state.position[j] for j in JOINT_NAMES]
+        response.velocity = [state.velocity[j] for j in JOINT_NAMES]
         response.all_settled = all(response.settled)
         return response
 

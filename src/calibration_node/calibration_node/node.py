@@ -19,14 +19,16 @@ from collections.abc import Callable
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_policy_name_from_kind
+from rclpy.qos import QoSProfile, qos_policy_name_from_kind
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
 from calibration_node import procedure
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
+from calibration_node.result_message import result_message
+from calibration_node.run_report import run_block
 from calibration_node.schema import SCHEMA, credit_window_samples
-from calibration_node.sequencer import STREAMS, Event, run_block
+from calibration_node.sequencer import STREAMS, Event
 from calibration_node.sequencer_setup import sequencer_from_params
 from calibration_node.table_call import TableCall
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
@@ -36,33 +38,27 @@ from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
-from labtwin.params import dump_yaml
+from labtwin.params import check_window_fits_queue, dump_yaml
+from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import Step
-from labtwin.units import ARCSEC
+from labtwin.topics import (
+    CALIBRATION_PROGRESS,
+    CALIBRATION_RESULT,
+    FLOW_CREDIT,
+    IMU_DATA,
+    JOINT_STATES,
+    RECORDER_STATUS,
+    SRV_MOVE,
+    SRV_SPIN,
+    SRV_STATUS,
+    SRV_STOP,
+    TOPIC_TYPES,
+)
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
 WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait
-STREAM_TYPES = {topic: rc.TOPIC_TYPES[topic] for topic in STREAMS}
-
-
-def qos_text(qos: QoSProfile) -> str:
-    """'RELIABLE, TRANSIENT_LOCAL, KEEP_LAST depth 4000' (names as ros2 topic info shows)."""
-    return (f"{qos.reliability.name}, {qos.durability.name}, {qos.history.name} "
-            f"depth {qos.depth}")
-
-
-def incompatibility(offered: QoSProfile, expected: QoSProfile) -> str | None:
-    """Why a publisher's QoS cannot feed a subscription of `expected` QoS, or None (the
-    DDS request/offer rules for reliability and durability)."""
-    reasons = []
-    if (expected.reliability == ReliabilityPolicy.RELIABLE
-            and offered.reliability == ReliabilityPolicy.BEST_EFFORT):
-        reasons.append("reliability BEST_EFFORT, expected RELIABLE")
-    if (expected.durability == DurabilityPolicy.TRANSIENT_LOCAL
-            and offered.durability == DurabilityPolicy.VOLATILE):
-        reasons.append("durability VOLATILE, expected TRANSIENT_LOCAL")
-    return "; ".join(reasons) or None
+STREAM_TYPES = {topic: TOPIC_TYPES[topic] for topic in STREAMS}
 
 
 class CalibrationNode(Node):
@@ -70,7 +66,7 @@ class CalibrationNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("calibration_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = read_parameters(self, SCHEMA)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]  # the twin's clock (lockstep credit only)
         self.lockstep = bool(self.p["use_sim_time"])
@@ -79,20 +75,20 @@ class CalibrationNode(Node):
         # The clock may run ahead by at most one averaging window: a command must never be
         # due at a sample that has already been produced.
         self.window = credit_window_samples(self.p, self.steps)
-        rc.check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
+        check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
         self.depth = self.p["sample_topic_depth"]
         self.stream_qos: dict[str, QoSProfile] = {}  # topic -> the subscription's QoS
         self.qos_events: dict[str, str] = {}  # topic -> incompatible policy DDS reported
-        self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
-        self.pub_progress = self.create_publisher(CalibrationProgress, rc.CALIBRATION_PROGRESS,
+        self.pub_credit = self.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
+        self.pub_progress = self.create_publisher(CalibrationProgress, CALIBRATION_PROGRESS,
                                                   rc.control_qos())
-        self.pub_result = self.create_publisher(CalibrationResult, rc.CALIBRATION_RESULT,
+        self.pub_result = self.create_publisher(CalibrationResult, CALIBRATION_RESULT,
                                                 rc.latched_qos())
         srv_qos = rc.service_qos()  # a deep queue: no answer of a burst lost (ros_common)
-        self.table = {"move": self.create_client(MoveAxes, rc.SRV_MOVE, qos_profile=srv_qos),
-                      "spin": self.create_client(SpinAxis, rc.SRV_SPIN, qos_profile=srv_qos),
-                      "stop": self.create_client(StopAxes, rc.SRV_STOP, qos_profile=srv_qos),
-                      "status": self.create_client(GetAxesStatus, rc.SRV_STATUS,
+        self.table = {"move": self.create_client(MoveAxes, SRV_MOVE, qos_profile=srv_qos),
+                      "spin": self.create_client(SpinAxis, SRV_SPIN, qos_profile=srv_qos),
+                      "stop": self.create_client(StopAxes, SRV_STOP, qos_profile=srv_qos),
+                      "status": self.create_client(GetAxesStatus, SRV_STATUS,
                                                    qos_profile=srv_qos)}
         self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
         self.started_schedule = False
@@ -111,7 +107,7 @@ class CalibrationNode(Node):
         self.recorder_streams: list[str] = []  # what the recorder has written (wall time)
         self.recorder_since: float | None = None  # when the wait for it began
         if self.p["wait_for_recorder"] and not self.lockstep:
-            self.create_subscription(RecorderStatus, rc.RECORDER_STATUS, self.on_recorder,
+            self.create_subscription(RecorderStatus, RECORDER_STATUS, self.on_recorder,
                                      rc.latched_qos())
         self.startup_timer = rc.steady_timer(self, 0.05, self.check_startup)
         self.last_progress = (0, time.monotonic())
@@ -136,7 +132,7 @@ class CalibrationNode(Node):
             values.update({f"{topic} stamp_rate_hz": stats.rate_hz(),
                            f"{topic} lost_samples": stats.lost, f"{topic} gaps": stats.gaps,
                            f"{topic} duplicates": stats.duplicates, f"{topic} late": stats.late,
-                           f"{topic} qos": qos_text(qos) if qos else "not subscribed yet"})
+                           f"{topic} qos": rc.qos_text(qos) if qos else "not subscribed yet"})
             trouble += stats.lost + stats.gaps
         values["qos_mismatches"] = dict(self.qos_events) or "none"
         values["table_requests"] = dict(self.table_requests)
@@ -157,15 +153,15 @@ class CalibrationNode(Node):
     def subscribe(self) -> None:
         """The stream subscriptions, raw: QoS `stream_qos` (auto: adapted to the publishers
         discovered now, as rosbag2's recorder does)."""
-        for msg_type, topic, callback in ((Imu, rc.IMU_DATA, self.on_imu),
-                                          (JointState, rc.JOINT_STATES, self.on_joints)):
+        for msg_type, topic, callback in ((Imu, IMU_DATA, self.on_imu),
+                                          (JointState, JOINT_STATES, self.on_joints)):
             qos = rc.subscription_qos(self, topic, self.p["stream_qos"], self.depth)
             self.stream_qos[topic] = qos
             events = SubscriptionEventCallbacks(
                 incompatible_qos=lambda status, topic=topic: self.on_incompatible(topic, status))
             self.create_subscription(msg_type, topic, callback, qos, raw=True,
                                      event_callbacks=events)
-            self.get_logger().info(f"subscribed to {topic} with {qos_text(qos)}")
+            self.get_logger().info(f"subscribed to {topic} with {rc.qos_text(qos)}")
 
     def check_startup(self) -> None:
         if self.started_schedule:
@@ -213,7 +209,7 @@ class CalibrationNode(Node):
         waited = f"timed out after {self.p['recorder_timeout_s']} s waiting for the recorder"
         if not streams:
             missing = ", ".join(t for t in STREAM_TYPES if t not in written)
-            return (f"{waited} to write {missing} ({rc.RECORDER_STATUS}: "
+            return (f"{waited} to write {missing} ({RECORDER_STATUS}: "
                     + (f"it has written {', '.join(sorted(written))}" if written else
                        "no status from a recorder") + "): the bag would miss the start")
         return (f"{waited} to subscribe to {', '.join(unheard)}: the bag would miss the "
@@ -232,13 +228,13 @@ class CalibrationNode(Node):
         """None if `topic` has a publisher this node can match, else what is wrong with it:
         no publisher, or only publishers of another type or incompatible QoS (named)."""
         expected_qos = self.expected_qos(topic)
-        expected = STREAM_TYPES[topic] + (f" with QoS {qos_text(expected_qos)}"
+        expected = STREAM_TYPES[topic] + (f" with QoS {rc.qos_text(expected_qos)}"
                                           if expected_qos is not None else " (any QoS)")
         infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))  # remaps
         bad = []
         for info in infos:
             why = (None if expected_qos is None
-                   else incompatibility(info.qos_profile, expected_qos))
+                   else rc.incompatibility(info.qos_profile, expected_qos))
             if info.topic_type != STREAM_TYPES[topic]:
                 why = f"type {info.topic_type}"
             if why is None:
@@ -258,7 +254,7 @@ class CalibrationNode(Node):
         policy = qos_policy_name_from_kind(status.last_policy_kind)
         self.qos_events[topic] = policy
         self.get_logger().warning(f"{topic}: a publisher offers an incompatible {policy} QoS "
-                                  f"policy: expected {qos_text(self.stream_qos[topic])}")
+                                  f"policy: expected {rc.qos_text(self.stream_qos[topic])}")
 
     def check_stall(self) -> None:
         """Wall-clock watchdog: data must keep coming while a pose settles or averages."""
@@ -273,10 +269,10 @@ class CalibrationNode(Node):
 
     # --- data ---------------------------------------------------------------------------------
     def on_imu(self, raw: bytes) -> None:
-        self.on_sample(rc.IMU_DATA, raw)
+        self.on_sample(IMU_DATA, raw)
 
     def on_joints(self, raw: bytes) -> None:
-        self.on_sample(rc.JOINT_STATES, raw)
+        self.on_sample(JOINT_STATES, raw)
 
     def on_sample(self, topic: str, raw: bytes) -> None:
         """Samples go to the pure Sequencer by their stamps (shared with the offline replay);
@@ -406,7 +402,7 @@ class CalibrationNode(Node):
         if stamp_ns is not None:
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
         self.pub_progress.publish(msg)
-        elapsed = self.seq.seconds(self.seq.streams[rc.JOINT_STATES].latest)
+        elapsed = self.seq.seconds(self.seq.streams[JOINT_STATES].latest)
         print(log_lines.progress_line(number, len(self.steps), elapsed, self.phase, step.label),
               flush=True)
 
@@ -430,31 +426,10 @@ class CalibrationNode(Node):
             doc["run"]["warnings"] = warnings
         if self.p["results_path"]:
             dump_yaml(doc, self.p["results_path"])  # atomic: never half a results.yaml
-        self.pub_result.publish(self.result_message(estimates, table))
+        self.pub_result.publish(result_message(estimates, table))
         self.table["stop"].call_async(StopAxes.Request()).add_done_callback(
             lambda _f: self._exit(0))
         print("CALIBRATION DONE", flush=True)
-
-    def result_message(self, estimates: dict, table: dict | None = None) -> CalibrationResult:
-        """/calibration/result: the estimates and their 1-sigma (SI), the g-sensitivity and
-        the table's non-orthogonality (results.yaml `table`, arcsec -> rad) when estimated."""
-        msg = CalibrationResult(success=True)
-        for name, est in estimates.items():
-            for block, (b, s, m) in ((name, (est.bias, est.scale_factor, est.misalignment)),
-                                     (f"{name}_sigma", (est.bias_sigma, est.scale_factor_sigma,
-                                                        est.misalignment_sigma))):
-                target = getattr(msg, block)
-                target.bias, target.scale_factor = b.tolist(), s.tolist()
-                target.misalignment = m.ravel().tolist()
-        gyro = estimates.get("gyro")
-        if gyro is not None and gyro.g_sensitivity is not None:
-            msg.gyro_g_sensitivity = gyro.g_sensitivity.ravel().tolist()
-            msg.gyro_g_sensitivity_sigma = gyro.g_sensitivity_sigma.ravel().tolist()
-        if table is not None:
-            msg.table_non_orthogonality = [a * ARCSEC for a in table["non_orthogonality_arcsec"]]
-            msg.table_non_orthogonality_sigma = [
-                a * ARCSEC for a in table["non_orthogonality_sigma_arcsec"]]
-        return msg
 
     def fail(self, reason: str) -> None:
         if self.failed:

@@ -35,8 +35,9 @@ from rosbags.serde import SerdeError
 from calibration_node import procedure
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
 from calibration_node.plan import resolve_schedule_file
+from calibration_node.run_report import run_block
 from calibration_node.schema import SCHEMA, validate_extra
-from calibration_node.sequencer import STREAMS, Event, ImuTransform, Sequencer, run_block
+from calibration_node.sequencer import STREAMS, Event, ImuTransform, Sequencer
 from calibration_node.sequencer_setup import sequencer_from_params
 from labtwin.bag_source import BagSource
 from labtwin.bag_types import BagError, imu_errors_block, typestore

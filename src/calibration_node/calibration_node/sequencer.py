@@ -26,7 +26,7 @@ interleaving. Per step of the schedule (its SettleRule, with the step's own `set
            labtwin.streams). A refused window is retried at the same pose (settle again,
            a new window) up to `retries` times; then the pose is given up. A rate window or
            a retry's window is also given up when the table leaves the pose during it
-           (procedure.SettleDetector.first_off_pose; no retry: the table is gone).
+           (settle.SettleDetector.first_off_pose; no retry: the table is gone).
            Then the next command is due.
 Duplicates and late (out-of-order) samples are counted and left out (StreamStats.accept);
 drops outside windows are counted, never fatal. Times in messages and results are durations
@@ -54,8 +54,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from calibration_node.loss_rule import LossRule
-from calibration_node.procedure import PoseMean, SettleDetector, WindowMean
+from calibration_node.procedure import PoseMean, WindowMean
 from calibration_node.schema import SCHEMA
+from calibration_node.settle import SettleDetector, SettleRule
 from calibration_node.stream_buffer import StreamBuffer
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.lab_motion import Lab, Mount
@@ -68,30 +69,6 @@ HISTORY = 16  # joint samples kept from before a window (the IMU's first interva
 PARSE = 4096  # samples parsed at a time
 SCHEMA_DEFAULTS = {name: param.default for name, param in SCHEMA.items()}
 ImuTransform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-
-
-@dataclass(frozen=True)
-class SettleRule:
-    """When a pose counts as settled, in SI and seconds."""
-
-    position_tol: float  # rad
-    rate_tol: float  # rad/s
-    hold_s: float  # time the command must be held
-    timeout_s: float  # from the step's first joint sample to giving up
-
-    @classmethod
-    def from_params(cls, p: Mapping) -> SettleRule:
-        """From calibration_node parameters (schema.SCHEMA names, degrees and seconds)."""
-        return cls(math.radians(p["settle_position_tol_deg"]),
-                   math.radians(p["settle_rate_tol_deg_s"]), p["settle_hold_s"],
-                   p["settle_timeout_s"])
-
-    def for_step(self, step: Step) -> SettleRule:
-        """This rule with the step's own settle values (a schedule file's `settle`)."""
-        own = step.settle
-        values = {"position_tol": own.position_tol, "rate_tol": own.rate_tol,
-                  "hold_s": own.hold_s, "timeout_s": own.timeout_s}
-        return replace(self, **{k: v for k, v in values.items() if v is not None})
 
 
 @dataclass(frozen=True)
@@ -492,29 +469,3 @@ class Sequencer:
         else:
             self.phase = "done"
             events.append(Event("done"))
-
-    # --- results ----------------------------------------------------------------------------
-    def stream_report(self) -> dict:
-        """results.yaml `run.streams`: per stream what StreamStats found."""
-        return {topic: s.stats.report() for topic, s in self.streams.items()}
-
-    def imu_clock_drift_ppm(self) -> float | None:
-        """The IMU clock's rate relative to the joint-state clock (ppm), where both streams'
-        receive times tell it (at wall time and from a bag's log times)."""
-        imu = self.streams[IMU_DATA].stats.clock_drift_ppm()
-        js = self.streams[JOINT_STATES].stats.clock_drift_ppm()
-        return None if imu is None or js is None else float(f"{imu - js:.6g}")
-
-
-def run_block(p: Mapping, seq: Sequencer) -> dict:
-    """results.yaml `run` block of a finished calibration (online and offline alike):
-    durations from the run's first stamp, per-stream rates, jitter, losses and drift."""
-    duration = seq.seconds(seq.closed_ns)
-    block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": p["sample_rate_hz"],
-             "sim_time_s": duration, "duration_s": duration, "status": "ok",
-             "streams": seq.stream_report(), "imu_clock_drift_ppm": seq.imu_clock_drift_ppm(),
-             "window_retries": seq.retries_used,
-             "refusals": list(seq.refusals)}
-    if p["estimate_g_sensitivity"]:
-        block["estimate_g_sensitivity"] = True
-    return block

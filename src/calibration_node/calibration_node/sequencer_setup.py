@@ -8,7 +8,8 @@ from collections.abc import Mapping
 
 from calibration_node.loss_rule import LossRule
 from calibration_node.plan import checked_steps, lab_and_mount
-from calibration_node.sequencer import Sequencer, SettleRule
+from calibration_node.sequencer import Sequencer
+from calibration_node.settle import SettleRule
 from labtwin.topics import IMU_DATA, JOINT_STATES
 
 

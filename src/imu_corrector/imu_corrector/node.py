@@ -20,6 +20,7 @@ from sensor_msgs.msg import Imu
 
 from imu_corrector.schema import SCHEMA, correction
 from labtwin import ros_common as rc
+from labtwin.ros_params import read_parameters
 
 DISCOVERY_POLL_S = 0.05
 WAIT_WARNING_S = 10.0  # wall time without a publisher before saying so (once)
@@ -30,7 +31,7 @@ class ImuCorrector(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("imu_corrector", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = read_parameters(self, SCHEMA)
         self.correction = correction(self.p)
         self.done: Future = Future()
         self.depth = self.p["sample_topic_depth"]

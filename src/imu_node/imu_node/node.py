@@ -26,6 +26,9 @@ from labtwin import ros_common as rc
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.estimation import SENSORS
+from labtwin.ros_params import read_parameters
+from labtwin.sampling import sample_stamp_ns
+from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, TRUE_UUT_MOTION
 
 HARDWARE_TICK_S = 0.01  # hardware mode: wall time between emissions of the covered samples
 NOISE_STREAM = 0x1E0  # seed key of drops and stamp jitter: independent of the table's drops
@@ -64,7 +67,7 @@ class ImuNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("imu_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA, OPEN_PREFIXES)
+        self.p = read_parameters(self, SCHEMA, OPEN_PREFIXES)
         check_hardware(self.p)
         self.hardware = self.p["hardware.enabled"]
         self.done: Future = Future()
@@ -78,12 +81,12 @@ class ImuNode(Node):
         self.serializer = imu_serializer(self.p["frame_id"],
                                          *noise_variance(self.params, out_rate))
         depth = self.p["sample_topic_depth"]
-        self.pub_imu = self.create_publisher(Imu, rc.IMU_DATA, (
+        self.pub_imu = self.create_publisher(Imu, IMU_DATA, (
             rc.named_qos(self.p["hardware.qos"], depth) if self.hardware
             else rc.stream_qos(depth)))
-        self.pub_errors = self.create_publisher(ImuErrors, rc.IMU_INJECTED_ERRORS, rc.latched_qos())
+        self.pub_errors = self.create_publisher(ImuErrors, IMU_INJECTED_ERRORS, rc.latched_qos())
         self.pub_errors.publish(self._injected_errors())
-        self.create_subscription(SampleBatch, rc.TRUE_UUT_MOTION, self.on_motion,
+        self.create_subscription(SampleBatch, TRUE_UUT_MOTION, self.on_motion,
                                  rc.stream_qos(self.p["batch_topic_depth"]))
         self.next_index: int | None = None
         if self.hardware:
@@ -94,7 +97,7 @@ class ImuNode(Node):
             self.drops, self.jitter = (np.random.default_rng(s) for s in
                                        np.random.SeedSequence([seed, NOISE_STREAM]).spawn(2))
             rc.steady_timer(self, HARDWARE_TICK_S, self.emit_device_samples)
-        self.counts = {rc.TRUE_UUT_MOTION: 0, rc.IMU_DATA: 0}  # samples in and out
+        self.counts = {TRUE_UUT_MOTION: 0, IMU_DATA: 0}  # samples in and out
         self.lost_samples = self.dropped = 0  # lost upstream; dropped on purpose (hardware.*)
         Diagnostics(self, self.diagnostics)
 
@@ -162,17 +165,17 @@ class ImuNode(Node):
                                     f"expected {self.next_index}: samples lost upstream")
         data = rc.unpack_batch(msg)
         self.next_index = msg.first_index + msg.count
-        self.counts[rc.TRUE_UUT_MOTION] += msg.count
+        self.counts[TRUE_UUT_MOTION] += msg.count
         if self.hardware:  # emitted by the wall timer once covered
             self.sampler.add(msg.first_index, msg.rate_hz, data["angular_rate"],
                              data["specific_force"])
             return
         omega, force = self.measure(data["angular_rate"], data["specific_force"])
         index = msg.first_index + np.arange(msg.count)
-        stamps = rc.sample_stamp_ns(index, msg.rate_hz)
+        stamps = sample_stamp_ns(index, msg.rate_hz)
         rc.publish_serialized(self.pub_imu, self.serializer.build(
             stamps, {"angular_velocity": omega, "linear_acceleration": force}))
-        self.counts[rc.IMU_DATA] += msg.count
+        self.counts[IMU_DATA] += msg.count
 
     def emit_device_samples(self) -> None:
         """Hardware mode: publish every device sample the true motion covers by now, each
@@ -183,7 +186,7 @@ class ImuNode(Node):
             return
         omega, force = self.measure(omega, force)
         kept = self.drops.random(len(k)) >= self.p["hardware.drop_probability"]
-        self.counts[rc.IMU_DATA] += int(kept.sum())
+        self.counts[IMU_DATA] += int(kept.sum())
         self.dropped += len(k) - int(kept.sum())
         jitter = np.round(self.jitter.standard_normal(len(k))
                           * (self.p["hardware.stamp_jitter_s"] * 1e9)).astype(np.int64)

@@ -24,9 +24,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import ArrayLike
 
-from labtwin.units import DEG, STANDARD_GRAVITY
+from labtwin.units import DEG, HOUR, STANDARD_GRAVITY
 
-HOUR = 3600.0
 BIAS_INSTABILITY_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.664, IEEE 952 Annex C
 TERMS = (
     "quantisation",

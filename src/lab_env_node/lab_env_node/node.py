@@ -28,6 +28,9 @@ from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config, windo
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
+from labtwin.ros_params import read_parameters
+from labtwin.sampling import sample_stamp_ns
+from labtwin.topics import CLOCK, FLOW_CREDIT, FOUNDATION_STATE, GROUND_MOTION, TRUE_JOINT_STATES
 
 GROUND_CHANNELS = (("displacement", "m"), ("velocity", "m/s"), ("acceleration", "m/s^2"))
 FOUNDATION_CHANNELS = (("attitude", "rad"), ("angular_rate", "rad/s"),
@@ -76,7 +79,7 @@ class LabEnvNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("lab_env_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA, OPEN_PREFIXES)
+        self.p = read_parameters(self, SCHEMA, OPEN_PREFIXES)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         config = environment_config(self.p)
@@ -90,16 +93,16 @@ class LabEnvNode(Node):
         self.credit_log = CreditLog()  # refused credits: counted, logged throttled
         self.wall_start: float | None = None
         depth = self.p["batch_topic_depth"]
-        self.pub_clock = self.create_publisher(Clock, rc.CLOCK, 10)
-        self.pub_ground = self.create_publisher(SampleBatch, rc.GROUND_MOTION, rc.stream_qos(depth))
-        self.pub_foundation = self.create_publisher(SampleBatch, rc.FOUNDATION_STATE,
+        self.pub_clock = self.create_publisher(Clock, CLOCK, 10)
+        self.pub_ground = self.create_publisher(SampleBatch, GROUND_MOTION, rc.stream_qos(depth))
+        self.pub_foundation = self.create_publisher(SampleBatch, FOUNDATION_STATE,
                                                     rc.stream_qos(depth))
         # KEEP_LAST depth 10 on our side: each consumer's latched last credit arrives on match.
         credit_qos = rc.credit_qos()
         credit_qos.depth = 10
-        self.create_subscription(FlowCredit, rc.FLOW_CREDIT, self.on_credit, credit_qos)
+        self.create_subscription(FlowCredit, FLOW_CREDIT, self.on_credit, credit_qos)
         if self.model.needs_joints:
-            self.create_subscription(SampleBatch, rc.TRUE_JOINT_STATES, self.on_joints,
+            self.create_subscription(SampleBatch, TRUE_JOINT_STATES, self.on_joints,
                                      rc.stream_qos(depth))
         # Flat out, credits drive production; a paced run also needs a clock to wait for.
         rc.steady_timer(self, 0.005 if self.p["pace_rtf"] > 0 else 0.1, self.produce)
@@ -133,7 +136,7 @@ class LabEnvNode(Node):
             "environment": type(self.model).__name__,
             "credits_refused": dict(self.credit_log.counts),
             "last_refused_credit": self.credit_log.last_reason},
-            {rc.FOUNDATION_STATE: self.next_index})
+            {FOUNDATION_STATE: self.next_index})
 
     def on_credit(self, msg: FlowCredit) -> None:
         """Take a consumer's credit (credit_rules: who, when, never back, never beyond the
@@ -238,7 +241,7 @@ class LabEnvNode(Node):
         ground = {name: (data[part], unit) for name, (data, unit) in ground_block.items()}
         foundation = {name: (data[part], unit) for name, (data, unit) in foundation_block.items()}
         clock = Clock()
-        stamp_ns = int(rc.sample_stamp_ns(first + count - 1, self.rate_hz))
+        stamp_ns = int(sample_stamp_ns(first + count - 1, self.rate_hz))
         clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.pub_clock.publish(clock)
         self.pub_ground.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, ground))

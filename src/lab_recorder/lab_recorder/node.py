@@ -39,8 +39,17 @@ from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.diskspace import EXIT_DISK_FULL, disk_error
 from labtwin.mcap_writer import CHUNK_SECONDS, BagWriter
+from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index
-from labtwin.topics import BATCH_TOPICS, DERIVED_TOPICS, JOINT_STATES, SAMPLE_TOPICS
+from labtwin.topics import (
+    BATCH_TOPICS,
+    DERIVED_TOPICS,
+    FLOW_CREDIT,
+    JOINT_STATES,
+    RECORDED_TOPICS,
+    RECORDER_STATUS,
+    SAMPLE_TOPICS,
+)
 
 UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
 WRITE_BATCH = 256  # per-sample messages held before they are written
@@ -51,13 +60,13 @@ class RecorderNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("recorder_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = read_parameters(self, SCHEMA)
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         self.window = credit_window_samples(self.p)
         validate_extra(self.p)  # the same checks the runner made
         self.writer = BagWriter(self.p["bag_path"], [
-            *((t, m) for t, m, _ in rc.RECORDED_TOPICS), *((t, m) for t, m, _ in DERIVED_TOPICS)],
+            *((t, m) for t, m, _ in RECORDED_TOPICS), *((t, m) for t, m, _ in DERIVED_TOPICS)],
             latched={t for t, _, latched in DERIVED_TOPICS if latched})
         self.next_sample = {t: 0 for t in SAMPLE_TOPICS + BATCH_TOPICS}  # next index per stream
         self.end_index: dict[str, int] = {}
@@ -77,12 +86,12 @@ class RecorderNode(Node):
         qos = {"batch": rc.stream_qos(self.p["batch_topic_depth"]),
                "latched": rc.latched_qos(), "control": rc.control_qos(), "clock": 10,
                "credit": rc.credit_qos()}
-        for topic, msgtype, kind in rc.RECORDED_TOPICS:
+        for topic, msgtype, kind in RECORDED_TOPICS:
             if kind != "sample":  # those once their publishers are known (subscribe_streams)
                 self.create_subscription(rc.message_class(msgtype), topic,
                                          self._callback(topic, kind), qos[kind], raw=True)
-        self.pub_credit = self.create_publisher(FlowCredit, rc.FLOW_CREDIT, rc.credit_qos())
-        self.pub_status = self.create_publisher(RecorderStatus, rc.RECORDER_STATUS,
+        self.pub_credit = self.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())
+        self.pub_status = self.create_publisher(RecorderStatus, RECORDER_STATUS,
                                                 rc.latched_qos())
         self.status_streams: list[str] = []  # per-sample topics with a message in the bag
         rc.steady_timer(self, 0.1, self.housekeeping)
@@ -96,7 +105,7 @@ class RecorderNode(Node):
     def diagnostics(self) -> Report:
         """State, the credit granted, messages written, streams without a publisher and
         publishers whose QoS the subscription cannot match."""
-        waiting = [t for t, _, kind in rc.RECORDED_TOPICS
+        waiting = [t for t, _, kind in RECORDED_TOPICS
                    if kind in ("sample", "batch") and self.publishers(t) == 0]
         state = ("closed" if self.closing else "draining the tail" if self.drain_deadline
                  else "recording" if self.granted >= 0 else "waiting for publishers")
@@ -161,7 +170,7 @@ class RecorderNode(Node):
     def subscribe_streams(self, all_topics: bool) -> None:
         """Subscribe to each per-sample topic whose publishers are discovered (every one if
         `all_topics`), with the QoS `stream_qos` resolves for them."""
-        for topic, msgtype, kind in rc.RECORDED_TOPICS:
+        for topic, msgtype, kind in RECORDED_TOPICS:
             if kind != "sample" or topic in self.stream_subs:
                 continue
             if all_topics or self.publishers(topic):
@@ -247,7 +256,7 @@ class RecorderNode(Node):
         truth topics) the credit goes out anyway."""
         timeout = self.p["discovery_timeout_s"]
         timed_out = time.monotonic() - self.started >= timeout
-        waiting = [t for t, _, kind in rc.RECORDED_TOPICS
+        waiting = [t for t, _, kind in RECORDED_TOPICS
                    if kind in ("sample", "batch") and self.publishers(t) == 0]
         unmatched = [t for t, sub in self.stream_subs.items()
                      if self.publishers(t) and not sub.get_publisher_count()]

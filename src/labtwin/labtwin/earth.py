@@ -37,15 +37,11 @@ from labtwin.rotations import SMALL_ANGLE_LIMIT, rot_vec, rot_z, rotation_vector
 from labtwin.units import ARCSEC, ARCSEC_PER_RAD, DEG, EARTH_RATE, STANDARD_GRAVITY
 
 __all__ = [
-    "ARCSEC",
-    "EARTH_RATE",
     "INCLINOMETER",
     "SPIRIT_LEVEL",
-    "STANDARD_GRAVITY",
     "Site",
     "Survey",
     "base_rotation",
-    "earth_rate_enu",
     "lab",
     "latitude_error",
     "levelled_frame",

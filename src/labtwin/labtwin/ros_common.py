@@ -1,5 +1,6 @@
-"""What every labtwin node shares on the ROS 2 side: names, QoS, parameter checking, the
-SampleBatch packing and the process main loop. Physics never lives here."""
+"""What every labtwin node shares on the ROS 2 side: QoS, the SampleBatch packing and the
+process main loop (names: labtwin.topics; parameters: labtwin.ros_params). Physics never
+lives here."""
 
 from __future__ import annotations
 
@@ -34,14 +35,8 @@ from rclpy.task import Future  # noqa: E402
 
 from labtwin import early_signals, log_lines  # noqa: E402
 from labtwin.heartbeat import Heartbeat  # noqa: E402
-from labtwin.params import (  # noqa: E402
-    SUBSCRIPTION_QOS,
-    ParameterError,
-    check_window_fits_queue,  # noqa: F401  (re-exported: the nodes call rc.check_...)
-)
-from labtwin.ros_params import read_parameters  # noqa: E402, F401  (descriptors: see there)
-from labtwin.sampling import sample_stamp_ns  # noqa: E402, F401  (re-exported for nodes)
-from labtwin.topics import *  # noqa: E402, F403  (names of the graph, re-exported)
+from labtwin.params import SUBSCRIPTION_QOS, ParameterError  # noqa: E402
+from labtwin.sampling import sample_stamp_ns  # noqa: E402
 
 RCLError = rclpy_implementation.RCLError  # rcl's own failures (e.g. at init)
 ACK_TIMEOUT_S = 5.0  # a node's last samples must be acked before it exits, within this
@@ -292,6 +287,25 @@ def exit_guard(code: int, grace_s: float = EXIT_GRACE_S) -> None:
 
 
 QOS_PROFILES = SUBSCRIPTION_QOS  # labtwin.params: the names schemas accept
+
+
+def qos_text(qos: QoSProfile) -> str:
+    """'RELIABLE, TRANSIENT_LOCAL, KEEP_LAST depth 4000' (names as ros2 topic info shows)."""
+    return (f"{qos.reliability.name}, {qos.durability.name}, {qos.history.name} "
+            f"depth {qos.depth}")
+
+
+def incompatibility(offered: QoSProfile, expected: QoSProfile) -> str | None:
+    """Why a publisher's QoS cannot feed a subscription of `expected` QoS, or None (the
+    DDS request/offer rules for reliability and durability)."""
+    reasons = []
+    if (expected.reliability == ReliabilityPolicy.RELIABLE
+            and offered.reliability == ReliabilityPolicy.BEST_EFFORT):
+        reasons.append("reliability BEST_EFFORT, expected RELIABLE")
+    if (expected.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            and offered.durability == DurabilityPolicy.VOLATILE):
+        reasons.append("durability VOLATILE, expected TRANSIENT_LOCAL")
+    return "; ".join(reasons) or None
 
 
 def named_qos(name: str, depth: int) -> QoSProfile:

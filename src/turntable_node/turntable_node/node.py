@@ -38,8 +38,21 @@ from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.kinematics import uut_motion
 from labtwin.lab_motion import BaseMotion, JointMotion, Mount
+from labtwin.ros_params import read_parameters
 from labtwin.rotations import rot_zyx
+from labtwin.sampling import sample_stamp_ns
 from labtwin.table_interface import move_refusal, request_axes, spin_refusal, stop_refusal
+from labtwin.topics import (
+    FOUNDATION_STATE,
+    JOINT_NAMES,
+    JOINT_STATES,
+    SRV_MOVE,
+    SRV_SPIN,
+    SRV_STATUS,
+    SRV_STOP,
+    TRUE_JOINT_STATES,
+    TRUE_UUT_MOTION,
+)
 from turntable_node import acl_grammar, acl_params, acl_tcp, config
 from turntable_node.hardware import defer_responses, drop_generator
 from turntable_node.imperfections import apply
@@ -58,7 +71,7 @@ def joint_state_serializer(frame_id: str = "turntable_base") -> BatchSerializer:
     empty float64[] by 4 bytes, which strict CDR readers (rosbags) refuse."""
     msg = JointState()
     msg.header.frame_id = frame_id
-    msg.name = list(rc.JOINT_NAMES)
+    msg.name = list(JOINT_NAMES)
     msg.position = [1.0e300, 1.1e300, 1.2e300]
     msg.velocity = [2.0e300, 2.1e300, 2.2e300]
     msg.effort = list(UNMEASURED_EFFORT)
@@ -72,7 +85,7 @@ class TurntableNode(Node):
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("turntable_node", automatically_declare_parameters_from_overrides=True,
                          **node_options)
-        self.p = rc.read_parameters(self, SCHEMA)
+        self.p = read_parameters(self, SCHEMA)
         check_payload(self.p)
         check_hardware(self.p)
         check_acl_server(self.p)
@@ -92,24 +105,24 @@ class TurntableNode(Node):
         self.js_serializer = joint_state_serializer()
         depth = self.p["batch_topic_depth"]
         js_depth = self.p["sample_topic_depth"]
-        self.pub_js = None if acl_mode else self.create_publisher(JointState, rc.JOINT_STATES, (
+        self.pub_js = None if acl_mode else self.create_publisher(JointState, JOINT_STATES, (
             rc.named_qos(self.p["hardware.qos"], js_depth) if self.hardware
             else rc.stream_qos(js_depth)))
-        self.pub_true_js = self.create_publisher(SampleBatch, rc.TRUE_JOINT_STATES,
+        self.pub_true_js = self.create_publisher(SampleBatch, TRUE_JOINT_STATES,
                                                  rc.stream_qos(depth))
-        self.pub_motion = self.create_publisher(SampleBatch, rc.TRUE_UUT_MOTION,
+        self.pub_motion = self.create_publisher(SampleBatch, TRUE_UUT_MOTION,
                                                 rc.stream_qos(depth))
         services = [] if acl_mode else [
-            self.create_service(MoveAxes, rc.SRV_MOVE, self.on_move,
+            self.create_service(MoveAxes, SRV_MOVE, self.on_move,
                                 qos_profile=rc.service_qos()),
-            self.create_service(SpinAxis, rc.SRV_SPIN, self.on_spin,
+            self.create_service(SpinAxis, SRV_SPIN, self.on_spin,
                                 qos_profile=rc.service_qos()),
-            self.create_service(StopAxes, rc.SRV_STOP, self.on_stop,
+            self.create_service(StopAxes, SRV_STOP, self.on_stop,
                                 qos_profile=rc.service_qos()),
-            self.create_service(GetAxesStatus, rc.SRV_STATUS, self.on_status,
+            self.create_service(GetAxesStatus, SRV_STATUS, self.on_status,
                                 qos_profile=rc.service_qos())]
         if self.p["use_sim_time"]:
-            self.create_subscription(SampleBatch, rc.FOUNDATION_STATE, self.on_foundation,
+            self.create_subscription(SampleBatch, FOUNDATION_STATE, self.on_foundation,
                                      rc.stream_qos(depth))
         else:
             self._wall_start = time.monotonic()
@@ -122,7 +135,7 @@ class TurntableNode(Node):
                 defer_responses(self, services, self.p["hardware.answer_delay_s"])
         if acl_mode:
             self.acl = self._serve_acl()
-        self.published = {rc.JOINT_STATES: 0, rc.TRUE_UUT_MOTION: 0}  # samples (diagnostics)
+        self.published = {JOINT_STATES: 0, TRUE_UUT_MOTION: 0}  # samples (diagnostics)
         self.lost_samples = 0  # foundation samples missing upstream (lockstep)
         Diagnostics(self, self.diagnostics)
 
@@ -243,15 +256,15 @@ class TurntableNode(Node):
         true, measured, tilts = self.loaded_joints(times, first)
         motion = self.motion(true, base, tilts)
         if self.pub_js is not None and not self.hardware:  # else the timer or a driver does
-            stamps = rc.sample_stamp_ns(index, self.rate_hz)
+            stamps = sample_stamp_ns(index, self.rate_hz)
             rc.publish_serialized(self.pub_js, self.js_serializer.build(
                 stamps, {"position": wrap_angle(measured.position),
                          "velocity": measured.velocity}))
         self._publish_batches(first, (true, *motion))
         self.next_index = first + count
-        self.published[rc.TRUE_UUT_MOTION] += count
+        self.published[TRUE_UUT_MOTION] += count
         if self.pub_js is not None and not self.hardware:
-            self.published[rc.JOINT_STATES] += count
+            self.published[JOINT_STATES] += count
 
     def on_joint_timer(self) -> None:
         """Hardware mode: one joint state stamped with the host clock now (timer jitter and
@@ -264,7 +277,7 @@ class TurntableNode(Node):
         rc.publish_serialized(self.pub_js, self.js_serializer.build(
             np.array([stamp_ns]), {"position": wrap_angle(measured.position),
                                    "velocity": measured.velocity}))
-        self.published[rc.JOINT_STATES] += 1
+        self.published[JOINT_STATES] += 1
 
     def _publish_batches(self, first: int, data: tuple | None) -> None:
         if data is None:
@@ -293,9 +306,9 @@ class TurntableNode(Node):
 
     def on_move(self, request: MoveAxes.Request, response: MoveAxes.Response
                 ) -> MoveAxes.Response:
-        axes = request_axes(request.axes, rc.JOINT_NAMES)
+        axes = request_axes(request.axes, JOINT_NAMES)
         positions = list(request.positions)
-        reason = self._refusal("move") or move_refusal(axes, positions, rc.JOINT_NAMES)
+        reason = self._refusal("move") or move_refusal(axes, positions, JOINT_NAMES)
         if reason is None:
             t0 = self.command_s
             for axis, target in zip(axes, positions):
@@ -307,15 +320,15 @@ class TurntableNode(Node):
         servo = self.servos.get(request.axis)
         limit = servo.limits.max_rate if servo is not None else None
         reason = self._refusal("spin") or spin_refusal(request.axis, request.rate, limit,
-                                                       rc.JOINT_NAMES)
+                                                       JOINT_NAMES)
         if reason is None:
             self.servos[request.axis].spin(self.command_s, request.rate)
         return self._respond(response, reason, f"spin {request.axis} at {request.rate} rad/s")
 
     def on_stop(self, request: StopAxes.Request, response: StopAxes.Response
                 ) -> StopAxes.Response:
-        axes = request_axes(request.axes, rc.JOINT_NAMES)
-        reason = self._refusal("stop") or stop_refusal(axes, rc.JOINT_NAMES)
+        axes = request_axes(request.axes, JOINT_NAMES)
+        reason = self._refusal("stop") or stop_refusal(axes, JOINT_NAMES)
         if reason is None:
             t0 = self.command_s
             for axis in axes:
@@ -333,7 +346,7 @@ class TurntableNode(Node):
                   ) -> GetAxesStatus.Response:
         # hardware mode: the controller's state now; else the last produced sample
         t = time.time() if self.hardware else max(self.now_s - 1.0 / self.rate_hz, 0.0)
-        response.axes = list(rc.JOINT_NAMES)
+        response.axes = list(JOINT_NAMES)
         response.modes = [s.mode for s in self.servos.values()]
         response.settled = [s.settled(t) for s in self.servos.values()]
         # the resolver's view of the last produced sample, as a real table reports it

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from labtwin.params import dump_yaml
@@ -55,9 +56,31 @@ def out_dir(args: argparse.Namespace, command: str = NAME) -> Path:
     return Path("runs") / f"{command}-{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def main(args: argparse.Namespace) -> int:
+def replay(command: str, calibrate: Callable[[], tuple], refused: tuple[type, ...] = ()
+           ) -> tuple[dict, object] | int:
+    """Run `calibrate()` (-> results document, warnings, bag source) for `labtwin COMMAND`:
+    (document, source), its warnings printed; or the exit code after one line: 2 for bad
+    input (a bag, a parameter, or `refused`), 1 for a calibration that failed."""
     from calibration_node import offline
     from labtwin.params import ParameterError
+
+    try:
+        doc, warnings, source = calibrate()
+    except (offline.BagError, ParameterError, *refused) as exc:
+        print(f"labtwin {command}: {exc}", file=sys.stderr)
+        return 2
+    except offline.OfflineError as exc:
+        for line in exc.notes:
+            print(f"labtwin {command}: warning: {line}", file=sys.stderr)
+        print(f"labtwin {command}: FAILED: {exc}", file=sys.stderr)
+        return 1
+    for line in offline.iter_warnings(source, warnings):
+        print(f"labtwin {command}: warning: {line}", file=sys.stderr)
+    return doc, source
+
+
+def main(args: argparse.Namespace) -> int:
+    from calibration_node import offline
     from labtwin_cli import results, rundir
 
     note = rundir.dead_run(Path(args.bag).resolve().parent)  # a run whose runner died
@@ -68,19 +91,11 @@ def main(args: argparse.Namespace) -> int:
         print(f"labtwin calibrate: {out / 'results.yaml'} exists already: expected a new "
               "output directory", file=sys.stderr)
         return 2
-    try:
-        params = offline.calibration_params(scenario_path(args), args.schedule)
-        doc, warnings, source = offline.calibrate_bag(args.bag, params)
-    except (offline.BagError, ParameterError) as exc:
-        print(f"labtwin calibrate: {exc}", file=sys.stderr)
-        return 2
-    except offline.OfflineError as exc:
-        for line in exc.notes:
-            print(f"labtwin calibrate: warning: {line}", file=sys.stderr)
-        print(f"labtwin calibrate: FAILED: {exc}", file=sys.stderr)
-        return 1
-    for line in offline.iter_warnings(source, warnings):
-        print(f"labtwin calibrate: warning: {line}", file=sys.stderr)
+    replayed = replay("calibrate", lambda: offline.calibrate_bag(
+        args.bag, offline.calibration_params(scenario_path(args), args.schedule)))
+    if isinstance(replayed, int):
+        return replayed
+    doc, source = replayed
     if "truth" in doc:
         doc["error"] = results.error_block(doc, doc["truth"])
     path = dump_yaml(doc, out / "results.yaml")

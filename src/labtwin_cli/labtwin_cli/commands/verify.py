@@ -32,7 +32,7 @@ import numpy as np
 
 from labtwin.estimation import SENSORS
 from labtwin.params import dump_yaml
-from labtwin_cli.commands.calibrate import out_dir, scenario_path
+from labtwin_cli.commands.calibrate import out_dir, replay, scenario_path
 
 if TYPE_CHECKING:
     from labtwin.correction import ImuCorrection
@@ -182,28 +182,25 @@ def print_summary(doc: dict) -> None:
 def main(args: argparse.Namespace) -> int:
     from calibration_node import offline
     from labtwin.correction import CorrectionError, from_results
-    from labtwin.params import ParameterError
 
     out = out_dir(args, NAME)
     if (out / "verify.yaml").exists():
         print(f"labtwin verify: {out / 'verify.yaml'} exists already: expected a new output "
               "directory", file=sys.stderr)
         return 2
-    try:
+    given: dict = {}
+
+    def recalibrate() -> tuple:
         params = offline.calibration_params(scenario_path(args), args.schedule)
-        applied_path, applied_doc = applied_results(args, params, out)
-        applied = from_results(applied_doc, str(applied_path))
-        recal, warnings, source = offline.calibrate_bag(args.bag, params, applied.apply)
-    except (offline.BagError, ParameterError, CorrectionError) as exc:
-        print(f"labtwin verify: {exc}", file=sys.stderr)
-        return 2
-    except offline.OfflineError as exc:
-        for line in exc.notes:
-            print(f"labtwin verify: warning: {line}", file=sys.stderr)
-        print(f"labtwin verify: FAILED: {exc}", file=sys.stderr)
-        return 1
-    for line in offline.iter_warnings(source, warnings):
-        print(f"labtwin verify: warning: {line}", file=sys.stderr)
+        given["path"], applied_doc = applied_results(args, params, out)
+        given["applied"] = from_results(applied_doc, str(given["path"]))
+        return offline.calibrate_bag(args.bag, params, given["applied"].apply)
+
+    replayed = replay(NAME, recalibrate, (CorrectionError,))
+    if isinstance(replayed, int):
+        return replayed
+    recal, _ = replayed
+    applied, applied_path = given["applied"], given["path"]
     doc = verification(recal, applied, applied_path)
     path = dump_yaml(doc, out / "verify.yaml")
     print_summary(doc)

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from labtwin.imu_recording import MIN_SAMPLES
+from labtwin.lab_motion import earth_rate_enu
 from labtwin_cli.commands.allan import (
     DEFAULT_DURATION_S,
     DEFAULT_GRADE,
@@ -83,7 +84,7 @@ def synthesise(params: Any, rate_hz: float, samples: int, seed: int
     from labtwin import earth
 
     site = earth.Site()
-    omega = earth.earth_rate_enu(site.latitude)
+    omega = earth_rate_enu(site.latitude)
     force = np.array([0.0, 0.0, earth.site_gravity(site)])
     model = ImuModel(params, rate_hz, seed)
     gyro, accel = np.empty((samples, 3)), np.empty((samples, 3))
