@@ -21,10 +21,12 @@ import time
 import numpy as np
 
 ENV = "LABTWIN_HOST_SLOWNESS"
-# Median of CALIBRATION_REPEATS timings of calibration_loop() on the reference machine (the
-# 2-core development host, idle). Re-measure with `python tests/slowness.py` if the loop
-# changes.
-REFERENCE_S = 0.12
+# The loop's time at which the suite's bounds hold unscaled: the 2-core development host
+# with three xdist workers on it, idle (2026-12-24: 0.031 s alone, about 0.047 s as one of
+# three at once; 0.12 s alone on an earlier, slower day: this machine drifts 2-4x between
+# days). Beside two busy loops the three loops take about 0.08 s: a factor of about 1.6.
+# Re-measure with `python tests/slowness.py` if the loop changes.
+REFERENCE_S = 0.05
 CALIBRATION_REPEATS = 7
 
 
