@@ -42,7 +42,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 PERIOD_INTERVALS = 400
 PERIOD_SPAN = 16
@@ -317,7 +316,10 @@ class StreamStats:
 def _envelope_slope(x: np.ndarray, y: np.ndarray) -> float:
     """Slope b of the line a + b x above every (x, y) with the least sum of a + b x_i - y_i
     (Moon et al. 1999, the linear program: minimise n a + b sum x subject to
-    a + b x_i >= y_i)."""
+    a + b x_i >= y_i). scipy.optimize is imported here: once per report, not at each
+    node's start-up."""
+    from scipy.optimize import linprog
+
     fit = linprog(c=[len(x), float(x.sum())], A_ub=-np.column_stack([np.ones_like(x), x]),
                   b_ub=-y, bounds=[(None, None), (None, None)], method="highs")
     if not fit.success:  # cannot be for two or more distinct x: the program is bounded
