@@ -21,6 +21,7 @@ lint: install
 
 docs: install
 	$(VENV)/bin/python -m labtwin_cli.parameters_doc > docs/parameters.md
+	$(VENV)/bin/python -m labtwin_cli.results_doc > docs/results.md
 
 bench: install
 	$(VENV)/bin/python bench/graph_rtf.py

@@ -15,6 +15,7 @@ import yaml
 
 from harness import DATA, SCENARIOS
 from labtwin.bag_source import open_bag
+from labtwin.results_schema import undocumented
 from labtwin_cli.runner import run
 from labtwin_cli.scenario_check import flat_out, validate_scenario
 from labtwin_cli.spawn import executable
@@ -75,6 +76,7 @@ def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
     assert_no_sample_lost(doc)
     on_disk = yaml.safe_load((out / "results.yaml").read_text())
     assert on_disk["error"]["gyro"]["bias"] == doc["error"]["gyro"]["bias"]
+    assert undocumented(on_disk) == []  # every key in docs/results.md (results_schema.KEYS)
     reader = open_bag(out / "bag")
     topics = {c.topic for c in reader.connections}
     reader.close()

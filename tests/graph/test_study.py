@@ -14,6 +14,7 @@ from harness import DATA, SCENARIOS
 from labtwin_cli import runner
 from labtwin_cli.cli import main
 from labtwin_cli.commands.study import CASES, run_case
+from labtwin_cli.scenario_check import validate_scenario
 
 ARCSEC = np.pi / 180 / 3600
 TABLE_CASES = ["controller_resolver", "wobble", "non_orthogonality", "non_orthogonality_wobble"]
@@ -43,7 +44,7 @@ def test_an_ideal_lab_has_no_influence(tiny_run, tmp_path, monkeypatch):
         shutil.copytree(tiny_run, out)
         doc = yaml.safe_load((out / "results.yaml").read_text())
         augment(doc)  # what runner.run does before it writes the results
-        runner.write_results(out, doc, scenario)
+        runner.write_results(out, doc, validate_scenario(Path(scenario)))
         return doc
 
     monkeypatch.setattr(runner, "run", shared_run)

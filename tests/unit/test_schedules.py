@@ -382,7 +382,8 @@ def test_a_long_static_window_is_averaged_in_bounded_memory():
 
 
 def test_results_carry_g_sensitivity_and_residual_rms_per_pose():
-    from calibration_node.procedure import PoseMean, estimate, results_document
+    from calibration_node.procedure import PoseMean, estimate
+    from labtwin.results_schema import calibration
 
     steps = twelve_rate(math.radians(40.0), 1)
     g_sens = np.diag([1e-5, -2e-5, 3e-5])
@@ -392,9 +393,9 @@ def test_results_carry_g_sensitivity_and_residual_rms_per_pose():
         noise = 1e-9 * (-1) ** k  # a residual the fit cannot absorb
         poses.append(PoseMean(step.label, "rate", 10, k, omega + g_sens @ force + noise,
                               force, omega, force))
-    doc = results_document(estimate(poses, g_sensitivity=True), poses)
+    doc = calibration(estimate(poses, g_sensitivity=True), poses)
     np.testing.assert_allclose(doc["gyro"]["g_sensitivity"], g_sens, atol=1e-9)
     assert np.array(doc["sigma"]["gyro"]["g_sensitivity"]).shape == (3, 3)
     rms = [p["residual_rms"] for p in doc["poses"]]
     assert len(rms) == 12 and all(0.0 < r < 2e-9 for r in rms)
-    assert "g_sensitivity" not in results_document(estimate(poses), poses)["gyro"]
+    assert "g_sensitivity" not in calibration(estimate(poses), poses)["gyro"]

@@ -33,12 +33,12 @@ from calibration_node.sequencer_setup import sequencer_from_params
 from calibration_node.table_call import TableCall
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
-from labtwin import log_lines
+from labtwin import log_lines, results_schema
 from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
-from labtwin.params import check_window_fits_queue, dump_yaml
+from labtwin.params import check_window_fits_queue
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import Step
@@ -416,16 +416,13 @@ class CalibrationNode(Node):
             return
         for line in warnings:
             self.get_logger().error(line)
-        doc = procedure.results_document(estimates, self.seq.poses, self.seq.origin_ns or 0)
-        if table is not None:  # estimate_table_axes: the table's non-orthogonality
-            doc["table"] = table
+        doc = results_schema.calibration(estimates, self.seq.poses, self.seq.origin_ns or 0,
+                                         table)
         doc["run"] = run_block(self.p, self.seq)
-        doc["run"]["table_requests"] = dict(self.table_requests)  # sent, resends counted
-        if warnings or len(self.seq.poses) < len(self.steps):
-            doc["run"]["status"] = "partial"
-            doc["run"]["warnings"] = warnings
+        results_schema.online_run(doc["run"], self.table_requests, warnings,
+                                  complete=len(self.seq.poses) == len(self.steps))
         if self.p["results_path"]:
-            dump_yaml(doc, self.p["results_path"])  # atomic: never half a results.yaml
+            results_schema.write(doc, self.p["results_path"])
         self.pub_result.publish(result_message(estimates, table))
         self.table["stop"].call_async(StopAxes.Request()).add_done_callback(
             lambda _f: self._exit(0))

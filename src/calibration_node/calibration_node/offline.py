@@ -1,6 +1,6 @@
 """Offline calibration from a recorded bag (pure, no rclpy): the same Sequencer as the
 online node, driven by the bag's /imu/data and /joint_states samples by their stamps, and the
-same estimate and results document (`procedure.results_document`).
+same estimate and results document (`labtwin.results_schema`).
 
 Commands: on the twin's bag (use_sim_time) step 0 acts from the first joint sample and step
 k + 1 where the node's lockstep hold put it (lockstep.lockstep_extend), so the
@@ -39,6 +39,7 @@ from calibration_node.run_report import run_block
 from calibration_node.schema import SCHEMA, validate_extra
 from calibration_node.sequencer import STREAMS, Event, ImuTransform, Sequencer
 from calibration_node.sequencer_setup import sequencer_from_params
+from labtwin import results_schema
 from labtwin.bag_source import BagSource
 from labtwin.bag_types import BagError, imu_errors_block, typestore
 from labtwin.cdr import CdrError
@@ -301,9 +302,8 @@ def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
     """results.yaml content: the online node's document and run block, plus the bag's
     truth and what the replay found (stream counts, recovery, warnings)."""
     estimates, table = estimates_from_params(replay, params)
-    doc = procedure.results_document(estimates, replay.seq.poses, replay.seq.origin_ns or 0)
-    if table is not None:  # estimate_table_axes: the table's non-orthogonality
-        doc["table"] = table
+    doc = results_schema.calibration(estimates, replay.seq.poses, replay.seq.origin_ns or 0,
+                                     table)
     if replay.truth_raw is not None:
         try:
             doc["truth"] = imu_errors_block(replay.truth_raw)
@@ -312,15 +312,8 @@ def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
             replay.warnings.append(f"{IMU_INJECTED_ERRORS} is malformed ({type(exc).__name__}:"
                                    f" {why}): the results have no truth block")
     run = run_block(params, replay.seq)
-    complete = (replay.seq.phase == "done" and not replay.warnings and source.complete
-                and not source.damaged)
-    streams = run["streams"]
-    run.update({"status": "ok" if complete else "partial", "source": "offline",
-                "bag": str(source.path),
-                "samples": {t: s["samples"] for t, s in streams.items()},
-                "lost_samples": {t: s["lost_samples"] + s["duplicates"] + s["late"]
-                                 for t, s in streams.items()},
-                "warnings": list(replay.warnings)})
+    complete = replay.seq.phase == "done" and source.complete and not source.damaged
+    results_schema.offline_run(run, source.path, replay.warnings, complete)
     if not source.complete:
         run["recovered_messages"] = source.recovered
         run["truncation"] = source.truncation or source.problem

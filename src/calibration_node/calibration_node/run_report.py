@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from calibration_node.sequencer import Sequencer
+from labtwin import results_schema
 from labtwin.topics import IMU_DATA, JOINT_STATES
 
 
@@ -24,14 +25,9 @@ def imu_clock_drift_ppm(seq: Sequencer) -> float | None:
 
 
 def run_block(p: Mapping, seq: Sequencer) -> dict:
-    """results.yaml `run` block of a finished calibration (online and offline alike):
-    durations from the run's first stamp, per-stream rates, jitter, losses and drift."""
-    duration = seq.seconds(seq.closed_ns)
-    block = {"schedule": p["schedule_file"] or p["schedule"], "sample_rate_hz": p["sample_rate_hz"],
-             "sim_time_s": duration, "duration_s": duration, "status": "ok",
-             "streams": stream_report(seq), "imu_clock_drift_ppm": imu_clock_drift_ppm(seq),
-             "window_retries": seq.retries_used,
-             "refusals": list(seq.refusals)}
-    if p["estimate_g_sensitivity"]:
-        block["estimate_g_sensitivity"] = True
-    return block
+    """results.yaml `run` block of a finished calibration (online and offline alike:
+    labtwin.results_schema.run_block) from the node's parameters and its sequencer."""
+    return results_schema.run_block(
+        p["schedule_file"] or p["schedule"], p["sample_rate_hz"], seq.seconds(seq.closed_ns),
+        stream_report(seq), imu_clock_drift_ppm(seq), seq.retries_used, seq.refusals,
+        p["estimate_g_sensitivity"])

@@ -7,6 +7,8 @@ from bisect import bisect_right
 
 import numpy as np
 
+from labtwin.results_schema import lost_samples
+
 
 def sample_stamp_ns(index: np.ndarray | int, rate_hz: float) -> np.ndarray:
     """Sim time of sample k in ns, k / rate. Integer arithmetic for integer rates: wall-clock
@@ -32,9 +34,9 @@ def sample_indices(stamps_ns: np.ndarray, rate_hz: float) -> np.ndarray:
 class IndexCount:
     """Samples of a stream and how many are lost: the indices missing between its lowest
     and highest one plus the arrivals of an index already seen (results.yaml's
-    `run.lost_samples`, online and offline alike). Exact in any arrival order (a late
-    sample fills its hole, it is neither missing nor a repeat) and streaming: it keeps the
-    holes, not the indices, so an in-order stream costs O(1) per batch."""
+    `run.lost_samples` of the twin's bag, labtwin.results_schema). Exact in any arrival
+    order (a late sample fills its hole, it is neither missing nor a repeat) and streaming:
+    it keeps the holes, not the indices, so an in-order stream costs O(1) per batch."""
 
     def __init__(self) -> None:
         self.samples = 0
@@ -49,7 +51,8 @@ class IndexCount:
 
     @property
     def lost(self) -> int:
-        return self.missing + self.repeats
+        """results.yaml `run.lost_samples`: the bag is counted whole, so none is late."""
+        return lost_samples(self.missing, self.repeats, late=0)
 
     def add(self, index: int) -> None:
         self.add_run(index, index)

@@ -15,7 +15,6 @@ import numpy as np
 
 from labtwin.bag_source import BagSource, iter_batches
 from labtwin.estimation import BLOCKS, SENSORS
-from labtwin.params import load_scenario
 from labtwin.topics import TRUE_UUT_MOTION
 from labtwin_cli.influence import UNITS
 
@@ -50,12 +49,11 @@ def estimate_table(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def table_axes_table(doc: dict, scenario: Path) -> str:
+def table_axes_table(doc: dict, blocks: dict[str, dict]) -> str:
     """Markdown table of results.yaml `table` (estimate_table_axes): the non-orthogonality
     per axis pair beside the twin's true value (turntable_node gimbals.non_orthogonality_arcsec,
     0 by default; '-' on a real lab, whose scenario has no turntable_node), error and 1-sigma."""
     table = doc["table"]
-    blocks = load_scenario(scenario)
     truth = None
     if "turntable_node" in blocks:
         truth = blocks["turntable_node"].get("gimbals.non_orthogonality_arcsec", [0.0] * 3)
@@ -132,7 +130,7 @@ def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
     return path
 
 
-def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path]:
+def plot_allan(doc: dict, blocks: dict[str, dict], bag_dir: Path, out: Path) -> list[Path]:
     """Allan deviation (Figure 10 analogue) of a graded sensor over the run's longest static
     pose, beside its noise model: allan_gyro.png and allan_accel.png (none for grade ideal)."""
     from imu_node.schema import OPEN_PREFIXES, SCHEMA, model_params
@@ -143,7 +141,6 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
     from labtwin_cli.commands.allan.deviation import sensor_block, tau_grid
     from labtwin_cli.commands.allan.plots import plot
 
-    blocks = load_scenario(scenario)
     params = model_params(validate("imu_node", SCHEMA, blocks.get("imu_node", blocks["/**"]),
                                    OPEN_PREFIXES))
     static = [p for p in doc.get("poses", []) if p["kind"] == "static"]
@@ -171,9 +168,8 @@ def plot_allan(doc: dict, scenario: Path, bag_dir: Path, out: Path) -> list[Path
             for sensor, data in zip(SENSORS, (gyro, accel))]
 
 
-def _setup(scenario: Path) -> list[str]:
+def _setup(blocks: dict[str, dict]) -> list[str]:
     """The lab, the sensor and the schedule as the scenario sets them."""
-    blocks = load_scenario(scenario)
     table, calib = blocks.get("turntable_node", {}), blocks.get("calibration_node", {})
     imu, env = blocks.get("imu_node", {}), blocks.get("lab_env_node", {})
     lab = {k: v for k, v in table.items() if k.startswith(("lab.", "gimbals.", "imperfections."))}
@@ -194,22 +190,23 @@ def _setup(scenario: Path) -> list[str]:
             *listing("Schedule (calibration_node)", schedule)]
 
 
-def write(out: Path, doc: dict, scenario: Path) -> Path:
-    """report.md (and its figures) next to results.yaml."""
+def write(out: Path, doc: dict, scenario_name: str, blocks: dict[str, dict]) -> Path:
+    """report.md (and its figures) next to results.yaml, for the scenario `scenario_name`
+    whose reading (labtwin.params.load_scenario) is `blocks`."""
     figures = [plot_residuals(doc, out / "residuals.png"), plot_uut_motion(out / "bag",
                                                                            out / "uut_motion.png")]
-    figures += plot_allan(doc, scenario, out / "bag", out)
+    figures += plot_allan(doc, blocks, out / "bag", out)
     if "figure" in doc.get("environment", {}):
         figures.append(out / doc["environment"]["figure"])
     run = doc.get("run", {})
-    lines = [f"# labtwin run: {scenario.name}", "",
-             f"Scenario `{run.get('scenario', scenario)}`, seed {run.get('seed')}, schedule "
+    lines = [f"# labtwin run: {scenario_name}", "",
+             f"Scenario `{run.get('scenario', scenario_name)}`, seed {run.get('seed')}, schedule "
              f"`{run.get('schedule')}`, {run.get('sim_time_s', 0):.1f} s of sim time at "
              f"{run.get('sample_rate_hz')} Hz; lost samples: "
              f"{sum(run.get('lost_samples', {}).values())}.", "", "## Setup", "",
-             *_setup(scenario), "## Estimates", "", estimate_table(doc), ""]
+             *_setup(blocks), "## Estimates", "", estimate_table(doc), ""]
     if "table" in doc:
-        lines += ["## The table's axes (estimate_table_axes)", "", table_axes_table(doc, scenario),
+        lines += ["## The table's axes (estimate_table_axes)", "", table_axes_table(doc, blocks),
                   ""]
     if "environment" in doc:
         env = doc["environment"]

@@ -1,11 +1,7 @@
-"""results.yaml: the calibration node's estimate, plus what only the twin knows, read back
-from the recorded bag: the UUT's injected errors (`truth`), estimate minus truth (`error`),
-and the sample counts of every stream (`run.samples`, `run.lost_samples`).
-
-Schema (later issues add keys, never rename): gyro / accel each with bias (3; rad/s resp.
-m/s^2), scale_factor (3, -), misalignment (3x3, zero diagonal, -); sigma (same shape, 1-sigma);
-truth and error (same shape); poses; run; environment (peak UUT disturbance, see
-environment_report).
+"""The runner's part of results.yaml (labtwin.results_schema documents every key): what
+only the twin knows, read back from the recorded bag: the UUT's injected errors (`truth`),
+estimate minus truth (`error`), the sample counts of every stream (`run.samples`,
+`run.lost_samples`) and the lab environment's effect (`environment`).
 """
 
 from __future__ import annotations
@@ -15,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from labtwin import results_schema
 from labtwin.bag_source import BagSource
 from labtwin.bag_types import imu_errors_block
 from labtwin.cdr import parse_batch_header
@@ -36,9 +33,9 @@ def injected_errors(source: BagSource) -> dict | None:
 
 
 def stream_counts(source: BagSource, rate_hz: float) -> tuple[dict, dict]:
-    """Samples per stream and how many are missing or repeated between the first and last
-    (labtwin.sampling.IndexCount, as the offline replay counts; read by chunks:
-    labtwin.bag_source.BagSource.batches)."""
+    """Samples per stream and `run.lost_samples` by sample
+    index (labtwin.sampling.IndexCount over the whole bag: a reordered sample fills its
+    hole, none is late; read by chunks: labtwin.bag_source.BagSource.batches)."""
     counts = {t: IndexCount() for t in SAMPLE_TOPICS + BATCH_TOPICS}
     for batch in source.batches(list(counts)):
         if batch.topic in SAMPLE_TOPICS:
@@ -48,12 +45,8 @@ def stream_counts(source: BagSource, rate_hz: float) -> tuple[dict, dict]:
                 first, count = parse_batch_header(raw)
                 if count:
                     counts[batch.topic].add_run(first, first + count - 1)
-    return ({t: c.samples for t, c in counts.items()}, {t: c.lost for t, c in counts.items()})
-
-
-def error_block(estimate: dict, truth: dict) -> dict:
-    return {name: {b: (np.array(estimate[name][b]) - np.array(truth[name][b])).tolist()
-                   for b in BLOCKS} for name in truth if name in estimate}
+    return ({t: c.samples for t, c in counts.items()},
+            {t: c.lost for t, c in counts.items()})
 
 
 def assemble(calibration_yaml: Path, bag_dir: Path, scenario: Path, seed: int | None) -> dict:
@@ -66,11 +59,8 @@ def assemble(calibration_yaml: Path, bag_dir: Path, scenario: Path, seed: int | 
         samples, lost = stream_counts(source, doc["run"]["sample_rate_hz"])
     finally:
         source.close()
-    if truth is not None:
-        doc["truth"] = truth
-        doc["error"] = error_block(doc, truth)
-    doc["run"].update({"scenario": str(scenario), "seed": seed, "samples": samples,
-                       "lost_samples": lost})
+    results_schema.add_truth(doc, truth)
+    results_schema.twin_run(doc, scenario, seed, samples, lost)
     environment = environment_report.report(bag_dir, calibration_yaml.parent, scenario.stem)
     if environment is not None:
         doc["environment"] = environment

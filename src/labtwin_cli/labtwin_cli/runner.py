@@ -16,9 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-import yaml
-
-from labtwin import diskspace
+from labtwin import diskspace, results_schema
 from labtwin.params import ParameterError
 from labtwin_cli import report, results, rundir, shm
 from labtwin_cli.run_errors import RunError, RunInterrupted
@@ -104,7 +102,7 @@ def _run_in(scenario: Scenario, out: Path, seed: int | None,
         graph_done = True
         if augment is not None:
             augment(doc)
-        write_results(out, doc, scenario.path)
+        write_results(out, doc, scenario)
     except KeyboardInterrupt:
         what = ("after every node had finished: the bag is complete, the report may not be"
                 if graph_done else "every node stopped, the bag closed"
@@ -131,11 +129,12 @@ def _prepare(scenario: Scenario, out: Path,
     """The run directory made ready before any process starts (no earlier run's results or
     bag in it, the scenario copied in, disk enough); the nodes' overrides: the run's paths,
     the caller's `overrides`, the recorder's mount."""
-    for stale in ("results.yaml", "bag"):
+    for stale in (results_schema.RESULTS_FILE, "bag"):
         if (out / stale).exists():
             raise RunError(f"{out / stale} exists: choose a new --out directory")
+    calibration_yaml = out / results_schema.CALIBRATION_FILE
     node_overrides = {"recorder_node": {"bag_path": str(out / "bag")},
-                      "calibration_node": {"results_path": str(out / "calibration.yaml"),
+                      "calibration_node": {"results_path": str(calibration_yaml),
                                            # at wall time: the bag holds the streams from
                                            # before the first command (calibration_node)
                                            "wait_for_recorder": "true",
@@ -150,10 +149,10 @@ def _prepare(scenario: Scenario, out: Path,
     return node_overrides
 
 
-def write_results(out: Path, doc: dict, scenario: Path) -> None:
+def write_results(out: Path, doc: dict, scenario: Scenario) -> None:
     """A run's results.yaml and report (report.md and its figures)."""
-    (out / "results.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-    report.write(out, doc, scenario)
+    results_schema.write(doc, out / results_schema.RESULTS_FILE)
+    report.write(out, doc, scenario.path.name, scenario.doc)
 
 
 def _run_graph(the_run: Run) -> dict:
@@ -181,7 +180,7 @@ def _run_graph(the_run: Run) -> dict:
     if failures:
         raise RunError(failures)
     out = the_run.out
-    return results.assemble(out / "calibration.yaml", out / "bag", scenario.path,
+    return results.assemble(out / results_schema.CALIBRATION_FILE, out / "bag", scenario.path,
                             the_run.launch.seed)
 
 

@@ -21,8 +21,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from labtwin.params import dump_yaml
-
 NAME = "calibrate"
 HELP = "calibrate offline from a recorded bag (same estimator as the online node)"
 
@@ -81,14 +79,16 @@ def replay(command: str, calibrate: Callable[[], tuple], refused: tuple[type, ..
 
 def main(args: argparse.Namespace) -> int:
     from calibration_node import offline
-    from labtwin_cli import results, rundir
+    from labtwin import results_schema
+    from labtwin_cli import rundir
 
     note = rundir.dead_run(Path(args.bag).resolve().parent)  # a run whose runner died
     if note:
         print(f"labtwin calibrate: {note}", file=sys.stderr)
     out = out_dir(args)
-    if (out / "results.yaml").exists():
-        print(f"labtwin calibrate: {out / 'results.yaml'} exists already: expected a new "
+    results_yaml = out / results_schema.RESULTS_FILE
+    if results_yaml.exists():
+        print(f"labtwin calibrate: {results_yaml} exists already: expected a new "
               "output directory", file=sys.stderr)
         return 2
     replayed = replay("calibrate", lambda: offline.calibrate_bag(
@@ -96,9 +96,8 @@ def main(args: argparse.Namespace) -> int:
     if isinstance(replayed, int):
         return replayed
     doc, source = replayed
-    if "truth" in doc:
-        doc["error"] = results.error_block(doc, doc["truth"])
-    path = dump_yaml(doc, out / "results.yaml")
+    results_schema.add_truth(doc, None)  # the bag's truth, when it had one: `error` beside it
+    path = results_schema.write(doc, results_yaml)
     print(f"results: {path}  ({len(doc['poses'])} poses, status {doc['run']['status']})")
     if not source.complete:
         print(f"recovered {source.recovered} messages")

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from labtwin import results_schema
 from labtwin.estimation import SENSORS
 from labtwin.params import dump_yaml
 from labtwin_cli.commands.calibrate import out_dir, replay, scenario_path
@@ -75,7 +76,7 @@ def applied_results(args: argparse.Namespace, params: Mapping, out: Path) -> tup
         except ParameterError as exc:
             raise CorrectionError(str(exc)) from None
     doc, _, _ = offline.calibrate_bag(args.bag, params)
-    return dump_yaml(doc, out / "calibration.yaml"), doc
+    return results_schema.write(doc, out / results_schema.CALIBRATION_FILE), doc
 
 
 def ratio(value: object, sigma: object) -> list:
