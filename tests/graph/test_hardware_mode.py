@@ -221,8 +221,8 @@ class TickCounter:
     busy machine the timer skips ticks, which must not count as drops."""
 
     def __init__(self, table) -> None:
-        self.rng, self.ticks = table.drops, 0
-        table.drops = self
+        self.rng, self.ticks = table.mode.drops, 0
+        table.mode.drops = self
 
     def random(self) -> float:
         self.ticks += 1

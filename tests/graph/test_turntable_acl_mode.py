@@ -47,7 +47,7 @@ class Client:
 
 def test_acl_mode_serves_acl_instead_of_services_and_moves_the_true_gimbal(ros, capsys):
     table = ros.add(TurntableNode(context=ros.context, **overrides(ACL)))
-    port = table.acl.port
+    port = table.mode.port
     assert f"ACL_SERVER listening on 127.0.0.1:{port}\n" in capsys.readouterr().out
     probe = ros.node("probe")
     true_js: list[SampleBatch] = []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 
 def rate_text(rate: float) -> str:
@@ -59,3 +60,13 @@ def spin_refusal(axis: str, rate: float, limit: float | None, joints: Sequence[s
 def stop_refusal(axes: Sequence[str], joints: Sequence[str]) -> str | None:
     """A stop of `axes` (request_axes)."""
     return next((r for r in (unknown_axis(a, joints) for a in axes) if r), None)
+
+
+def answer(response: Any, reason: str | None, what: str, logger: Any) -> Any:
+    """`response` (MoveAxes / SpinAxis / StopAxes) filled: success unless `reason`, which
+    goes to the client and, as 'refused <what>: <reason>', to `logger`'s warnings."""
+    response.success = reason is None
+    response.reason = reason or ""
+    if reason:
+        logger.warning(f"refused {what}: {reason}")
+    return response
