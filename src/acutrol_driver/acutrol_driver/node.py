@@ -4,72 +4,39 @@ It offers what turntable_node offers the calibration (the four /turntable/* serv
 types and semantics, and /joint_states in rad, rad/s), so a calibration runs unchanged on
 the real table. The node is thin: every ACL detail lives in acutrol_driver.controller/acl.
 
-Lifecycle: configure = connect, identify, check the axes, read the limits; activate = reset
-the interlocks and servo every axis; deactivate = controlled stop of every axis and wait
-for rest; cleanup / shutdown = open the interlocks and close the link. With `autostart` it
-walks to active by itself. A lost link is logged once; services refuse naming it while it
-lasts and the driver reconnects with back-off, re-servoing if it was active.
+This module: the node, its tick (autostart, reconnection, polling, shutdown) and the
+/joint_states it publishes. The lifecycle transitions (configure = connect, activate = servo,
+deactivate = controlled stop, cleanup / shutdown = open the interlocks) are in
+acutrol_driver.lifecycle, the /turntable/* services in acutrol_driver.services. With
+`autostart` it walks to active by itself. A lost link is logged once; services refuse naming
+it while it lasts and the driver reconnects with back-off, re-servoing if it was active.
 """
 
 from __future__ import annotations
 
 import math
 import time
-import traceback
-from collections.abc import Callable
-from functools import wraps
 from typing import Any
 
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.lifecycle import LifecycleNode
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-from acutrol_driver.controller import (
-    Acutrol3000,
-    CommandRefused,
-    ControllerError,
-    TableState,
-    targets_from_request,
-)
+from acutrol_driver.controller import Acutrol3000, ControllerError, TableState
+from acutrol_driver.lifecycle import Transitions
 from acutrol_driver.schema import SCHEMA, validate_extra
+from acutrol_driver.services import TableServices
 from acutrol_driver.transport import Transport, TransportError
-from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.params import ParameterError
 from labtwin.ros_params import read_parameters
-from labtwin.topics import JOINT_NAMES, JOINT_STATES, SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP
+from labtwin.topics import JOINT_NAMES, JOINT_STATES
 
-SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 INACTIVE_WATCH_S = 1.0  # while inactive the link is still checked, this often
 
 
-# The lifecycle state a transition callback leads to: (on SUCCESS, on FAILURE; None = stay),
-# as the ROS 2 managed-node design defines them (design.ros2.org/articles/node_lifecycle).
-RESULT_STATE = {"on_configure": ("inactive", None), "on_activate": ("active", None),
-                "on_deactivate": ("inactive", None), "on_cleanup": ("unconfigured", None),
-                "on_shutdown": ("finalized", None), "on_error": ("unconfigured", "finalized")}
-
-
-def transition(method: Callable[..., TransitionCallbackReturn]) -> Callable[..., Any]:
-    """A transition callback that logs an unexpected exception (rclpy would turn it into a
-    silent ERROR transition) and fails the transition, and that keeps the node's own record
-    of its lifecycle state (rclpy 7.1.6 has no public getter of it)."""
-    @wraps(method)
-    def wrapper(self: AcutrolDriver, state: LifecycleState) -> TransitionCallbackReturn:
-        try:
-            result = method(self, state)
-        except Exception:  # noqa: BLE001 (a bug, not a fault: show where)
-            self.get_logger().error(f"{method.__name__} failed:\n{traceback.format_exc()}")
-            result = FAILURE
-        after = RESULT_STATE[method.__name__][0 if result == SUCCESS else 1]
-        if after is not None:
-            self.lifecycle_state = after
-        return result
-    return wrapper
-
-
-class AcutrolDriver(LifecycleNode):
+class AcutrolDriver(Transitions, TableServices, LifecycleNode):
     def __init__(self, **node_options: object) -> None:
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
         super().__init__("acutrol_driver", automatically_declare_parameters_from_overrides=True,
@@ -90,14 +57,7 @@ class AcutrolDriver(LifecycleNode):
             math.radians(self.p["settle_rate_tol_deg_s"]),
             dict(zip(JOINT_NAMES, (math.radians(r) for r in self.p["max_rate_deg_s"]))))
         self.pub_js: Any = None  # created on the first activation (see on_activate)
-        self.create_service(MoveAxes, SRV_MOVE, self.on_move,
-                            qos_profile=rc.service_qos())
-        self.create_service(SpinAxis, SRV_SPIN, self.on_spin,
-                            qos_profile=rc.service_qos())
-        self.create_service(StopAxes, SRV_STOP, self.on_stop,
-                            qos_profile=rc.service_qos())
-        self.create_service(GetAxesStatus, SRV_STATUS, self.on_status,
-                            qos_profile=rc.service_qos())
+        self.create_table_services()
         self.lost: str | None = None  # the cause, while the link is down (configured only)
         self.autostart = self.p["autostart"]
         self.backoff_first, self.backoff_max = self.p["reconnect_backoff_s"]
@@ -267,110 +227,6 @@ class AcutrolDriver(LifecycleNode):
         self.pub_js.publish(msg)
         self.published += 1
 
-    # --- lifecycle --------------------------------------------------------------------------
-    @transition
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        try:
-            identity = self.ctl.connect()
-            interlocks = self.ctl.interlocks()
-        except (TransportError, ControllerError) as exc:
-            self.ctl.close()
-            text = f"configure failed: {exc}"
-            if self.autostart and isinstance(exc, TransportError) and self.failed_starts < 3:
-                # a controller (or the twin's emulator) still starting: an error only if
-                # it stays unreachable for a few back-off rounds
-                self.get_logger().warning(f"{text}; retrying with back-off")
-            else:
-                self.fault(text)
-            return FAILURE
-        self.lost, self.logged_fault = None, None
-        limits = ", ".join(f"{j} {math.degrees(lim.rate_rate):g} deg/s "
-                           f"{math.degrees(lim.accel_rate):g} deg/s^2"
-                           for j, lim in identity.limits.items())
-        self.get_logger().info(f"configured: {identity.idn} at {self.resource}; axes "
-                               f"{self.ctl.axis_map} of {identity.system}; rate-mode limits "
-                               f"{limits}; interlocks {interlocks}")
-        for error in identity.stale_errors:
-            self.get_logger().warning(f"cleared at connect: {error}")
-        return SUCCESS
-
-    @transition
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if self.lost is not None:
-            self.fault(f"cannot activate: the connection to {self.resource} is lost "
-                       f"({self.lost})")
-            return FAILURE
-        try:
-            for error in self.ctl.reset_interlocks():
-                self.get_logger().warning(f"interlock reset cleared: {error}")
-            self.ctl.servo()
-        except TransportError as exc:
-            self.link_lost(exc)
-            return FAILURE
-        except ControllerError as exc:
-            self.fault(f"activate failed: {exc}")
-            return FAILURE
-        if self.pub_js is None:
-            # Only now: a client that waits for /joint_states and the services (the
-            # calibration) must not start commanding a driver that has never been active.
-            self.pub_js = self.create_lifecycle_publisher(
-                JointState, JOINT_STATES,
-                rc.named_qos(self.p["joint_states_qos"], self.p["joint_states_depth"]))
-        self.get_logger().info("active: interlocks reset, every axis servoing")
-        return super().on_activate(state)  # enables the lifecycle publisher
-
-    def stop_and_wait(self) -> None:
-        """Controlled stop of every axis, publishing the joint states until all rest."""
-        if self.lost is not None:
-            self.fault(f"cannot stop the axes: the connection to {self.resource} is lost "
-                       f"({self.lost})")
-            return
-        try:
-            self.ctl.stop_all_and_wait_for_rest(self.p["stop_timeout_s"], self.poll_s,
-                                                self.publish, abort=self.done.done)
-            self.get_logger().info("every axis at rest")
-        except TransportError as exc:
-            self.link_lost(exc)
-        except CommandRefused as exc:  # raised once every axis is at rest
-            self.fault(f"stop: {exc}; every axis at rest nonetheless")
-        except ControllerError as exc:
-            self.fault(f"stop: {exc}")
-
-    @transition
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.stop_and_wait()
-        return super().on_deactivate(state)
-
-    def release(self) -> None:
-        """Open the interlocks (if the link is up) and close the link."""
-        if self.lost is None and self.ctl.transport.is_open:
-            try:
-                self.ctl.open_interlocks()
-                self.get_logger().info("interlocks open")
-            except (TransportError, ControllerError) as exc:
-                self.get_logger().warning(f"opening the interlocks: {exc}")
-        self.ctl.close()
-        self.lost, self.interlocks_seen = None, {}
-
-    @transition
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.release()
-        return SUCCESS
-
-    @transition
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if state.label == "active":
-            self.stop_and_wait()
-            super().on_deactivate(state)
-        self.release()
-        return SUCCESS
-
-    @transition
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.ctl.close()
-        self.lost = None
-        return SUCCESS
-
     # --- process end ----------------------------------------------------------------------
     def on_signal(self, signum: int) -> None:
         """SIGINT/SIGTERM: the next tick deactivates (controlled stop), cleans up and ends
@@ -395,73 +251,6 @@ class AcutrolDriver(LifecycleNode):
     def destroy_node(self) -> None:
         self.ctl.close()
         super().destroy_node()
-
-    # --- services ---------------------------------------------------------------------------
-    def refusal(self) -> str | None:
-        """Why no command can be served now: not active, or the link is lost."""
-        state = self.state_label
-        if state != "active":
-            return f"acutrol_driver is {state} (not active): no table commands"
-        if self.lost is not None:
-            return (f"the connection to the controller at {self.resource} is lost "
-                    f"({self.lost}); reconnecting")
-        return None
-
-    def serve(self, response: Any, what: str, command: Callable[[], None]) -> Any:
-        reason = self.refusal()
-        if reason is None:
-            try:
-                command()
-            except TransportError as exc:
-                self.link_lost(exc)
-                reason = (f"the connection to the controller at {exc.resource} is lost "
-                          f"({exc.cause}); reconnecting")
-            except ControllerError as exc:
-                reason = str(exc)
-        response.success = reason is None
-        response.reason = reason or ""
-        if reason:
-            self.get_logger().warning(f"refused {what}: {reason}")
-        return response
-
-    def on_move(self, request: MoveAxes.Request, response: MoveAxes.Response
-                ) -> MoveAxes.Response:
-        axes, positions = list(request.axes), list(request.positions)
-        return self.serve(response, f"move {axes or 'all'} to {positions} rad", lambda: (
-            self.ctl.move(targets_from_request(JOINT_NAMES, axes, positions))))
-
-    def on_spin(self, request: SpinAxis.Request, response: SpinAxis.Response
-                ) -> SpinAxis.Response:
-        return self.serve(response, f"spin {request.axis} at {request.rate} rad/s",
-                          lambda: self.ctl.spin(request.axis, request.rate))
-
-    def on_stop(self, request: StopAxes.Request, response: StopAxes.Response
-                ) -> StopAxes.Response:
-        axes = list(request.axes)
-        return self.serve(response, f"stop {axes or 'all'}", lambda: self.ctl.stop(axes))
-
-    def on_status(self, _request: GetAxesStatus.Request, response: GetAxesStatus.Response
-                  ) -> GetAxesStatus.Response:
-        """The controller's state now; empty (all_settled false) when refused."""
-        reason = self.refusal()
-        if reason is None:
-            try:
-                state = self.ctl.read_state(modes=True, interlocks=True)
-            except TransportError as exc:
-                self.link_lost(exc)
-                reason = f"the connection to the controller at {self.resource} is lost"
-        if reason is not None:
-            self.get_logger().warning(f"status refused: {reason}")
-            response.all_settled = False
-            return response
-        settled = self.ctl.settled(state)
-        response.axes = list(JOINT_NAMES)
-        response.modes = [state.modes[j] for j in JOINT_NAMES]
-        response.settled = [settled[j] for j in JOINT_NAMES]
-        response.position = [state.position[j] for j in JOINT_NAMES]
-        response.velocity = [state.velocity[j] for j in JOINT_NAMES]
-        response.all_settled = all(response.settled)
-        return response
 
 
 def main(args: list[str] | None = None) -> None:
