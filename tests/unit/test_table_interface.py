@@ -4,8 +4,10 @@ written out by hand (the twin and acutrol_driver both answer with these)."""
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 from labtwin.table_interface import (
+    answer,
     move_refusal,
     request_axes,
     spin_refusal,
@@ -45,3 +47,19 @@ def test_stop_reasons():
     assert stop_refusal(["inner", "outer"], JOINTS) is None
     assert stop_refusal(["inner", "yaw"], JOINTS) == (
         "unknown axis 'yaw': expected one of outer, middle, inner")
+
+
+class Warnings(list):
+    """A logger that keeps its warnings."""
+
+    def warning(self, text: str) -> None:
+        self.append(text)
+
+
+def test_an_answer_carries_the_reason_and_logs_a_refusal_only():
+    logger = Warnings()
+    served = answer(SimpleNamespace(), None, "stop ['inner']", logger)
+    assert (served.success, served.reason, logger) == (True, "", [])
+    refused = answer(SimpleNamespace(), "move names no axis", "move {}", logger)
+    assert (refused.success, refused.reason) == (False, "move names no axis")
+    assert logger == ["refused move {}: move names no axis"]
