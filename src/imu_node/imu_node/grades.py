@@ -91,13 +91,13 @@ def _consumer_mems() -> ImuModelParams:
 
 
 def _tactical() -> ImuModelParams:
-    """Tactical-grade MEMS IMU, class of the NGL uIMU: [GRO] grade ranges, rest assumed."""
+    """Tactical-grade MEMS IMU, class of the NGL uIMU: [GRO] grade ranges, rest assumed (no
+    non-linearity: SensorParams' default, assumed negligible)."""
     gyro = SensorParams(
         bias=deg_per_h_to_si(np.array([4.0, -2.5, 3.0])),  # [GRO] Table 4.2 tactical 1-100 deg/h
         turn_on_bias_sigma=deg_per_h_to_si(3.0),  # assumed, [GRO] tactical range
         scale_factor=PPM * np.array([300.0, -200.0, 250.0]),  # assumed
         misalignment=MRAD * np.array([[0.0, 0.4, -0.3], [0.2, 0.0, 0.5], [-0.4, 0.3, 0.0]]),
-        nonlinearity=np.zeros(3),  # assumed negligible
         measurement_range=deg_per_s_to_si(490.0),  # assumed
         resolution=deg_per_s_to_si(1e-4),  # assumed output LSB
         noise=gyro_noise(
@@ -112,7 +112,6 @@ def _tactical() -> ImuModelParams:
         turn_on_bias_sigma=_mg(1.0),  # assumed, [GRO] tactical range
         scale_factor=PPM * np.array([-400.0, 300.0, 500.0]),  # assumed
         misalignment=MRAD * np.array([[0.0, -0.3, 0.2], [0.4, 0.0, -0.2], [0.3, -0.5, 0.0]]),
-        nonlinearity=np.zeros(3),  # assumed negligible
         measurement_range=15.0 * STANDARD_GRAVITY,  # assumed
         resolution=ug_to_si(10.0),  # assumed output LSB
         noise=accel_noise(
@@ -128,7 +127,8 @@ def _tactical() -> ImuModelParams:
 
 
 def _navigation_rlg() -> ImuModelParams:
-    """Navigation-grade RLG INS, class of the iMAR iNAV-RQH: [GRO] grade ranges, rest assumed."""
+    """Navigation-grade RLG INS, class of the iMAR iNAV-RQH: [GRO] grade ranges, rest assumed
+    (no non-linearity: SensorParams' default, assumed negligible)."""
     gyro = SensorParams(
         bias=deg_per_h_to_si(np.array([0.004, -0.003, 0.002])),  # [GRO] Table 4.2 0.001-0.01
         turn_on_bias_sigma=deg_per_h_to_si(0.002),  # assumed, [GRO] aviation/marine range
@@ -136,7 +136,6 @@ def _navigation_rlg() -> ImuModelParams:
         misalignment=arcsec_to_si(
             np.array([[0.0, 10.0, -8.0], [6.0, 0.0, 12.0], [-9.0, 7.0, 0.0]])
         ),
-        nonlinearity=np.zeros(3),  # assumed negligible
         measurement_range=deg_per_s_to_si(450.0),  # assumed
         resolution=None,  # pulse quantisation modelled by the Q noise term below
         noise=gyro_noise(
@@ -153,7 +152,6 @@ def _navigation_rlg() -> ImuModelParams:
         misalignment=arcsec_to_si(
             np.array([[0.0, -8.0, 10.0], [12.0, 0.0, -6.0], [5.0, 9.0, 0.0]])
         ),
-        nonlinearity=np.zeros(3),  # assumed negligible
         measurement_range=20.0 * STANDARD_GRAVITY,  # assumed
         resolution=ug_to_si(1.0),  # assumed output LSB
         noise=accel_noise(

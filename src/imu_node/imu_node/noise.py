@@ -19,11 +19,13 @@ the synthesis the paper's Figure 10 illustrates (imu_node.noise_synthesis). SI u
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from labtwin.params import did_you_mean
 from labtwin.units import DEG, HOUR, STANDARD_GRAVITY
 
 BIAS_INSTABILITY_FLOOR = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.664, IEEE 952 Annex C
@@ -38,6 +40,7 @@ TERMS = (
 _GM_PER_DECADE = 1.0  # Gauss-Markov processes per decade of tau in the bias-instability fit
 _GM_PEAK = 1.8926  # tau / T where a first-order Gauss-Markov ADEV peaks
 _FIT_POINTS = 200
+Figure = float | tuple[float, float]  # a datasheet figure: a term's value, or a tau range
 
 
 # --- datasheet units -> SI ----------------------------------------------------------------
@@ -157,54 +160,69 @@ class NoiseParams:
         check_range(f"{name}.bias_instability_taus[1]", taus[1], float(taus[0]), low_open=True)
 
 
-def gyro_noise(
-    quantisation_arcsec: float = 0.0,
-    arw_deg_per_sqrt_h: float = 0.0,
-    bias_instability_deg_per_h: float = 0.0,
-    rrw_deg_per_h_per_sqrt_h: float = 0.0,
-    rate_ramp_deg_per_h2: float = 0.0,
-    markov_sigma_deg_per_h: float = 0.0,
-    markov_tau_s: float = 100.0,
-    bias_instability_taus_s: tuple[float, float] = (1.0, 1000.0),
-) -> NoiseParams:
-    """Gyro noise from datasheet units (IEEE 952 Annex C names) to SI NoiseParams."""
-    return NoiseParams(
-        quantisation=arcsec_to_si(quantisation_arcsec),
-        random_walk=deg_per_sqrt_h_to_si(arw_deg_per_sqrt_h),
-        bias_instability=deg_per_h_to_si(bias_instability_deg_per_h),
-        rate_random_walk=deg_per_h_per_sqrt_h_to_si(rrw_deg_per_h_per_sqrt_h),
-        rate_ramp=deg_per_h2_to_si(rate_ramp_deg_per_h2),
-        markov_sigma=deg_per_h_to_si(markov_sigma_deg_per_h),
-        markov_tau=markov_tau_s,
-        bias_instability_taus=bias_instability_taus_s,
-    )
+def _si_already(value: float) -> float:
+    """A datasheet figure stated in SI (accelerometer quantisation in m/s, times in s)."""
+    return value
 
 
-def accel_noise(
-    quantisation_m_per_s: float = 0.0,
-    vrw_ug_per_sqrt_hz: float = 0.0,
-    bias_instability_ug: float = 0.0,
-    rrw_ug_per_sqrt_h: float = 0.0,
-    rate_ramp_ug_per_h: float = 0.0,
-    markov_sigma_ug: float = 0.0,
-    markov_tau_s: float = 100.0,
-    bias_instability_taus_s: tuple[float, float] = (1.0, 1000.0),
-) -> NoiseParams:
-    """Accelerometer noise from datasheet units (IEEE 1293 names) to SI NoiseParams.
+# How datasheets state each term: NoiseParams field -> (gyro keyword, its unit to SI), (accel
+# keyword, its unit to SI); the order of gyro_noise's and accel_noise's figures, which end
+# with markov_tau_s and bias_instability_taus_s (TIMES, s) for both kinds.
+DATASHEET = {
+    "quantisation": (("quantisation_arcsec", arcsec_to_si), ("quantisation_m_per_s", _si_already)),
+    "random_walk": (("arw_deg_per_sqrt_h", deg_per_sqrt_h_to_si),
+                    ("vrw_ug_per_sqrt_hz", ug_per_sqrt_hz_to_si)),
+    "bias_instability": (("bias_instability_deg_per_h", deg_per_h_to_si),
+                         ("bias_instability_ug", ug_to_si)),
+    "rate_random_walk": (("rrw_deg_per_h_per_sqrt_h", deg_per_h_per_sqrt_h_to_si),
+                         ("rrw_ug_per_sqrt_h", ug_per_sqrt_h_to_si)),
+    "rate_ramp": (("rate_ramp_deg_per_h2", deg_per_h2_to_si),
+                  ("rate_ramp_ug_per_h", ug_per_h_to_si)),
+    "markov_sigma": (("markov_sigma_deg_per_h", deg_per_h_to_si), ("markov_sigma_ug", ug_to_si)),
+}
+TIMES = {"markov_tau": "markov_tau_s", "bias_instability_taus": "bias_instability_taus_s"}
+GYRO, ACCEL = 0, 1  # DATASHEET's columns
+
+
+def _figures(kind: int) -> dict[str, tuple[str, Callable[[float], float]]]:
+    """Keyword -> (NoiseParams field, conversion to SI) of one DATASHEET column, in order."""
+    figures = {row[kind][0]: (name, row[kind][1]) for name, row in DATASHEET.items()}
+    return figures | {keyword: (name, _si_already) for name, keyword in TIMES.items()}
+
+
+def _from_datasheet(kind: int, figures: tuple[Figure, ...], named: dict[str, Figure]
+                   ) -> NoiseParams:
+    """SI NoiseParams from datasheet figures given in DATASHEET order or by keyword; a term
+    not given keeps NoiseParams' default (off; markov_tau 100 s, the taus 1 s to 1000 s)."""
+    known = _figures(kind)
+    if len(figures) > len(known):
+        raise TypeError(f"{len(figures)} datasheet figures given: expected at most {len(known)} "
+                        f"({', '.join(known)})")
+    given = dict(zip(known, figures))
+    for keyword, value in named.items():
+        if keyword not in known:
+            raise TypeError(f"unknown datasheet figure {keyword!r}{did_you_mean(keyword, known)}"
+                            f"; known: {', '.join(known)}")
+        if keyword in given:
+            raise TypeError(f"datasheet figure {keyword!r} given twice")
+        given[keyword] = value
+    return NoiseParams(**{known[k][0]: known[k][1](v) for k, v in given.items()})
+
+
+def gyro_noise(*figures: Figure, **named: Figure) -> NoiseParams:
+    """Gyro noise from datasheet units (IEEE 952 Annex C names: DATASHEET's gyro column,
+    quantisation_arcsec, arw_deg_per_sqrt_h, ..., then TIMES) to SI NoiseParams."""
+    return _from_datasheet(GYRO, figures, named)
+
+
+def accel_noise(*figures: Figure, **named: Figure) -> NoiseParams:
+    """Accelerometer noise from datasheet units (IEEE 1293 names: DATASHEET's accel column,
+    quantisation_m_per_s, vrw_ug_per_sqrt_hz, ..., then TIMES) to SI NoiseParams.
 
     A VRW given in m/s/sqrt(h) converts with m_per_s_per_sqrt_h_to_si; rrw_ug_per_sqrt_h is the
     acceleration random walk K (the accelerometer analogue of the gyro rate random walk).
     """
-    return NoiseParams(
-        quantisation=quantisation_m_per_s,
-        random_walk=ug_per_sqrt_hz_to_si(vrw_ug_per_sqrt_hz),
-        bias_instability=ug_to_si(bias_instability_ug),
-        rate_random_walk=ug_per_sqrt_h_to_si(rrw_ug_per_sqrt_h),
-        rate_ramp=ug_per_h_to_si(rate_ramp_ug_per_h),
-        markov_sigma=ug_to_si(markov_sigma_ug),
-        markov_tau=markov_tau_s,
-        bias_instability_taus=bias_instability_taus_s,
-    )
+    return _from_datasheet(ACCEL, figures, named)
 
 
 # --- expected Allan deviation ---------------------------------------------------------------
