@@ -101,7 +101,7 @@ def test_hardware_parameters_are_refused_in_bad_combinations(ros):
     # the QoS names are ros_common's (the schemas stay free of rclpy)
     assert recorder_schema.SCHEMA["stream_qos"].choices == rc.QOS_PROFILES
     for schema in (imu_schema, table_schema):
-        assert set(schema.PUBLISHER_QOS) == set(rc.QOS_PROFILES) - {"auto"}  # one list
+        assert set(schema.SCHEMA["hardware.qos"].choices) == set(rc.QOS_PROFILES) - {"auto"}
 
 
 def device_run(ros, values: dict) -> tuple[np.ndarray, np.ndarray, list[Imu]]:

@@ -6,6 +6,7 @@ The `survey.*` and `uut.*` values are the lab and the mount AS THE CALIBRATION A
 
 from typing import Any
 
+from labtwin import schema_entries as entries
 from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError, check_window_fits_queue
 from labtwin.schedule import BUILTIN_SCHEDULES
 
@@ -67,8 +68,7 @@ SCHEMA = {
     "service_retries": Param("int", 5, "status reads (and, where the command did not take "
                              "effect, resends) before giving up on a table command", 0, 1000,
                              runtime="at the next service timeout"),
-    "sample_topic_depth": Param("int", 4000, "queue depth of /imu/data and /joint_states", 10,
-                                1000000),
+    "sample_topic_depth": entries.sample_topic_depth("/imu/data and /joint_states"),
     "results_path": Param("str", "", "results.yaml to write ('' = publish only)"),
     "survey.latitude_deg": Param("float", 48.26675, "surveyed geodetic latitude (deg)",
                                  -90.0, 90.0),

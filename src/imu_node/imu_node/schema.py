@@ -20,13 +20,8 @@ from typing import Any
 
 from imu_node.grades import PRESET_NAMES, preset
 from imu_node.ieee647 import ImuModelParams
-from labtwin.params import (
-    PUBLISHER_QOS,
-    Param,
-    ParameterError,
-    check_mode_block,
-    refuse_unknown,
-)
+from labtwin import schema_entries as entries
+from labtwin.params import Param, ParameterError, check_mode_block, refuse_unknown
 
 ZERO9 = [0.0] * 9
 MODEL_PREFIX = "model."
@@ -36,8 +31,8 @@ SCHEMA = {
     "frame_id": Param("str", "uut", "frame_id of /imu/data (the UUT body frame b)"),
     "grade": Param("str", "ideal", "sensor model: ideal (eq (7)/(8)) or a grade preset",
                    choices=("ideal", *PRESET_NAMES)),
-    "batch_topic_depth": Param("int", 200, "queue depth of the batched input", 10, 100000),
-    "sample_topic_depth": Param("int", 4000, "queue depth of /imu/data", 10, 1000000),
+    "batch_topic_depth": entries.batch_topic_depth("the batched input"),
+    "sample_topic_depth": entries.sample_topic_depth("/imu/data"),
     "gyro.bias": Param("float[]", [0.0] * 3, "gyro bias b_w (rad/s)", -10.0, 10.0, length=3),
     "gyro.scale_factor": Param("float[]", [0.0] * 3, "gyro scale factor S_w (-)", -0.5, 0.5,
                                length=3),
@@ -52,10 +47,10 @@ SCHEMA = {
 }
 
 HARDWARE = {
-    "hardware.enabled": Param("bool", False, "behave like a real IMU and its driver (wall time "
-                              "only): own rate, device clock, stamps, drops, QoS"),
-    "hardware.rate_hz": Param("float", 400.0, "the IMU's output rate (Hz), independent of "
-                              "sample_rate_hz", 1.0, 5000.0),
+    "hardware.enabled": entries.hardware_switch("IMU and its driver", "own rate, device "
+                                                "clock, stamps, drops, QoS"),
+    "hardware.rate_hz": entries.hardware_rate_hz(400.0, "the IMU's output rate (Hz), "
+                                                 "independent of sample_rate_hz"),
     "hardware.clock_offset_s": Param("float", 0.0, "device clock offset: t_dev = t_host + "
                                      "(t_host - epoch) drift + offset, epoch = the second the "
                                      "IMU started in (s)", -1e5, 1e5),
@@ -68,13 +63,9 @@ HARDWARE = {
                             "receipt)", choices=("device", "host")),
     "hardware.stamp_jitter_s": Param("float", 0.0, "Gaussian noise added to each stamp, 1 "
                                      "sigma (s)", 0.0, 1.0),
-    "hardware.drop_probability": Param("float", 0.0, "fraction of /imu/data messages lost (-)",
-                                       0.0, 0.5),
-    "hardware.seed": Param("int", -1, "seed of drops and stamp jitter (-1 = seed)",
-                           -1, 2**31 - 1),
-    "hardware.qos": Param("str", "reliable_volatile", "QoS of /imu/data in hardware mode "
-                          "(reliable_volatile: the ROS default a stock driver offers)",
-                          choices=PUBLISHER_QOS),
+    "hardware.drop_probability": entries.hardware_drops("/imu/data"),
+    "hardware.seed": entries.own_seed("seed of drops and stamp jitter"),
+    "hardware.qos": entries.hardware_qos("/imu/data"),
 }
 SCHEMA.update(HARDWARE)
 

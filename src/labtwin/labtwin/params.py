@@ -73,11 +73,13 @@ def check_mode_block(node: str, values: dict[str, Any], block: dict[str, Param],
                              f"without {enabled} = true")
 
 
+SEED_MAX = 2**31 - 1  # the largest seed a scenario may give (a 32-bit signed integer)
+
 # Parameters every node accepts (the `/**` block of a scenario, or rclpy's own).
 COMMON: dict[str, Param] = {
     "use_sim_time": Param("bool", False, "run on /clock from lab_env_node (scenarios: true)"),
     "sample_rate_hz": Param("float", 400.0, "sample rate of every stream (Hz)", 1.0, 10000.0),
-    "seed": Param("int", 0, "seed of every random process", 0, 2**31 - 1),
+    "seed": Param("int", 0, "seed of every random process", 0, SEED_MAX),
 }
 
 

@@ -15,13 +15,14 @@ instead: see turntable_node.acl_params.
 
 from typing import Any
 
+from labtwin import schema_entries as entries
 from labtwin.gimbals import NAMES as AXES
-from labtwin.params import PUBLISHER_QOS, Param, ParameterError, check_mode_block
+from labtwin.params import Param, ParameterError, check_mode_block
 from turntable_node.config import build, unbalance
 
 SCHEMA = {
-    "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
-    "sample_topic_depth": Param("int", 4000, "queue depth of /joint_states", 10, 1000000),
+    "batch_topic_depth": entries.batch_topic_depth("the batched streams"),
+    "sample_topic_depth": entries.sample_topic_depth("/joint_states"),
     "wall_batch_size": Param("int", 40, "samples per step in wall-clock mode", 1, 10000),
     "max_rate_deg_s": Param("float[]", [1000.0, 1000.0, 1000.0],
                             "rate limit per axis outer, middle, inner (deg/s; ASSUMED)",
@@ -61,40 +62,42 @@ SCHEMA = {
 
 
 
+def _harmonics(prefix: str, orders: str, lowest: int, amplitude: tuple[str, str, float],
+               phases: str) -> dict[str, Param]:
+    """A harmonic series of the axis angle: its integer orders (>= lowest), an amplitude
+    list (name, description, +- limit) and a phase list (deg), one entry per order."""
+    name, description, limit = amplitude
+    return {
+        prefix + "orders": Param("float[]", [], f"{orders} (integers >= {lowest})",
+                                 float(lowest), 1000.0),
+        prefix + name: Param("float[]", [], description, -limit, limit),
+        prefix + "phase_deg": Param("float[]", [], f"{phases} (deg)", -360.0, 360.0),
+    }
+
+
 def _axis_params(axis: str) -> dict[str, Param]:
     """Wobble and servo imperfections of one axis (lists: one entry per harmonic order)."""
     w, r = f"gimbals.{axis}.wobble.", f"imperfections.{axis}."
     return {
-        w + "orders": Param("float[]", [], f"{axis} wobble harmonic orders (integers >= 0)",
-                            0.0, 1000.0),
-        w + "amplitude_arcsec": Param("float[]", [], f"{axis} wobble tilt amplitudes, a (u, v) "
-                                      "pair per order (arcsec)", -2000.0, 2000.0),
-        w + "phase_deg": Param("float[]", [], f"{axis} wobble phases, a (u, v) pair per order "
-                               "(deg)", -360.0, 360.0),
-        r + "resolver.orders": Param("float[]", [], f"{axis} resolver error harmonic orders "
-                                     "(integers >= 0)", 0.0, 1000.0),
-        r + "resolver.amplitude_arcsec": Param("float[]", [], f"{axis} resolver harmonic "
-                                               "amplitudes (arcsec)", -200.0, 200.0),
-        r + "resolver.phase_deg": Param("float[]", [], f"{axis} resolver harmonic phases (deg)",
-                                        -360.0, 360.0),
+        **_harmonics(w, f"{axis} wobble harmonic orders", 0, (
+            "amplitude_arcsec", f"{axis} wobble tilt amplitudes, a (u, v) pair per order "
+            "(arcsec)", 2000.0), f"{axis} wobble phases, a (u, v) pair per order"),
+        **_harmonics(r + "resolver.", f"{axis} resolver error harmonic orders", 0, (
+            "amplitude_arcsec", f"{axis} resolver harmonic amplitudes (arcsec)", 200.0),
+            f"{axis} resolver harmonic phases"),
         r + "resolver.noise_arcsec": Param("float", 0.0, f"{axis} resolver white noise, 1 sigma "
                                            "(arcsec)", 0.0, 200.0),
         r + "resolver.resolution_arcsec": Param("float", 0.0, f"{axis} resolver quantum "
                                                 "(arcsec; 0 = none)", 0.0, 2000.0),
-        r + "resolver.seed": Param("int", -1, f"{axis} resolver noise seed (-1 = seed)",
-                                   -1, 2**31 - 1),
+        r + "resolver.seed": entries.own_seed(f"{axis} resolver noise seed"),
         r + "tracking.rms_arcsec": Param("float", 0.0, f"{axis} controller tracking error RMS "
                                          "(arcsec)", 0.0, 200.0),
         r + "tracking.bandwidth_hz": Param("float", 1.0, f"{axis} tracking error bandwidth (Hz)",
                                            1e-6, 1e4),
-        r + "tracking.seed": Param("int", -1, f"{axis} tracking error seed (-1 = seed)",
-                                   -1, 2**31 - 1),
-        r + "rate.orders": Param("float[]", [], f"{axis} rate ripple harmonic orders of the "
-                                 "angle (integers >= 1)", 1.0, 1000.0),
-        r + "rate.ripple_ppm": Param("float[]", [], f"{axis} relative rate ripple amplitudes "
-                                     "(ppm)", -1e4, 1e4),
-        r + "rate.phase_deg": Param("float[]", [], f"{axis} rate ripple phases (deg)",
-                                    -360.0, 360.0),
+        r + "tracking.seed": entries.own_seed(f"{axis} tracking error seed"),
+        **_harmonics(r + "rate.", f"{axis} rate ripple harmonic orders of the angle", 1, (
+            "ripple_ppm", f"{axis} relative rate ripple amplitudes (ppm)", 1e4),
+            f"{axis} rate ripple phases"),
         r + "rate.mean_error_ppm": Param("float", 0.0, f"{axis} mean rate error (ppm; spec: "
                                          "turn average < 2)", -1000.0, 1000.0),
     }
@@ -132,16 +135,14 @@ SCHEMA.update({
 })
 
 HARDWARE = {
-    "hardware.enabled": Param("bool", False, "behave like a real table driver (wall time only): "
-                              "/joint_states on their own timer, host-clock stamps"),
-    "hardware.joint_rate_hz": Param("float", 100.0, "rate of /joint_states in hardware mode "
-                                    "(Hz; a driver polling the controller)", 1.0, 5000.0),
-    "hardware.qos": Param("str", "reliable_volatile", "QoS of /joint_states in hardware mode "
-                          "(reliable_volatile: the ROS default a stock driver offers)",
-                          choices=PUBLISHER_QOS),
-    "hardware.drop_probability": Param("float", 0.0, "fraction of joint-state messages lost "
-                                       "(-)", 0.0, 0.5),
-    "hardware.seed": Param("int", -1, "seed of the drops (-1 = seed)", -1, 2**31 - 1),
+    "hardware.enabled": entries.hardware_switch("table driver", "/joint_states on their own "
+                                                "timer, host-clock stamps"),
+    "hardware.joint_rate_hz": entries.hardware_rate_hz(100.0, "rate of /joint_states in "
+                                                       "hardware mode (Hz; a driver polling the "
+                                                       "controller)"),
+    "hardware.qos": entries.hardware_qos("/joint_states"),
+    "hardware.drop_probability": entries.hardware_drops("joint-state"),
+    "hardware.seed": entries.own_seed("seed of the drops"),
     "hardware.answer_delay_s": Param("float", 0.0, "wall time before the /turntable/* "
                                      "services answer; the command acts at once (s)", 0.0, 30.0),
 }
