@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from labtwin.gimbals import PerGimbal
 from labtwin.rotations import SMALL_ANGLE_LIMIT, small_angles
 
 
@@ -97,13 +98,10 @@ class AxisErrors:
             raise TypeError(f"AxisErrors.wobble = {self.wobble!r}: expected a Wobble")
 
 
-@dataclass(frozen=True)
-class Gimbals:
+class Gimbals(PerGimbal[AxisErrors]):
     """Axis imperfections of the three gimbals (defaults: ideal orthogonal, wobble-free)."""
 
-    outer: AxisErrors = AxisErrors()
-    middle: AxisErrors = AxisErrors()
-    inner: AxisErrors = AxisErrors()
+    ideal = AxisErrors
 
     @classmethod
     def pairwise(cls, outer_middle: float = 0.0, middle_inner: float = 0.0,
@@ -116,10 +114,6 @@ class Gimbals:
         """
         return cls(middle=AxisErrors(non_orthogonality=(0.0, -outer_middle, 0.0)),
                    inner=AxisErrors(non_orthogonality=(-inner_outer, middle_inner, 0.0)))
-
-    @property
-    def axes(self) -> tuple[AxisErrors, AxisErrors, AxisErrors]:
-        return (self.outer, self.middle, self.inner)
 
 
 @dataclass(frozen=True, eq=False)

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from labtwin.gimbals import PerGimbal
 from labtwin.lab_motion import JointMotion
 from labtwin.units import ARCSEC
 
@@ -70,6 +71,15 @@ def _series(name: str, orders: object, amplitude: object, phase: object, min_ord
     return (tuple(int(x) for x in o), tuple(float(x) for x in a), tuple(float(x) for x in p))
 
 
+def _store_series(obj: object, amplitude: str, min_order: int, limit: float) -> None:
+    """Validate the harmonic series of a frozen dataclass (its orders, `amplitude` and phase
+    fields: _series) and store the three back as tuples."""
+    series = _series(type(obj).__name__, obj.orders, getattr(obj, amplitude),
+                     obj.phase, min_order, limit)
+    for name, value in zip(("orders", amplitude, "phase"), series):
+        object.__setattr__(obj, name, value)
+
+
 def bounded(name: str, value: object, low: float, high: float, unit: str) -> float:
     """ValueError naming the parameter, value and range unless low <= value <= high."""
     try:
@@ -79,6 +89,12 @@ def bounded(name: str, value: object, low: float, high: float, unit: str) -> flo
     if not (low <= v <= high):
         raise ValueError(f"{name} = {v!r} {unit} is outside [{low}, {high}] {unit}")
     return v
+
+
+def _store_bounded(obj: object, name: str, low: float, high: float, unit: str) -> None:
+    """bounded() of one field of a frozen dataclass, named Class.field, stored back."""
+    value = bounded(f"{type(obj).__name__}.{name}", getattr(obj, name), low, high, unit)
+    object.__setattr__(obj, name, value)
 
 
 def _seed(name: str, value: object) -> int:
@@ -101,14 +117,9 @@ class ResolverError:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        o, a, p = _series("ResolverError", self.orders, self.amplitude, self.phase, 0, 1e-3)
-        object.__setattr__(self, "orders", o)
-        object.__setattr__(self, "amplitude", a)
-        object.__setattr__(self, "phase", p)
-        object.__setattr__(self, "noise", bounded("ResolverError.noise", self.noise, 0.0,
-                                                  1e-3, "rad"))
-        object.__setattr__(self, "resolution", bounded("ResolverError.resolution",
-                                                       self.resolution, 0.0, 1e-2, "rad"))
+        _store_series(self, "amplitude", 0, 1e-3)
+        _store_bounded(self, "noise", 0.0, 1e-3, "rad")
+        _store_bounded(self, "resolution", 0.0, 1e-2, "rad")
         object.__setattr__(self, "seed", _seed("ResolverError.seed", self.seed))
 
     def harmonic(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -129,9 +140,8 @@ class TrackingError:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "rms", bounded("TrackingError.rms", self.rms, 0.0, 1e-3, "rad"))
-        object.__setattr__(self, "bandwidth", bounded("TrackingError.bandwidth", self.bandwidth,
-                                                      1e-6, 1e4, "Hz"))
+        _store_bounded(self, "rms", 0.0, 1e-3, "rad")
+        _store_bounded(self, "bandwidth", 1e-6, 1e4, "Hz")
         c = self.components
         if not isinstance(c, (int, np.integer)) or isinstance(c, bool) or not 1 <= c <= 1024:
             raise ValueError(f"TrackingError.components = {c!r} is outside [1, 1024]")
@@ -179,12 +189,8 @@ class RateStability:
     mean_error: float = 0.0
 
     def __post_init__(self) -> None:
-        o, r, p = _series("RateStability", self.orders, self.ripple, self.phase, 1, 1e-2)
-        object.__setattr__(self, "orders", o)
-        object.__setattr__(self, "ripple", r)
-        object.__setattr__(self, "phase", p)
-        object.__setattr__(self, "mean_error", bounded("RateStability.mean_error",
-                                                       self.mean_error, -1e-3, 1e-3, "(relative)"))
+        _store_series(self, "ripple", 1, 1e-2)
+        _store_bounded(self, "mean_error", -1e-3, 1e-3, "(relative)")
 
     @property
     def is_ideal(self) -> bool:
@@ -206,17 +212,10 @@ class AxisImperfections:
     rate: RateStability = RateStability()
 
 
-@dataclass(frozen=True)
-class Imperfections:
+class Imperfections(PerGimbal[AxisImperfections]):
     """Error models of the three axes, columns outer, middle, inner (defaults: off)."""
 
-    outer: AxisImperfections = AxisImperfections()
-    middle: AxisImperfections = AxisImperfections()
-    inner: AxisImperfections = AxisImperfections()
-
-    @property
-    def axes(self) -> tuple[AxisImperfections, AxisImperfections, AxisImperfections]:
-        return (self.outer, self.middle, self.inner)
+    ideal = AxisImperfections
 
     @classmethod
     def typical(cls, seed: int = 0) -> Imperfections:
