@@ -27,7 +27,7 @@ interleaving. Per step of the schedule (its SettleRule, with the step's own `set
            a new window) up to `retries` times; then the pose is given up. A rate window or
            a retry's window is also given up when the table leaves the pose during it
            (settle.SettleDetector.first_off_pose; no retry: the table is gone).
-           Then the next command is due.
+           Then the next command is due. The open window: pose_window.PoseWindow.
 Duplicates and late (out-of-order) samples are counted and left out (StreamStats.accept);
 drops outside windows are counted, never fatal. Times in messages and results are durations
 from the first stamp of the run (`origin_ns`), never epoch seconds.
@@ -46,27 +46,24 @@ When a command takes effect:
 
 from __future__ import annotations
 
-import math
-from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from calibration_node.loss_rule import LossRule
-from calibration_node.procedure import PoseMean, WindowMean
+from calibration_node.pose_window import HISTORY, JointHistory, PoseWindow
+from calibration_node.procedure import PoseMean
 from calibration_node.schema import SCHEMA
 from calibration_node.settle import SettleDetector, SettleRule
 from calibration_node.stream_buffer import StreamBuffer
-from labtwin.cdr import parse_imu, parse_joint_states
+from labtwin.cdr import parse_joint_states
 from labtwin.lab_motion import Lab, Mount
-from labtwin.schedule import AXES, Step
-from labtwin.streams import GAP_PERIODS, Gap, StreamStats
+from labtwin.schedule import Step
+from labtwin.streams import GAP_PERIODS, StreamStats
 from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
-HISTORY = 16  # joint samples kept from before a window (the IMU's first interval needs them)
-PARSE = 4096  # samples parsed at a time
 SCHEMA_DEFAULTS = {name: param.default for name, param in SCHEMA.items()}
 ImuTransform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -82,20 +79,6 @@ class Event:
     message: str = ""
     step_index: int = -1  # the step it belongs to
     planned_end_ns: int | None = None  # 'window': Sequencer.planned_end_ns() at the opening
-
-
-@dataclass
-class _Window:
-    start_ns: int
-    end_ns: float | None  # None: a rate window whose turns are not yet covered
-    mean: WindowMean
-    spin_unwrapped: float = 0.0
-    spin_last: float | None = None
-    imu_end_ns: int | None = None  # the IMU's first sample at or after the end
-    js_last_ns: int | None = None
-    imu_first_ns: int | None = None
-    imu_started: bool = False
-    left: str | None = None  # why the window ended early: the table left the pose
 
 
 class Sequencer:
@@ -132,11 +115,11 @@ class Sequencer:
         self.origin_ns: int | None = None  # first stamp of the run (durations count from it)
         self.closed_ns: int | None = None  # stamp of the sample that closed the last window
         self.command_ns: int | None = None
-        self.window: _Window | None = None
+        self.window: PoseWindow | None = None
         self._rule = rule
         self._detector: SettleDetector | None = None
         self._settle_from: int | None = None  # first joint stamp of this step's settling
-        self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque(maxlen=HISTORY)
+        self._history = JointHistory()
         # every averaged IMU sample's (omega, force) passes through it (None: as measured):
         # `labtwin verify` calibrates corrected data (labtwin.correction.ImuCorrection.apply)
         self.imu_correction: ImuTransform | None = None
@@ -150,27 +133,12 @@ class Sequencer:
             ) -> None:
         """One serialized sample of /imu/data or /joint_states (any order; cheap: the work
         is done in advance())."""
-        stream = self.streams[topic]
-        stream.new_stamps.append(stamp_ns)
-        stream.new_raws.append(raw)
-        if received_ns is not None:
-            stream.new_received.append(received_ns)
-        if stream.latest is None or stamp_ns > stream.latest:
-            stream.latest = stamp_ns
+        self.streams[topic].add(stamp_ns, raw, received_ns)
 
     def add_many(self, topic: str, stamps_ns: np.ndarray, raws: Sequence[bytes],
                  received_ns: np.ndarray | None = None) -> None:
         """add() of a batch of one stream."""
-        if not len(stamps_ns):
-            return
-        stream = self.streams[topic]
-        stream.new_stamps.extend(np.asarray(stamps_ns, dtype=np.int64).tolist())
-        stream.new_raws.extend(raws)
-        if received_ns is not None:
-            stream.new_received.extend(np.asarray(received_ns, dtype=np.int64).tolist())
-        top = int(np.max(stamps_ns))
-        if stream.latest is None or top > stream.latest:
-            stream.latest = top
+        self.streams[topic].add_many(stamps_ns, raws, received_ns)
 
     def command_effective(self, stamp_ns: int | None) -> None:
         """The current step's command shows in joint samples stamped after `stamp_ns`;
@@ -215,13 +183,9 @@ class Sequencer:
         return (stamp_ns - self.origin_ns) * 1e-9
 
     def planned_end_ns(self) -> int | None:
-        """Where the open window should end on the nominal table (a rate window: its turns
-        at the commanded rate; exact for a static one)."""
-        if self.window is None:
-            return None
-        if self.window.end_ns is not None:
-            return math.ceil(self.window.end_ns)
-        return self.window.start_ns + round(self.step.window_s * 1e9)
+        """Where the open window should end on the nominal table (PoseWindow.planned_end_ns;
+        None: no window open)."""
+        return None if self.window is None else self.window.planned_end_ns()
 
     # --- settle -----------------------------------------------------------------------------
     def _settle(self, events: list[Event]) -> bool:
@@ -233,8 +197,8 @@ class Sequencer:
                 js.pos = skip
         if not js.available:
             return False
-        end = min(js.pos + PARSE, len(js.stamps))
-        stamps, position, velocity = parse_joint_states(js.raws[js.pos:end], JOINT_NAMES)
+        stamps, position, velocity = parse_joint_states(js.raws[js.pos:js.chunk_end()],
+                                                        JOINT_NAMES)
         if self._settle_from is None:
             self._settle_from = int(stamps[0])
         hit = self._detector.first_settled(stamps, position, velocity)
@@ -255,8 +219,7 @@ class Sequencer:
                                            f"{self._rule.timeout_s} s of joint-state time"))
             return False
         used = len(stamps) if hit is None else hit + 1
-        for k in range(max(0, used - HISTORY), used):
-            self._history.append((int(stamps[k]), position[k], velocity[k]))
+        self._history.keep(stamps, position, velocity, used)
         js.pos += used
         if hit is not None:
             self._open_window(int(stamps[hit]), events)
@@ -264,23 +227,10 @@ class Sequencer:
 
     def _remember(self, stream: StreamBuffer, lo: int, hi: int) -> None:
         if hi > lo:
-            stamps, position, velocity = parse_joint_states(stream.raws[lo:hi], JOINT_NAMES)
-            for k in range(len(stamps)):
-                self._history.append((int(stamps[k]), position[k], velocity[k]))
+            self._history.keep(*parse_joint_states(stream.raws[lo:hi], JOINT_NAMES))
 
     def _open_window(self, start_ns: int, events: list[Event]) -> None:
-        step = self.step
-        end = None if step.kind == "rate" else start_ns + step.window_s * 1e9
-        mean = WindowMean(step, start_ns, self.lab, self.mount)
-        if end is not None:
-            mean.set_end(end)
-        history = list(self._history)
-        mean.add_joints(np.array([h[0] for h in history]), np.array([h[1] for h in history]),
-                        np.array([h[2] for h in history]))
-        self.window = _Window(start_ns, end, mean, js_last_ns=start_ns)
-        if step.kind == "rate":
-            self.window.spin_last = float(
-                history[-1][1][AXES.index(step.spin_axis)])
+        self.window = PoseWindow.open(self.step, start_ns, self.lab, self.mount, self._history)
         self.phase = "window"
         events.append(Event("window", step_index=self.step_index,
                             planned_end_ns=self.planned_end_ns()))
@@ -288,25 +238,21 @@ class Sequencer:
     # --- window -----------------------------------------------------------------------------
     def _window_step(self, events: list[Event]) -> bool:
         w = self.window
-        progressed = self._window_joints(w) | self._window_imu(w)
-        if w.left is not None:
-            self._refuse(events, w.left)
+        imu, js = self.streams[IMU_DATA], self.streams[JOINT_STATES]
+        # a rate window needs the table's turns, a retry's window may outlast the table's
+        # hold: they give up when the table leaves the pose (it may leave at the end)
+        watch = self._detector if w.end_ns is None or self.retried > 0 else None
+        progressed = (w.feed_joints(js, watch, self._history)
+                      | w.feed_imu(imu, self.imu_correction))
+        if w.left_ns is not None:
+            self._refuse(events, w.left_message(self.seconds))
             self.window = None
             self._next_step(events, w.js_last_ns)
             return True
-        end_covered = (w.imu_end_ns is not None and w.js_last_ns is not None
-                       and w.js_last_ns >= w.imu_end_ns)
-        if end_covered and not (self.await_judgement and self._undecided(w)):
+        if w.end_covered and not (self.await_judgement and w.undecided(imu.stats, js.stats)):
             self._finish(events)
             return True
         return progressed
-
-    def _undecided(self, w: _Window) -> bool:
-        """A stream may still catch up a long interval inside the window (wait for it:
-        labtwin.streams.CATCHUP_S of its samples)."""
-        imu, js = self._frozen(w)
-        return (imu.undecided(w.imu_first_ns, w.imu_end_ns)
-                or js.undecided(w.start_ns, w.js_last_ns))
 
     def end_of_streams(self) -> list[Event]:
         """No sample will follow (a bag's end): judge what is still waiting, advance."""
@@ -314,118 +260,10 @@ class Sequencer:
             stream.stats.finish()
         return self.advance()
 
-    def _window_joints(self, w: _Window) -> bool:
-        """Feed joint samples: until the end is known (a rate window's turns), then up to
-        the first one at or after both the end and the IMU's end sample."""
-        js = self.streams[JOINT_STATES]
-        need = None if w.end_ns is None else max(w.end_ns, w.imu_end_ns or 0)
-        if not js.available or (need is not None and w.js_last_ns >= need):
-            return False
-        end = min(js.pos + PARSE, len(js.stamps))
-        stamps, position, velocity = parse_joint_states(js.raws[js.pos:end], JOINT_NAMES)
-        # a rate window needs the table's turns, a retry's window may outlast the table's
-        # hold: they give up when the table leaves the pose (it may leave at the end)
-        watch = w.end_ns is None or self.retried > 0
-        off = self._detector.first_off_pose(position, velocity) if watch else None
-        count = limit = len(stamps) if off is None else off + 1
-        if need is None:
-            found = self._turns_end(w, stamps[:limit], position[:limit])
-            if found is not None:
-                count = found + 1
-        else:
-            count = min(count, int(np.searchsorted(stamps[:limit], need, side="left")) + 1)
-        left = (off is not None and count == limit
-                and (w.end_ns is None or stamps[off] < w.end_ns))
-        if left:  # the table has gone before the window's end
-            count = off
-        if count:
-            w.mean.add_joints(stamps[:count], position[:count], velocity[:count])
-            for k in range(max(0, count - HISTORY), count):
-                self._history.append((int(stamps[k]), position[k], velocity[k]))
-            w.js_last_ns = int(stamps[count - 1])
-            js.pos += count
-        if left:
-            w.left = self._left_message(w, int(stamps[off]))
-        return True
-
-    def _left_message(self, w: _Window, stamp_ns: int) -> str:
-        step = self.step
-        if w.end_ns is None:
-            done = f"{abs(w.spin_unwrapped) / (2 * math.pi):.2f} turns of the {step.turns}"
-        else:
-            done = f"{(w.js_last_ns - w.start_ns) * 1e-9:.3f} s of the {step.window_s:g} s"
-        return (f"pose '{step.label}': the table left the pose after {done} requested "
-                f"(t = {self.seconds(stamp_ns):.4f} s): not averaged")
-
-    def _turns_end(self, w: _Window, stamps: np.ndarray, position: np.ndarray) -> int | None:
-        """Track the spinning axis' measured angle; at the first sample past the step's whole
-        turns set the window's end (interpolated) and return that sample's position."""
-        angle = position[:, AXES.index(self.step.spin_axis)]
-        steps = np.diff(np.concatenate([[w.spin_last], angle]))
-        steps = np.mod(steps + np.pi, 2 * np.pi) - np.pi  # the short way: |rate| dt < pi
-        covered = w.spin_unwrapped + np.cumsum(steps)
-        target = 2 * np.pi * self.step.turns
-        past = np.flatnonzero(np.abs(covered) >= target)
-        if not len(past):
-            w.spin_unwrapped, w.spin_last = float(covered[-1]), float(angle[-1])
-            return None
-        k = int(past[0])
-        before = w.spin_unwrapped if k == 0 else float(covered[k - 1])
-        t_before = w.js_last_ns if k == 0 else int(stamps[k - 1])
-        fraction = (target - abs(before)) / (abs(float(covered[k])) - abs(before))
-        w.end_ns = t_before + fraction * (int(stamps[k]) - t_before)
-        w.mean.set_end(w.end_ns)
-        return k
-
-    def _window_imu(self, w: _Window) -> bool:
-        """Feed IMU samples the joints cover, from the last one at or before the start to
-        the first one at or after the end."""
-        imu = self.streams[IMU_DATA]
-        if w.imu_end_ns is not None or not imu.available:
-            return False
-        if not w.imu_started:  # the first interval starts at the last sample <= start
-            ahead = int(np.searchsorted(imu.stamps, w.start_ns, side="right"))
-            if ahead >= len(imu.stamps):
-                return False  # the sample after the start has not come: wait for it
-            imu.pos = max(imu.pos, ahead - 1)
-            w.imu_started = True
-            w.imu_first_ns = int(imu.stamps[imu.pos])
-        stamps = imu.stamps
-        if w.end_ns is None:  # a rate window: only as far as the joints tell it goes on
-            stop = int(np.searchsorted(stamps, w.js_last_ns, side="right"))
-        else:  # up to and including the first sample at or after the end
-            stop = int(np.searchsorted(stamps, w.end_ns, side="left")) + 1
-        stop = min(stop, imu.pos + PARSE, len(stamps))
-        if stop <= imu.pos:
-            return False
-        t, omega, force = parse_imu(imu.raws[imu.pos:stop])
-        if self.imu_correction is not None:
-            omega, force = self.imu_correction(omega, force)
-        w.mean.add_imu(t, omega, force)
-        if w.end_ns is not None and t[-1] >= w.end_ns:
-            w.imu_end_ns = int(t[-1])
-        imu.pos = stop
-        return True
-
-    def _frozen(self, w: _Window) -> tuple[StreamStats, StreamStats]:
-        """Both streams' stats, a period not yet frozen frozen from the samples up to the
-        window's end (the same samples online and offline)."""
-        imu, js = self.streams[IMU_DATA].stats, self.streams[JOINT_STATES].stats
-        imu.freeze(w.imu_end_ns)
-        js.freeze(w.js_last_ns)
-        return imu, js
-
-    def _window_holes(self, w: _Window) -> dict[str, list[Gap]]:
-        """Each stream's holes in the span it averaged (streams.StreamStats: a period not
-        yet frozen is frozen from the samples up to the window's end)."""
-        imu, js = self._frozen(w)
-        return {IMU_DATA: imu.holes_between(w.imu_first_ns, w.imu_end_ns),
-                JOINT_STATES: js.holes_between(w.start_ns, w.js_last_ns)}
-
     def _finish(self, events: list[Event]) -> None:
         """Average the window, or refuse it (loss_rule) and retry the pose or give it up."""
         w, step = self.window, self.step
-        holes = self._window_holes(w)
+        holes = w.holes(self.streams[IMU_DATA].stats, self.streams[JOINT_STATES].stats)
         period = self.streams[IMU_DATA].stats.period_s() or 1.0
         samples = max(1, round((w.end_ns - w.start_ns) * 1e-9 / period))
         problems = self.loss_rule.problems(step, holes, samples, self.seconds)
