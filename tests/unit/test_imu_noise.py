@@ -126,6 +126,15 @@ def test_datasheet_builders_convert_every_term() -> None:
     assert accel.bias_instability == pytest.approx(50e-6 * 9.80665)
 
 
+def test_datasheet_builders_refuse_an_unknown_a_repeated_or_an_extra_figure() -> None:
+    with pytest.raises(TypeError, match=r"'arw_deg_per_sqrt' \(did you mean 'arw_deg_per_sqrt_h'"):
+        noise.gyro_noise(arw_deg_per_sqrt=0.1)
+    with pytest.raises(TypeError, match="'quantisation_m_per_s' given twice"):
+        noise.accel_noise(1e-4, quantisation_m_per_s=1e-4)
+    with pytest.raises(TypeError, match="9 datasheet figures given: expected at most 8"):
+        noise.gyro_noise(*[0.0] * 9)
+
+
 def test_same_seed_same_stream_different_seed_different_axes_independent() -> None:
     first = NoiseGenerator(ALL_TERMS, 200.0, seed=11).generate(4000)
     again = NoiseGenerator(ALL_TERMS, 200.0, seed=11).generate(4000)

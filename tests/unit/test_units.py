@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -48,3 +49,12 @@ def test_the_urdf_turns_the_gimbals_in_this_order_about_these_axes():
     for k, tilt in zip(gimbals.AXIS_INDEX, gimbals.TILT_AXES, strict=True):
         assert len(tilt) == 2 and k not in tilt  # a wobble tilts the axis, never about it
         assert math.isclose(sum(gimbals.UNIT_AXES[gimbals.AXIS_INDEX.index(k)]), 1.0)
+
+
+def test_a_value_per_gimbal_is_in_the_gimbal_order_and_fills_in_the_ideal_axis():
+    class Counts(gimbals.PerGimbal[int]):
+        ideal = int
+
+    assert tuple(f.name for f in dataclasses.fields(Counts)) == gimbals.NAMES
+    assert Counts(1, inner=3).axes == (1, 0, 3)
+    assert Counts() == Counts(0, 0, 0) != Counts(0, 0, 1)
