@@ -90,3 +90,32 @@ def test_many_messages_of_one_layout_read_back_exactly():
     np.testing.assert_array_equal(imu[0], stamps)
     np.testing.assert_array_equal(imu[1], omega)
     np.testing.assert_array_equal(imu[2], -omega)
+
+
+# The CDR alignment padding of the twin's JointState template (frame 'turntable_base', joints
+# outer, middle, inner), by hand: alignment is relative to byte 4 (after the encapsulation);
+# frame_id ends at 30, the names at 45, 58 and 69, each double array starts on 8 (rel.).
+JOINT_STATE_PADDING = (31, 46, 47, 59, 70, 71, 104, 105, 106, 107, 136, 137, 138, 139)
+
+
+def test_the_joint_state_template_pads_with_zeros():
+    """rmw leaves in the padding whatever was in memory (the bags of two runs differed
+    there); the template zeroes it (labtwin.bag_types.zero_padding), so equal joint states
+    are equal bytes in every run."""
+    template = joint_state_serializer().build(np.array([0]), {"position": np.zeros((1, 3)),
+                                                              "velocity": np.zeros((1, 3))})[0]
+    assert len(template) == 164
+    assert [template[k] for k in JOINT_STATE_PADDING] == [0] * len(JOINT_STATE_PADDING)
+
+
+def test_zero_padding_clears_dirty_padding_and_nothing_else():
+    """Positive control: padding set to 0xAA (as a dirty buffer leaves it) comes back zero,
+    every other byte unchanged."""
+    from labtwin.bag_types import zero_padding
+
+    clean = joint_state_serializer().build(np.array([12_345]), {
+        "position": np.array([[0.1, 0.2, 0.3]]), "velocity": np.array([[1.0, 2.0, 3.0]])})[0]
+    dirty = bytearray(clean)
+    for k in JOINT_STATE_PADDING:
+        dirty[k] = 0xAA
+    assert zero_padding(bytes(dirty), "sensor_msgs/msg/JointState") == clean

@@ -399,3 +399,55 @@ def test_results_carry_g_sensitivity_and_residual_rms_per_pose():
     rms = [p["residual_rms"] for p in doc["poses"]]
     assert len(rms) == 12 and all(0.0 < r < 2e-9 for r in rms)
     assert "g_sensitivity" not in calibration(estimate(poses), poses)["gyro"]
+
+
+def _rate_window_end(step, stamps: np.ndarray, js: list[bytes], chunks: list[int]) -> float:
+    """The end a PoseWindow finds for `step` from joint states fed in `chunks`."""
+    from calibration_node.pose_window import JointHistory, PoseWindow
+    from calibration_node.stream_buffer import StreamBuffer
+    from labtwin.streams import StreamStats
+
+    history = JointHistory()
+    history.keep(*parse_joint_states(js[:1], JOINT_NAMES))
+    window = PoseWindow.open(step, int(stamps[0]), LAB, Mount(), history)
+    buffer = StreamBuffer(StreamStats("js", period_s=0.0025))
+    k = 1
+    for chunk in chunks:
+        buffer.add_many(stamps[k:k + chunk], js[k:k + chunk])
+        buffer.accept()
+        k += chunk
+        while window.end_ns is None and window.feed_joints(buffer, None, history):
+            pass
+    assert window.end_ns is not None
+    return window.end_ns
+
+
+def test_a_rate_windows_end_does_not_depend_on_how_the_joint_states_arrive():
+    """ideal.yaml's rate pose (ten turns at 40 deg/s) from the same joint states fed in the
+    parser's chunks and in chunks of 1 to 600: both give the end the definition gives, the
+    angle covered summed sample by sample and interpolated at ten turns, bit for bit. It
+    once summed each chunk on its own and then added the running angle, which rounds
+    differently: for this start angle and these chunks (found by search) the end moved by
+    one ulp, and two runs of ideal.yaml differed at 1e-16 that way."""
+    from turntable_node.node import joint_state_serializer
+
+    step = six_rate(math.radians(40.0), 10)[0]
+    rng = np.random.default_rng(32)
+    start_angle = rng.uniform(-3.0, 3.0)
+    n = 36_100
+    axis = np.eye(3)[JOINT_NAMES.index(step.spin_axis)]
+    angle = wrap_angle(start_angle + step.spin_rate * np.arange(n) / 400.0)
+    stamps = 3_000_000_000 + 2_500_000 * np.arange(n)
+    js = joint_state_serializer().build(stamps, {"position": angle[:, None] * axis,
+                                                 "velocity": np.tile(step.spin_rate * axis,
+                                                                     (n, 1))})
+    steps = np.mod(np.diff(angle) + np.pi, 2 * np.pi) - np.pi  # the short way round
+    covered = np.cumsum(steps)  # sample by sample, in order
+    k = int(np.flatnonzero(np.abs(covered) >= 2 * np.pi * step.turns)[0])
+    fraction = (2 * np.pi * step.turns - abs(covered[k - 1])) / (abs(covered[k])
+                                                                  - abs(covered[k - 1]))
+    definition = stamps[k] + fraction * (stamps[k + 1] - stamps[k])
+    assert definition == pytest.approx(stamps[0] + 90e9, abs=1.0)  # ten turns: 90 s
+    chunks = [int(rng.integers(1, 600)) for _ in range(n // 2)]
+    assert _rate_window_end(step, stamps, js, [n]) == definition
+    assert _rate_window_end(step, stamps, js, chunks) == definition

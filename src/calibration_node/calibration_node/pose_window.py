@@ -139,7 +139,9 @@ class PoseWindow:
         angle = position[:, AXES.index(self.step.spin_axis)]
         steps = np.diff(np.concatenate([[self.spin_last], angle]))
         steps = np.mod(steps + np.pi, 2 * np.pi) - np.pi  # the short way: |rate| dt < pi
-        covered = self.spin_unwrapped + np.cumsum(steps)
+        # one running sum from the first step on: the same additions in the same order
+        # however the joint states arrive in chunks (paced == flat out bit for bit)
+        covered = np.cumsum(np.concatenate([[self.spin_unwrapped], steps]))[1:]
         target = 2 * np.pi * self.step.turns
         past = np.flatnonzero(np.abs(covered) >= target)
         if not len(past):

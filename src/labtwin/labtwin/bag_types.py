@@ -61,6 +61,15 @@ LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurabilit
                   _INFINITE, _INFINITE, QosLiveliness.AUTOMATIC, _INFINITE, False)
 
 
+def zero_padding(raw: bytes, typename: str) -> bytes:
+    """The same CDR message with its alignment padding zeroed: rmw's serializer leaves in
+    the padding whatever was in memory, rosbags' writes zeros, so a template serialized
+    this way makes equal messages equal bytes in every run (a bag a reviewer can compare
+    byte for byte)."""
+    store = typestore()
+    return bytes(store.serialize_cdr(store.deserialize_cdr(raw, typename), typename))
+
+
 def imu_errors_block(raw: bytes) -> dict:
     """truth block (gyro/accel: bias, scale_factor, misalignment 3x3) of a serialized
     lab_interfaces/ImuErrors (/imu/injected_errors)."""

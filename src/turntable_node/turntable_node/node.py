@@ -32,6 +32,7 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.axis_errors import AxisTilts
+from labtwin.bag_types import zero_padding
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.kinematics import uut_motion
@@ -77,7 +78,7 @@ def joint_state_serializer(frame_id: str = "turntable_base") -> BatchSerializer:
     msg.position = [1.0e300, 1.1e300, 1.2e300]
     msg.velocity = [2.0e300, 2.1e300, 2.2e300]
     msg.effort = list(UNMEASURED_EFFORT)
-    buf = serialize_message(msg)
+    buf = zero_padding(serialize_message(msg), "sensor_msgs/msg/JointState")
     return BatchSerializer(buf, {"position": (locate_double(buf, 1.0e300), 3),
                                  "velocity": (locate_double(buf, 2.0e300), 3)})
 
