@@ -15,7 +15,6 @@ only turns its events into table commands, progress, flow credit and the result.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -30,9 +29,8 @@ from calibration_node.run_report import run_block
 from calibration_node.schema import SCHEMA, credit_window_samples
 from calibration_node.sequencer import STREAMS, Event
 from calibration_node.sequencer_setup import sequencer_from_params
-from calibration_node.table_call import TableCall
+from calibration_node.table_call import call_chain
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
-from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import log_lines, results_schema
 from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
@@ -42,6 +40,7 @@ from labtwin.params import check_window_fits_queue
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import Step
+from labtwin.table_client import TableClient, move_request, spin_request
 from labtwin.topics import (
     CALIBRATION_PROGRESS,
     CALIBRATION_RESULT,
@@ -49,10 +48,6 @@ from labtwin.topics import (
     IMU_DATA,
     JOINT_STATES,
     RECORDER_STATUS,
-    SRV_MOVE,
-    SRV_SPIN,
-    SRV_STATUS,
-    SRV_STOP,
     TOPIC_TYPES,
 )
 
@@ -84,12 +79,7 @@ class CalibrationNode(Node):
                                                   rc.control_qos())
         self.pub_result = self.create_publisher(CalibrationResult, CALIBRATION_RESULT,
                                                 rc.latched_qos())
-        srv_qos = rc.service_qos()  # a deep queue: no answer of a burst lost (ros_common)
-        self.table = {"move": self.create_client(MoveAxes, SRV_MOVE, qos_profile=srv_qos),
-                      "spin": self.create_client(SpinAxis, SRV_SPIN, qos_profile=srv_qos),
-                      "stop": self.create_client(StopAxes, SRV_STOP, qos_profile=srv_qos),
-                      "status": self.create_client(GetAxesStatus, SRV_STATUS,
-                                                   qos_profile=srv_qos)}
+        self.table = TableClient(self)
         self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
         self.started_schedule = False
         self.failed = False
@@ -166,8 +156,7 @@ class CalibrationNode(Node):
     def check_startup(self) -> None:
         if self.started_schedule:
             return
-        missing = [f"service {c.srv_name}" for c in self.table.values()
-                   if not c.service_is_ready()]
+        missing = [f"service {name}" for name in self.table.missing()]
         missing += [problem for t in STREAM_TYPES if (problem := self.stream_problem(t))]
         if missing:
             if time.monotonic() - self.started > self.p["startup_timeout_s"]:
@@ -358,22 +347,10 @@ class CalibrationNode(Node):
         """Send the current step's table command; settling starts once it is answered."""
         step = self.seq.step
         self.publish_progress()
-        calls = []
-        if step.positions:
-            calls.append(("move", MoveAxes.Request(axes=list(step.positions),
-                                                   positions=list(step.positions.values()))))
+        calls = [("move", move_request(step.positions))] if step.positions else []
         if step.spin_axis is not None:
-            calls.append(("spin", SpinAxis.Request(axis=step.spin_axis, rate=step.spin_rate)))
-        self.call_chain(calls, self.begin_settle)
-
-    def call_chain(self, calls: list, then: Callable[[], None]) -> None:
-        if self.failed:
-            return
-        if not calls:
-            then()
-            return
-        name, request = calls[0]
-        TableCall(self, name, request, lambda: self.call_chain(calls[1:], then))
+            calls.append(("spin", spin_request(step.spin_axis, step.spin_rate)))
+        call_chain(self, calls, self.begin_settle)
 
     def begin_settle(self) -> None:
         """The command acts: in lockstep at the hold (the clock is held there; step 0 at the
@@ -424,8 +401,7 @@ class CalibrationNode(Node):
         if self.p["results_path"]:
             results_schema.write(doc, self.p["results_path"])
         self.pub_result.publish(result_message(estimates, table))
-        self.table["stop"].call_async(StopAxes.Request()).add_done_callback(
-            lambda _f: self._exit(0))
+        self.table.stop_async().add_done_callback(lambda _f: self._exit(0))
         print("CALIBRATION DONE", flush=True)
 
     def fail(self, reason: str) -> None:
