@@ -49,6 +49,7 @@ from lab_interfaces.msg import CalibrationProgress  # noqa: E402
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes  # noqa: E402
 from labtwin.kinematics import uut_motion  # noqa: E402
 from labtwin.lab_motion import JointMotion, Lab, Mount  # noqa: E402
+from labtwin.topics import SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP  # noqa: E402
 
 AXES = ("outer", "middle", "inner")
 DEG = math.pi / 180.0
@@ -152,10 +153,10 @@ class WallLab(Node):
                          if args.best_effort else ReliabilityPolicy.RELIABLE)
         self.pub_imu = self.create_publisher(Imu, "/imu/data", qos)
         self.pub_js = self.create_publisher(JointState, "/joint_states", qos)
-        self.create_service(MoveAxes, "/turntable/move_axes", self.on_move)
-        self.create_service(SpinAxis, "/turntable/spin_axis", self.on_spin)
-        self.create_service(StopAxes, "/turntable/stop", self.on_stop)
-        self.create_service(GetAxesStatus, "/turntable/get_status", self.on_status)
+        self.create_service(MoveAxes, SRV_MOVE, self.on_move)
+        self.create_service(SpinAxis, SRV_SPIN, self.on_spin)
+        self.create_service(StopAxes, SRV_STOP, self.on_stop)
+        self.create_service(GetAxesStatus, SRV_STATUS, self.on_status)
         self.create_subscription(CalibrationProgress, "/calibration/progress",
                                  self.on_progress, 10)
         self.burst: tuple[int, int] | None = None  # host ns span of the IMU burst drop

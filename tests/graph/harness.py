@@ -24,6 +24,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from lab_interfaces.msg import SampleBatch  # noqa: E402
 from labtwin import ros_common as rc  # noqa: E402
 from labtwin.estimation import BLOCKS, SENSORS  # noqa: E402
+from labtwin.table_client import TableClient  # noqa: E402
 from labtwin_cli.spawn import DomainLease, executable, nest  # noqa: E402
 from turntable_node.acl_tcp import AclServer  # noqa: E402
 
@@ -79,11 +80,21 @@ def leased_harness() -> Iterator[Harness]:
 
 
 def call(harness: Harness, client, request):
-    """A service call through `client`, spun until answered (asserts both within 10 s)."""
+    """A service call through `client`, spun until answered (asserts both within 10 s);
+    the table's services: table_client."""
     assert harness.spin_until(client.service_is_ready, 10.0)
     future = client.call_async(request)
     assert harness.spin_until(future.done, 10.0)
     return future.result()
+
+
+TABLE_TIMEOUT_S = 20.0  # a table call: as call()'s 10 s for the service and 10 s for the answer
+
+
+def table_client(node: Node, prefix: str = "") -> TableClient:
+    """The /turntable/* services (behind `prefix`) from `node`, a node of the harness: each
+    blocking call spins the harness' executor until answered (TableTimeout after 20 s)."""
+    return TableClient(node, prefix, timeout_s=TABLE_TIMEOUT_S)
 
 
 def overrides(values: dict) -> dict:

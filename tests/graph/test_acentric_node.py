@@ -10,14 +10,12 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
-from harness import call, collect, feed, overrides
+from harness import collect, feed, overrides, table_client
 from lab_interfaces.msg import SampleBatch
-from lab_interfaces.srv import MoveAxes
 from labtwin import ros_common as rc
 from labtwin.topics import (
     FOUNDATION_STATE,
     JOINT_STATES,
-    SRV_MOVE,
     TRUE_JOINT_STATES,
     TRUE_UUT_MOTION,
 )
@@ -44,8 +42,7 @@ def test_the_payload_droops_under_its_weight_and_the_resolver_sees_the_servo_par
     truth = collect(probe, TRUE_JOINT_STATES, SampleBatch, 200)
     motion = collect(probe, TRUE_UUT_MOTION, SampleBatch, 200)
     pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
-    move = probe.create_client(MoveAxes, SRV_MOVE)
-    assert call(ros, move, MoveAxes.Request(axes=["middle"], positions=[math.pi / 2])).success
+    assert table_client(probe).move([math.pi / 2], ["middle"]).success
     # the 90 deg move takes 2 sqrt(90 / 500) = 0.85 s of the 1.2 s fed
     feed(ros, pub, 0, 480, lambda: len(joints) == 480 and len(motion) == 12)
     assert ros.spin_until(lambda: sum(b.count for b in truth) == 480)

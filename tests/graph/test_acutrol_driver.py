@@ -28,11 +28,12 @@ from harness import (
     leased_harness,
     overrides,
     stamp_ns,
+    table_client,
 )
-from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from lab_interfaces.srv import GetAxesStatus
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
-from labtwin.topics import JOINT_NAMES, JOINT_STATES, SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP
+from labtwin.topics import JOINT_NAMES, JOINT_STATES
 from labtwin_cli.spawn import DomainLease
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer
@@ -49,10 +50,7 @@ class Clients:
     def __init__(self, ros) -> None:
         self.ros = ros
         probe = ros.node("probe")
-        self.move = probe.create_client(MoveAxes, SRV_MOVE)
-        self.spin = probe.create_client(SpinAxis, SRV_SPIN)
-        self.stop = probe.create_client(StopAxes, SRV_STOP)
-        self.status = probe.create_client(GetAxesStatus, SRV_STATUS)
+        self.table = table_client(probe)
         self.get_state = probe.create_client(GetState, "/acutrol_driver/get_state")
         self.change_state = probe.create_client(ChangeState, "/acutrol_driver/change_state")
         self.joints: list[JointState] = []
@@ -73,7 +71,7 @@ class Clients:
     def settled(self, timeout: float = 3.0) -> GetAxesStatus.Response:
         deadline = time.monotonic() + timeout
         while True:
-            status = self.call(self.status, GetAxesStatus.Request())
+            status = self.table.status()
             if status.all_settled:
                 return status
             assert time.monotonic() < deadline, f"not settled: {status}"
@@ -106,16 +104,16 @@ def test_autostart_serves_the_services_and_joint_states_at_the_poll_rate(ros, em
     assert c.state() == "active"
     assert {j: s[0] for j, s in emulated(emulator).items()} == dict.fromkeys(JOINTS, "closed")
 
-    assert c.call(c.move, MoveAxes.Request(axes=[], positions=[1.0, -2.0, 3.0])).success
+    assert c.table.move([1.0, -2.0, 3.0]).success
     status = c.settled()
     assert status.axes == JOINTS and status.modes == ["position"] * 3
     assert list(status.position) == pytest.approx([1.0, -2.0, 3.0], abs=1e-6)
-    spin = c.call(c.spin, SpinAxis.Request(axis="inner", rate=-1.5))
+    spin = c.table.spin("inner", -1.5, check=False)
     assert spin.success and spin.reason == ""
     status = c.settled()
     assert status.modes == ["position", "position", "rate"]
     assert status.velocity[2] == pytest.approx(-1.5)
-    assert c.call(c.stop, StopAxes.Request(axes=["inner"])).success
+    assert c.table.stop(["inner"]).success
     status = c.settled()
     assert status.modes == ["position", "position", "off"] and status.velocity[2] == 0.0
 
@@ -145,15 +143,15 @@ def test_refusals_name_the_value_and_limit_or_the_controllers_report(ros, emulat
     c = Clients(ros)
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
     before = emulator.command_counts
-    over = c.call(c.spin, SpinAxis.Request(axis="middle", rate=4.0))
+    over = c.table.spin("middle", 4.0, check=False)
     assert not over.success
     assert over.reason == ("rate 4.0 rad/s (229.183 deg/s) of axis 'middle' exceeds the rate "
                            "limit 3.49066 rad/s (200 deg/s)")
-    bad = c.call(c.move, MoveAxes.Request(axes=[], positions=[0.1, 0.2]))
+    bad = c.table.move([0.1, 0.2], check=False)
     assert not bad.success and bad.reason == "3 axes but 2 positions"
-    nan = c.call(c.move, MoveAxes.Request(axes=["outer"], positions=[math.nan]))
+    nan = c.table.move([math.nan], ["outer"], check=False)
     assert not nan.success and "position of axis 'outer' is nan" in nan.reason
-    unknown = c.call(c.stop, StopAxes.Request(axes=["roll"]))
+    unknown = c.table.stop(["roll"], check=False)
     assert not unknown.success and "unknown axis 'roll'" in unknown.reason
     after = emulator.command_counts
     for header in ("DEMAND:RATE", "DEMAND:POSITION", "MODE:RATE", "MODE:POSITION", "MODE:OFF"):
@@ -161,14 +159,14 @@ def test_refusals_name_the_value_and_limit_or_the_controllers_report(ros, emulat
 
     emulator.trip(1, "outer drive overtemperature")
     assert ros.spin_until(lambda: driver.interlocks_seen.get("outer") == "fault", 1.0)  # polled
-    status = c.call(c.status, GetAxesStatus.Request())
+    status = c.table.status()
     assert list(status.settled) == [False, True, True] and not status.all_settled
-    tripped = c.call(c.move, MoveAxes.Request(axes=["outer"], positions=[0.5]))
+    tripped = c.table.move([0.5], ["outer"], check=False)
     assert not tripped.success
     assert "error 202: axis 1 interlock fault: outer drive overtemperature" in tripped.reason
     assert "axis process fault" in tripped.reason
     # the other axes still serve
-    assert c.call(c.move, MoveAxes.Request(axes=["inner"], positions=[0.5])).success
+    assert c.table.move([0.5], ["inner"]).success
 
 
 def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
@@ -195,22 +193,22 @@ def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
     assert c.state() == "unconfigured"
     ros.spin_for(wait)
     assert driver.state_label == "unconfigured" and emulator.command_counts == {"messages": 0}
-    refused = c.call(c.move, MoveAxes.Request(axes=[], positions=[0.0, 0.0, 0.0]))
+    refused = c.table.move([0.0, 0.0, 0.0], check=False)
     assert not refused.success
     assert refused.reason == "acutrol_driver is unconfigured (not active): no table commands"
 
     assert c.transition(Transition.TRANSITION_CONFIGURE) and c.state() == "inactive"
     assert emulator.command_counts["*IDN?"] == 1
-    spin = c.call(c.spin, SpinAxis.Request(axis="outer", rate=1.0))
+    spin = c.table.spin("outer", 1.0, check=False)
     assert not spin.success and spin.reason.startswith("acutrol_driver is inactive (not active)")
-    assert c.call(c.status, GetAxesStatus.Request()).axes == []  # refused: empty
+    assert c.table.status().axes == []  # refused: empty
     assert {j: s[0] for j, s in emulated(emulator).items()} == dict.fromkeys(JOINTS, "open")
 
     assert c.transition(Transition.TRANSITION_ACTIVATE) and c.state() == "active"
     assert {j: s[0] for j, s in emulated(emulator).items()} == dict.fromkeys(JOINTS, "closed")
-    assert c.call(c.spin, SpinAxis.Request(axis="outer", rate=3.0)).success
-    assert c.call(c.spin, SpinAxis.Request(axis="middle", rate=-3.0)).success
-    assert c.call(c.move, MoveAxes.Request(axes=["inner"], positions=[3.0])).success
+    assert c.table.spin("outer", 3.0).success
+    assert c.table.spin("middle", -3.0).success
+    assert c.table.move([3.0], ["inner"]).success
     # all three turning (ramps of well under 0.1 s; asserted again below)
     ros.spin_until(lambda: all(abs(s[2]) > 0.1 for s in emulated(emulator).values()), 5.0)
     assert all(abs(s[2]) > 0.1 for s in emulated(emulator).values())
@@ -218,7 +216,7 @@ def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
     # deactivate: a controlled stop of every axis, answered once all are at rest
     assert c.transition(Transition.TRANSITION_DEACTIVATE) and c.state() == "inactive"
     assert emulated(emulator) == dict.fromkeys(JOINTS, ("closed", "off", 0.0))
-    assert not c.call(c.stop, StopAxes.Request(axes=[])).success
+    assert not c.table.stop(check=False).success
 
     assert c.transition(Transition.TRANSITION_CLEANUP) and c.state() == "unconfigured"
     assert {j: s[0] for j, s in emulated(emulator).items()} == dict.fromkeys(JOINTS, "open")
@@ -232,16 +230,16 @@ def test_a_lost_controller_is_refused_then_reconnected(ros, emulator):
     driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     c = Clients(ros)
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
-    assert c.call(c.move, MoveAxes.Request(axes=[], positions=[0.5, 0.5, 0.5])).success
+    assert c.table.move([0.5, 0.5, 0.5]).success
     port, controller = emulator.port, emulator.controller
     resource = f"TCPIP0::127.0.0.1::{port}::SOCKET"
     emulator.stop()
     assert ros.spin_until(lambda: driver.lost is not None, 2.0)
-    refused = c.call(c.spin, SpinAxis.Request(axis="inner", rate=1.0))
+    refused = c.table.spin("inner", 1.0, check=False)
     assert not refused.success
     assert refused.reason == (f"the connection to the controller at {resource} is lost "
                               "(connection closed by the controller); reconnecting")
-    assert c.call(c.status, GetAxesStatus.Request()).axes == []
+    assert c.table.status().axes == []
     assert driver.state_label == "active"  # the state is kept; the link comes back
     ros.spin_for(0.5)  # a few back-off attempts against a closed port
     controller.trip(2, "tripped while the link was down")
@@ -252,7 +250,7 @@ def test_a_lost_controller_is_refused_then_reconnected(ros, emulator):
         assert ros.spin_until(lambda: driver.lost is None, 3.0)
         # reconnected: interlocks reset and every axis re-servoed
         assert {j: s[0] for j, s in emulated(again).items()} == dict.fromkeys(JOINTS, "closed")
-        assert c.call(c.spin, SpinAxis.Request(axis="inner", rate=1.0)).success
+        assert c.table.spin("inner", 1.0).success
         status = c.settled()
         assert status.velocity[2] == pytest.approx(1.0)
         assert list(status.position[:2]) == pytest.approx([0.5, 0.5], abs=1e-6)

@@ -20,14 +20,14 @@ from harness import Harness, assert_timer_rate, overrides, stamp_ns, stamp_rate_
 from imu_node import schema as imu_schema
 from imu_node.node import ImuNode
 from lab_interfaces.msg import SampleBatch
-from lab_interfaces.srv import SpinAxis
 from lab_recorder import schema as recorder_schema
 from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
 from labtwin.params import ParameterError, validate
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES, SRV_SPIN, TRUE_UUT_MOTION
+from labtwin.table_client import TableClient
+from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES, TRUE_UUT_MOTION
 from turntable_node import schema as table_schema
 from turntable_node.node import TurntableNode
 
@@ -237,7 +237,7 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
     table = TurntableNode(context=ros.context, **overrides(values))
     probe = Node("probe", context=ros.context)
     joints, _ = listen(probe, JointState, JOINT_STATES)
-    spin = probe.create_client(SpinAxis, SRV_SPIN)
+    client = TableClient(probe)
     if executor == "events":
         run = EventsRunner(ros.context, table, probe)
     else:
@@ -246,9 +246,9 @@ def test_a_slow_controller_answers_late_but_acts_at_once(ros, executor):
         ros.add(probe)
     rate = math.radians(40.0)
     with run as spinner:
-        assert spinner.spin_until(lambda: spin.service_is_ready() and joints)
+        assert spinner.spin_until(lambda: not client.missing() and joints)
         asked = time.time_ns()
-        future = spin.call_async(SpinAxis.Request(axis="inner", rate=rate))
+        future = client.spin_async("inner", rate)
         assert spinner.spin_until(future.done, 5.0) and future.result().success
         answered = time.time_ns()
     assert 1.0 <= (answered - asked) * 1e-9 < 1.0 + slowness.scaled(0.5)

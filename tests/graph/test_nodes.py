@@ -17,15 +17,15 @@ from harness import (
     IMU_ERRORS,
     RATE,
     assert_recovers_truth,
-    call,
     collect,
     overrides,
+    table_client,
     zero_batch,
 )
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, ImuErrors, SampleBatch
-from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis
+from lab_interfaces.srv import MoveAxes, SpinAxis
 from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
@@ -41,9 +41,6 @@ from labtwin.topics import (
     JOINT_NAMES,
     JOINT_STATES,
     RECORDED_TOPICS,
-    SRV_MOVE,
-    SRV_SPIN,
-    SRV_STATUS,
     TRUE_JOINT_STATES,
     TRUE_UUT_MOTION,
 )
@@ -59,11 +56,9 @@ def test_turntable_services_drive_the_gimbals_and_refusals_change_nothing(ros):
     probe = ros.node("probe")
     joints = collect(ros.nodes[-1], JOINT_STATES, JointState)
     feed = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
-    spin = probe.create_client(SpinAxis, SRV_SPIN)
-    move = probe.create_client(MoveAxes, SRV_MOVE)
-    status = probe.create_client(GetAxesStatus, SRV_STATUS)
+    table = table_client(probe)
     rate = math.radians(40.0)
-    assert call(ros, spin, SpinAxis.Request(axis="inner", rate=rate)).success
+    assert table.spin("inner", rate).success
     for first in range(0, 400, 40):  # 1 s of sim time
         feed.publish(zero_batch(first, 40))
     assert ros.spin_until(lambda: len(joints) == 400)
@@ -74,20 +69,20 @@ def test_turntable_services_drive_the_gimbals_and_refusals_change_nothing(ros):
     assert last.position[2] == pytest.approx(math.radians(0.5 * 500 * 0.08**2 + 40 * (t - 0.08)))
     assert (last.header.stamp.sec, last.header.stamp.nanosec) == (0, 997_500_000)
     refusals = [
-        (spin, SpinAxis.Request(axis="inner", rate=math.radians(2000.0)), "rate limit"),
-        (spin, SpinAxis.Request(axis="roll", rate=0.1), "unknown axis 'roll'"),
-        (spin, SpinAxis.Request(axis="outer", rate=math.nan), "rate limit"),
-        (move, MoveAxes.Request(axes=["middle"], positions=[math.inf]), "finite angle"),
-        (move, MoveAxes.Request(axes=["middle", "inner"], positions=[0.0]), "2 axes but 1"),
+        ("spin", SpinAxis.Request(axis="inner", rate=math.radians(2000.0)), "rate limit"),
+        ("spin", SpinAxis.Request(axis="roll", rate=0.1), "unknown axis 'roll'"),
+        ("spin", SpinAxis.Request(axis="outer", rate=math.nan), "rate limit"),
+        ("move", MoveAxes.Request(axes=["middle"], positions=[math.inf]), "finite angle"),
+        ("move", MoveAxes.Request(axes=["middle", "inner"], positions=[0.0]), "2 axes but 1"),
     ]
-    for client, request, reason in refusals:
-        response = call(ros, client, request)
+    for name, request, reason in refusals:
+        response = table.call(name, request, check=False)
         assert not response.success and reason in response.reason
     for first in range(400, 800, 40):
         feed.publish(zero_batch(first, 40))
     assert ros.spin_until(lambda: len(joints) == 800)
     assert all(j.velocity[2] == pytest.approx(rate, abs=1e-12) for j in joints[400:])
-    state = call(ros, status, GetAxesStatus.Request())
+    state = table.status()
     assert list(state.modes) == ["position", "position", "rate"] and state.all_settled
 
 

@@ -11,20 +11,16 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 import slowness
-from harness import call, collect, leased_harness, overrides, zero_batch
+from harness import collect, leased_harness, overrides, table_client, zero_batch
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, SampleBatch
-from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from lab_interfaces.srv import MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.topics import (
     DIAGNOSTICS,
     FLOW_CREDIT,
     FOUNDATION_STATE,
     JOINT_STATES,
-    SRV_MOVE,
-    SRV_SPIN,
-    SRV_STATUS,
-    SRV_STOP,
 )
 from turntable_node.node import TurntableNode
 
@@ -32,23 +28,15 @@ pytestmark = pytest.mark.graph
 RATE = 400.0  # the default sample_rate_hz
 
 
-def table_clients(probe):
-    return {"move": probe.create_client(MoveAxes, SRV_MOVE, qos_profile=rc.service_qos()),
-            "spin": probe.create_client(SpinAxis, SRV_SPIN, qos_profile=rc.service_qos()),
-            "stop": probe.create_client(StopAxes, SRV_STOP, qos_profile=rc.service_qos()),
-            "status": probe.create_client(GetAxesStatus, SRV_STATUS,
-                                          qos_profile=rc.service_qos())}
-
-
 def test_commands_after_the_end_of_stream_are_answered_with_the_reason(ros):
     table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": True})))
     probe = ros.node("probe")
     joints = collect(ros.nodes[-1], JOINT_STATES, JointState)
     feed = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
-    srv = table_clients(probe)
+    client = table_client(probe)
     rate = math.radians(40.0)
     # before the first batch (clock at sample 0) a command is taken: it acts from sample 0
-    assert call(ros, srv["spin"], SpinAxis.Request(axis="inner", rate=rate)).success
+    assert client.spin("inner", rate).success
     for first in range(0, 400, 40):
         feed.publish(zero_batch(first, 40))
     assert ros.spin_until(lambda: len(joints) == 400)
@@ -59,11 +47,11 @@ def test_commands_after_the_end_of_stream_are_answered_with_the_reason(ros):
     for name, request in (("move", MoveAxes.Request(axes=["inner"], positions=[1.0])),
                           ("spin", SpinAxis.Request(axis="outer", rate=0.1)),
                           ("stop", StopAxes.Request())):
-        response = call(ros, srv[name], request)
+        response = client.call(name, request, check=False)
         assert not response.success and response.reason == want, name
     # status is still answered: the last sample (t = 399/400 s), the inner axis still
     # spinning at 40 deg/s (ramp of 0.08 s at 500 deg/s^2): the refused stop changed nothing
-    status = call(ros, srv["status"], GetAxesStatus.Request())
+    status = client.status()
     assert list(status.axes) == ["outer", "middle", "inner"]
     assert status.modes[2] == "rate" and status.velocity[2] == pytest.approx(rate, abs=1e-12)
     assert status.position[2] == pytest.approx(math.radians(0.5 * 500 * 0.08**2
@@ -77,24 +65,23 @@ def test_a_wall_clock_table_stopping_on_a_signal_refuses_commands_but_answers_st
     with leased_harness() as other:
         running = other.add(TurntableNode(context=other.context,
                                           **overrides({"use_sim_time": False})))
-        control = table_clients(other.node("probe"))
-        assert call(other, control["move"], MoveAxes.Request(axes=["outer"],
-                                                            positions=[0.5])).success
+        control = table_client(other.node("probe"))
+        assert control.move([0.5], ["outer"]).success
         other.spin_for(wait)
-        moved = call(other, control["status"], GetAxesStatus.Request()).position[0]
+        moved = control.status().position[0]
         assert moved > math.radians(10.0), math.degrees(moved)
         assert not running.done.done()
 
     table = ros.add(TurntableNode(context=ros.context, **overrides({"use_sim_time": False})))
-    srv = table_clients(ros.node("probe"))
-    assert call(ros, srv["stop"], StopAxes.Request(axes=["outer"])).success  # running
+    client = table_client(ros.node("probe"))
+    assert client.stop(["outer"]).success  # running
     table.on_signal(15)
-    response = call(ros, srv["move"], MoveAxes.Request(axes=["outer"], positions=[0.5]))
+    response = client.move([0.5], ["outer"], check=False)
     assert not response.success
     assert response.reason == ("turntable_node is stopping (signal 15) (not running): "
                                "no table commands")
     ros.spin_for(wait)  # had the move been taken, 0.3 s at 500 deg/s^2 turn it over 10 deg
-    status = call(ros, srv["status"], GetAxesStatus.Request())
+    status = client.status()
     assert list(status.modes) == ["position"] * 3 and list(status.position) == [0.0] * 3
 
 

@@ -19,11 +19,11 @@ from sensor_msgs.msg import Imu
 
 import slowness
 from acutrol_driver.node import AcutrolDriver
-from harness import RATE_DEG, driver_params, overrides, wait_for
-from lab_interfaces.srv import SpinAxis
+from harness import RATE_DEG, driver_params, overrides, table_client, wait_for
 from labtwin import ros_common as rc
 from labtwin.bag_source import BagSource, open_bag
-from labtwin.topics import IMU_DATA, SRV_SPIN
+from labtwin.table_client import TableClient
+from labtwin.topics import IMU_DATA
 from labtwin_cli import supervise
 from labtwin_cli.scenario_check import validate_scenario
 from labtwin_cli.spawn import Launch, Proc, executable
@@ -36,14 +36,13 @@ ROOT = Path(__file__).resolve().parents[2]
 VENV = ROOT / ".venv"
 
 
-def burst(ros, client, limit_rad_s: float) -> list:
+def burst(ros, table: TableClient, limit_rad_s: float) -> list:
     """BURST SpinAxis requests sent at once, without spinning in between: even ones valid
     (inner axis, half the limit), odd ones an unknown axis. Returns the responses (None:
     unanswered after the deadline)."""
-    assert ros.spin_until(client.service_is_ready, 10.0)
-    futures = [client.call_async(SpinAxis.Request(axis="inner", rate=0.5 * limit_rad_s)
-                                 if i % 2 == 0 else SpinAxis.Request(axis="roll", rate=0.1))
-               for i in range(BURST)]
+    table.wait_for_table(10.0)
+    futures = [table.spin_async("inner", 0.5 * limit_rad_s) if i % 2 == 0
+               else table.spin_async("roll", 0.1) for i in range(BURST)]
     ros.spin_until(lambda: all(f.done() for f in futures), 20.0)
     return [f.result() if f.done() else None for f in futures]
 
@@ -59,15 +58,13 @@ def check_answers(responses: list) -> None:
 def test_a_burst_of_1000_requests_to_the_twin_is_answered_in_full(ros):
     ros.add(TurntableNode(context=ros.context, **overrides({
         "use_sim_time": False, "wall_batch_size": 20, "max_rate_deg_s": [100.0] * 3})))
-    client = ros.node("burst").create_client(SpinAxis, SRV_SPIN, qos_profile=rc.service_qos())
-    check_answers(burst(ros, client, math.radians(100.0)))
+    check_answers(burst(ros, table_client(ros.node("burst")), math.radians(100.0)))
 
 
 def test_a_burst_of_1000_requests_to_the_acutrol_driver_is_answered_in_full(ros, emulator):
     driver = ros.add(AcutrolDriver(context=ros.context, **overrides(driver_params(emulator))))
     assert ros.spin_until(lambda: driver.state_label == "active", 5.0)
-    client = ros.node("burst").create_client(SpinAxis, SRV_SPIN, qos_profile=rc.service_qos())
-    check_answers(burst(ros, client, math.radians(RATE_DEG)))
+    check_answers(burst(ros, table_client(ros.node("burst")), math.radians(RATE_DEG)))
 
 
 RECORDERS, WAVE = 10, 5  # recorder processes, started WAVE at a time

@@ -11,9 +11,9 @@ import pytest
 from sensor_msgs.msg import JointState
 
 import slowness
-from harness import call, collect, feed, foundation_batch, overrides
+from harness import collect, feed, foundation_batch, overrides, table_client
 from lab_interfaces.msg import SampleBatch
-from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
+from lab_interfaces.srv import MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError
 from labtwin.topics import (
@@ -45,9 +45,8 @@ def test_joint_states_carry_the_resolver_view_of_the_true_angle(ros):
     joints = collect(probe, JOINT_STATES, JointState)
     truth = collect(probe, TRUE_JOINT_STATES, SampleBatch, 200)
     pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
-    move = probe.create_client(MoveAxes, SRV_MOVE)
-    status = probe.create_client(GetAxesStatus, SRV_STATUS)
-    assert call(ros, move, MoveAxes.Request(axes=["inner"], positions=[math.pi / 6])).success
+    table = table_client(probe)
+    assert table.move([math.pi / 6], ["inner"]).success
     # the 30 deg move takes 2 sqrt(30 / 500) = 0.49 s of the 1 s fed
     feed(ros, pub, 0, 400, lambda: len(joints) == 400)
     assert ros.spin_until(lambda: sum(b.count for b in truth) == 400)
@@ -57,7 +56,7 @@ def test_joint_states_carry_the_resolver_view_of_the_true_angle(ros):
     assert last.position[2] - true_pos[-1, 2] == pytest.approx(1.0 * ARCSEC, abs=1e-13)
     assert last.velocity[2] == 0.0
     assert list(last.position[:2]) == list(true_pos[-1, :2]) == [0.0, 0.0]  # no error there
-    state = call(ros, status, GetAxesStatus.Request())
+    state = table.status()
     assert state.position[2] == last.position[2]  # the status reports the resolver too
 
 
@@ -66,7 +65,7 @@ def test_foundation_rate_appears_in_the_disturbance_channels(ros):
     probe = ros.node("probe")
     motion = collect(probe, TRUE_UUT_MOTION, SampleBatch, 200)
     pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
-    move = probe.create_client(MoveAxes, SRV_MOVE)
+    table = table_client(probe)
     w = (1e-4, -2e-4, 3e-4)  # rad/s, constant: no angular acceleration
     # table at zero angles: R_b_l = I, so the disturbance rate is w itself; the centre of
     # rotation 1 m above the mount (table.center_height_m default) feels w x (w x rho) =
@@ -78,7 +77,7 @@ def test_foundation_rate_appears_in_the_disturbance_channels(ros):
     np.testing.assert_allclose(got["disturbance_specific_force"],
                                np.tile([3e-8, -6e-8, -5e-8], (40, 1)), rtol=0, atol=1e-15)
     # outer at 90 deg (passive Rz: components [v_y, -v_x, v_z]); zeros while the base is still
-    assert call(ros, move, MoveAxes.Request(axes=["outer"], positions=[math.pi / 2])).success
+    assert table.move([math.pi / 2], ["outer"]).success
     feed(ros, pub, 40, 400, lambda: len(motion) == 11)  # the move takes 2 sqrt(90 / 500) = 0.85 s
     still = [rc.unpack_batch(b) for b in motion[1:]]
     assert all(not np.any(b["disturbance_angular_rate"]) and
@@ -118,20 +117,17 @@ def test_refused_requests_leave_the_motion_unchanged(ros):
     joints = collect(probe, JOINT_STATES, JointState)
     ref = collect(probe, REF + JOINT_STATES, JointState)
     pub = probe.create_publisher(SampleBatch, FOUNDATION_STATE, rc.stream_qos(200))
-    spin = probe.create_client(SpinAxis, SRV_SPIN)
-    move = probe.create_client(MoveAxes, SRV_MOVE)
-    stop = probe.create_client(StopAxes, SRV_STOP)
-    for name in ("", REF):
-        request = SpinAxis.Request(axis="inner", rate=math.radians(40.0))
-        assert call(ros, probe.create_client(SpinAxis, name + SRV_SPIN), request).success
+    table = table_client(probe)
+    for prefix in ("", REF):
+        assert table_client(probe, prefix).spin("inner", math.radians(40.0)).success
     feed(ros, pub, 0, 200, lambda: len(joints) == 200)
-    refusals = [(spin, SpinAxis.Request(axis="inner", rate=math.radians(2000.0)), "rate limit"),
-                (spin, SpinAxis.Request(axis="outer", rate=math.nan), "rate limit"),
-                (spin, SpinAxis.Request(axis="roll", rate=0.1), "unknown axis 'roll'"),
-                (move, MoveAxes.Request(axes=["middle"], positions=[math.nan]), "finite angle"),
-                (stop, StopAxes.Request(axes=["inner", "yaw"]), "unknown axis 'yaw'")]
-    for client, request, reason in refusals:
-        response = call(ros, client, request)
+    refusals = [("spin", SpinAxis.Request(axis="inner", rate=math.radians(2000.0)), "rate limit"),
+                ("spin", SpinAxis.Request(axis="outer", rate=math.nan), "rate limit"),
+                ("spin", SpinAxis.Request(axis="roll", rate=0.1), "unknown axis 'roll'"),
+                ("move", MoveAxes.Request(axes=["middle"], positions=[math.nan]), "finite angle"),
+                ("stop", StopAxes.Request(axes=["inner", "yaw"]), "unknown axis 'yaw'")]
+    for name, request, reason in refusals:
+        response = table.call(name, request, check=False)
         assert not response.success and reason in response.reason
     feed(ros, pub, 200, 400, lambda: len(joints) == 600)
     assert ros.spin_until(lambda: len(ref) == 600)

@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 
-from harness import overrides
+from harness import overrides, table_client
 from lab_interfaces.msg import SampleBatch
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
-from labtwin.topics import SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP, TRUE_JOINT_STATES
+from labtwin.topics import TRUE_JOINT_STATES
 from turntable_node.node import TurntableNode
 
 MAX_RATE_DEG_S, MAX_ACCEL_DEG_S2 = 300.0, 200.0
@@ -52,21 +52,17 @@ def test_a_thousand_random_requests_neither_crash_nor_overdrive_the_table(ros):
         "use_sim_time": False, "wall_batch_size": 20,
         "max_rate_deg_s": [MAX_RATE_DEG_S] * 3, "max_accel_deg_s2": [MAX_ACCEL_DEG_S2] * 3})))
     client_node = ros.node("fuzzer")
-    clients = {"move": client_node.create_client(MoveAxes, SRV_MOVE),
-               "spin": client_node.create_client(SpinAxis, SRV_SPIN),
-               "stop": client_node.create_client(StopAxes, SRV_STOP),
-               "status": client_node.create_client(GetAxesStatus, SRV_STATUS)}
+    client = table_client(client_node)
     true_joints: list[SampleBatch] = []
     client_node.create_subscription(SampleBatch, TRUE_JOINT_STATES, true_joints.append,
                                     rc.stream_qos(200))
-    for client in clients.values():
-        assert ros.spin_until(client.service_is_ready, 10.0)
+    assert ros.spin_until(lambda: not client.missing(), 10.0)
     rng = np.random.default_rng(647)
     max_rate = math.radians(MAX_RATE_DEG_S)
     refused = 0
     for i in range(1000):
         kind, req = request(rng, max_rate)
-        future = clients[kind].call_async(req)
+        future = client.call_async(kind, req)
         assert ros.spin_until(future.done, 5.0), f"request {i} ({kind} {req}) got no answer"
         response = future.result()
         if kind != "status" and not response.success:
@@ -81,5 +77,5 @@ def test_a_thousand_random_requests_neither_crash_nor_overdrive_the_table(ros):
     assert len(velocity) > 100 and np.all(np.isfinite(velocity))
     assert np.abs(velocity).max() <= max_rate * (1 + 1e-12)
     assert np.abs(accel).max() <= math.radians(MAX_ACCEL_DEG_S2) * (1 + 1e-12)
-    status = clients["status"].call_async(GetAxesStatus.Request())
+    status = client.status_async()
     assert ros.spin_until(status.done, 5.0) and len(status.result().axes) == 3

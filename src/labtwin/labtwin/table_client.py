@@ -129,7 +129,7 @@ class TableClient:
         client = self.clients[name]
         started = time.monotonic()
         if not self.spin_until(client.service_is_ready, timeout_s):
-            raise TableTimeout(client.srv_name, timeout_s, "the service is not available")
+            raise TableTimeout(client.srv_name, timeout_s, "not available")
         future = client.call_async(request)
         if not self.wait(future, timeout_s - (time.monotonic() - started)):
             client.remove_pending_request(future)
@@ -160,8 +160,7 @@ class TableClient:
         """Until all four services are available; TableTimeout names those that are not."""
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         if not self.spin_until(lambda: not self.missing(), timeout_s):
-            raise TableTimeout(", ".join(self.missing()), timeout_s,
-                               "the service is not available")
+            raise TableTimeout(", ".join(self.missing()), timeout_s, "not available")
 
     def wait_for_status(self, condition: Callable[[GetAxesStatus.Response], bool], what: str,
                         timeout_s: float | None = None) -> GetAxesStatus.Response:
@@ -221,13 +220,14 @@ def at_target(status: GetAxesStatus.Response, targets: Mapping[str, float],
 
 
 def at_rate(status: GetAxesStatus.Response, axis: str, rate: float, rate_tol: float) -> bool:
-    """`axis` in rate mode within `rate_tol` of `rate` (rad/s)."""
+    """`axis` settled in rate mode within `rate_tol` of `rate` (rad/s)."""
     k = list(status.axes).index(axis) if axis in status.axes else None
-    return (k is not None and status.modes[k] == "rate"
+    return (k is not None and status.modes[k] == "rate" and status.settled[k]
             and math.isclose(status.velocity[k], rate, rel_tol=0.0, abs_tol=rate_tol))
 
 
 def at_rest(status: GetAxesStatus.Response, rate_tol: float) -> bool:
-    """Every axis reported and no faster than `rate_tol` (rad/s), none in rate mode."""
-    return bool(status.axes) and all(mode != "rate" and abs(v) <= rate_tol
-                                     for mode, v in zip(status.modes, status.velocity))
+    """Every axis reported, settled out of rate mode, no faster than `rate_tol` (rad/s)."""
+    return bool(status.axes) and all(
+        mode != "rate" and settled and abs(v) <= rate_tol
+        for mode, settled, v in zip(status.modes, status.settled, status.velocity))
