@@ -71,6 +71,9 @@ def test_a_refused_request_raises_the_tables_reason_or_returns_it_unchecked(ros)
     answer = table.move([0.1, 0.2], check=False)
     assert not answer.success and answer.reason == "3 axes but 2 positions"
     assert table.status().all_settled  # nothing moved
+    with pytest.raises(TableTimeout, match=r"/turntable/get_status never showed inner at 1 rad "
+                                           r"within 0\.3 s"):
+        table.wait_for_status(lambda s: at_target(s, {"inner": 1.0}, TOL), "inner at 1 rad", 0.3)
 
 
 def test_a_call_without_a_table_times_out_naming_the_service(ros):

@@ -47,10 +47,12 @@ class TableError(RuntimeError):
 
 
 class TableTimeout(TableError):
-    """No answer (or no service) within the time waited; names the service."""
+    """No answer (or no service, or not the status waited for) within the time waited;
+    names the service. `message` replaces the "no answer from ..." text."""
 
-    def __init__(self, service: str, waited_s: float, detail: str) -> None:
-        super().__init__(f"no answer from {service} after {waited_s:.1f} s ({detail})")
+    def __init__(self, service: str, waited_s: float, detail: str,
+                 message: str | None = None) -> None:
+        super().__init__(message or f"no answer from {service} after {waited_s:.1f} s ({detail})")
         self.service, self.waited_s, self.detail = service, waited_s, detail
 
 
@@ -170,8 +172,9 @@ class TableClient:
         deadline = time.monotonic() + timeout_s
         while not condition(status := self.status(max(deadline - time.monotonic(), POLL_S))):
             if time.monotonic() >= deadline:
-                raise TableTimeout(self.service("status"), timeout_s,
-                                   f"the status never showed {what}")
+                service = self.service("status")
+                raise TableTimeout(service, timeout_s, what, f"{service} never showed {what} "
+                                   f"within {timeout_s:g} s")
             self.spin_until(lambda: False, STATUS_POLL_S)
         return status
 
