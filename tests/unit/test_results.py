@@ -41,3 +41,21 @@ def test_stream_counts_count_a_gap_and_a_repeat(tmp_path):
     assert samples[IMU_DATA] == 2999  # 3000 - 2 + 1
     assert lost[IMU_DATA] == 3  # two missing, one repeated
     assert all(n == 0 for topic, n in samples.items() if topic != IMU_DATA)
+
+
+def test_identity_and_date_of_a_calibration():
+    """`uut`, `lab` from the node's parameters; `run.date` the first stamp where it is a
+    wall-clock time (2021-01-01T00:00:00Z = 1609459200 s), else now (sim time from 0)."""
+    from calibration_node.schema import SCHEMA
+    from labtwin import results_schema
+    from labtwin.params import validate
+
+    p = validate("calibration_node", SCHEMA, {"uut.serial": "SN 42"})
+    doc = {"run": {}}
+    results_schema.identify(doc, p, 1_609_459_200 * 10**9)
+    assert doc["uut"] == {"model": "", "serial": "SN 42"}
+    assert doc["lab"] == {"table": "ACUTRONIC AC3350", "controller": "ACUTROL3000",
+                          "latitude_deg": 48.26675, "gravity": 9.80745}
+    assert doc["run"]["date"] == "2021-01-01T00:00:00+00:00"
+    assert results_schema.calibration_date(5 * 10**9)[:4] >= "2025"
+    assert results_schema.undocumented(doc) == []

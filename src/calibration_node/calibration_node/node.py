@@ -419,6 +419,7 @@ class CalibrationNode(Node):
         doc = results_schema.calibration(estimates, self.seq.poses, self.seq.origin_ns or 0,
                                          table)
         doc["run"] = run_block(self.p, self.seq)
+        results_schema.identify(doc, self.p, self.seq.origin_ns or 0)
         results_schema.online_run(doc["run"], self.table_requests, warnings,
                                   complete=len(self.seq.poses) == len(self.steps))
         if self.p["results_path"]:

@@ -320,6 +320,7 @@ def document(replay: Replay, params: Mapping, source: BagSource) -> dict:
     if source.damaged:
         run["damaged_chunks"] = list(source.damaged)
     doc["run"] = run
+    results_schema.identify(doc, params, replay.seq.origin_ns or 0)
     return doc
 
 

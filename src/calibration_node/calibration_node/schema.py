@@ -78,6 +78,13 @@ SCHEMA = {
                                -360.0, 360.0, length=3),
     "uut.lever_arm_m": Param("float[]", [0.0, 0.0, 0.0], "assumed UUT lever arm r_t1 (m)",
                              -1.0, 1.0, length=3),
+    # the identity a calibration certificate names (results.yaml `uut`, `lab`)
+    "uut.model": Param("str", "", "the UUT's model as its data sheet names it ('' = not "
+                       "stated; the certificate says so)"),
+    "uut.serial": Param("str", "", "the UUT's serial number ('' = not stated; labtwin "
+                        "history groups calibrations by it)"),
+    "lab.table": Param("str", "ACUTRONIC AC3350", "the motion simulator's make and model"),
+    "lab.controller": Param("str", "ACUTROL3000", "the table controller's make and model"),
 }
 
 

@@ -9,7 +9,9 @@ the runner adds what only the twin knows, read back from the bag (`twin_run`, `a
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable, Mapping, Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Protocol
 
@@ -79,6 +81,13 @@ KEYS: tuple[tuple[str, str], ...] = (
      "axis (`*_axes`), in deg/h and milli standard gravity, and `figure: environment.png` "
      "(the Figure 5/6/7 analogue: disturbance rate and acceleration over time) when the lab "
      "moved"),
+    ("uut", "the unit under test as calibration_node's `uut.model` and `uut.serial` name it "
+     "('' = not stated)"),
+    ("lab", "`table` and `controller` (calibration_node `lab.table`, `lab.controller`) and "
+     "the site as surveyed: `latitude_deg`, `gravity` (m/s^2; `survey.*`)"),
+    ("run.date", "UTC date and time of the calibration (ISO 8601): the run's first stamp "
+     "where that is a wall-clock time (a real lab, online or from its bag), else when the "
+     "results were made (the twin's sim time starts at 0)"),
     ("influence", "`labtwin study influence` runs only: estimated minus true-motion "
      "calibration, per sensor and block"),
 )
@@ -193,6 +202,24 @@ def offline_run(run: dict, bag: Path, warnings: list[str], complete: bool) -> No
                 "lost_samples": {t: lost_samples(s["lost_samples"], s["duplicates"], s["late"])
                                  for t, s in streams.items()},
                 "warnings": list(warnings)})
+
+
+WALL_CLOCK_AFTER_NS = 946_684_800 * 10**9  # 2000-01-01T00:00:00Z: an earlier stamp is sim time
+
+
+def calibration_date(origin_ns: int) -> str:
+    """`run.date` (KEYS): the first stamp's UTC time if it is a wall-clock time, else now."""
+    seconds = origin_ns * 1e-9 if origin_ns >= WALL_CLOCK_AFTER_NS else time.time()
+    return datetime.fromtimestamp(seconds, UTC).isoformat(timespec="seconds")
+
+
+def identify(doc: dict, p: Mapping, origin_ns: int) -> None:
+    """`uut`, `lab` and `run.date` (KEYS) from the calibration node's parameters, online and
+    offline alike (after `run` is set)."""
+    doc["uut"] = {"model": p["uut.model"], "serial": p["uut.serial"]}
+    doc["lab"] = {"table": p["lab.table"], "controller": p["lab.controller"],
+                  "latitude_deg": p["survey.latitude_deg"], "gravity": p["survey.gravity"]}
+    doc["run"]["date"] = calibration_date(origin_ns)
 
 
 def twin_run(doc: dict, scenario: Path, seed: int | None, samples: Mapping[str, int],
