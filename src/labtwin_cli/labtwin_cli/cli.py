@@ -26,6 +26,9 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     run.add_argument("scenario", help="scenario file (a ROS 2 parameters file)")
     run.add_argument("--out", help="output directory (default runs/<scenario>-<time>)")
     run.add_argument("--seed", type=int, help="seed of every random process")
+    run.add_argument("--spec", metavar="SPEC",
+                     help="also write the calibration certificate against this spec YAML "
+                          "(docs/certificates.md)")
     handlers = {}
     for module in _command_modules():
         module.add_arguments(sub.add_parser(module.NAME, help=module.HELP))
@@ -61,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         command = f" {args.command}"
         _one_line_warnings(command)
         if args.command == "run":
-            return main_run(args.scenario, args.out, args.seed)
+            return main_run(args.scenario, args.out, args.seed, args.spec)
         return handlers[args.command](args)
     except KeyboardInterrupt:
         pass

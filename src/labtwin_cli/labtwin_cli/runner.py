@@ -184,10 +184,20 @@ def _run_graph(the_run: Run) -> dict:
                             the_run.launch.seed)
 
 
-def main_run(scenario: str, out: str | None, seed: int | None) -> int:
-    """CLI entry of `labtwin run`: progress on the terminal, one line per error."""
+def main_run(scenario: str, out: str | None, seed: int | None, spec: str | None = None
+             ) -> int:
+    """CLI entry of `labtwin run`: progress on the terminal, one line per error; with `spec`
+    the certificate too (the spec read before the run starts)."""
+    from labtwin_cli import certificate_files
     from labtwin_cli.progress import ProgressView
+    from labtwin_cli.spec import load_spec
 
+    try:
+        if spec is not None:
+            load_spec(spec)
+    except ParameterError as exc:
+        print(f"labtwin run: {exc}", file=sys.stderr)
+        return 2
     scenario_path = Path(scenario)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out_path = Path(out) if out else Path("runs") / f"{scenario_path.stem}-{stamp}"
@@ -203,4 +213,6 @@ def main_run(scenario: str, out: str | None, seed: int | None) -> int:
         print(f"labtwin run: FAILED: {exc}", file=sys.stderr)
         return 1
     print(results.summary(doc, out_path))
+    if spec is not None:
+        print("certificate: " + ", ".join(map(str, certificate_files.write(out_path, spec))))
     return 0

@@ -26,7 +26,7 @@ HELP = "calibrate offline from a recorded bag (same estimator as the online node
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """BAG_DIR, --out DIR, --schedule FILE|NAME, --scenario FILE."""
+    """BAG_DIR, --out DIR, --schedule FILE|NAME, --scenario FILE, --spec SPEC."""
     parser.add_argument("bag", metavar="BAG_DIR", help="rosbag2 MCAP bag directory")
     parser.add_argument("--out", metavar="DIR",
                         help="output directory (default runs/calibrate-<bag>-<time>)")
@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE",
                         help="scenario with the calibration_node parameters (default "
                              "BAG_DIR/../scenario.yaml if it exists, else defaults)")
+    parser.add_argument("--spec", metavar="SPEC",
+                        help="also write OUT/certificate.html and .pdf against this spec YAML "
+                             "(docs/certificates.md)")
 
 
 def scenario_path(args: argparse.Namespace) -> Path | None:
@@ -80,7 +83,9 @@ def replay(command: str, calibrate: Callable[[], tuple], refused: tuple[type, ..
 def main(args: argparse.Namespace) -> int:
     from calibration_node import offline
     from labtwin import results_schema
-    from labtwin_cli import rundir
+    from labtwin.params import ParameterError
+    from labtwin_cli import certificate_files, rundir
+    from labtwin_cli.spec import load_spec
 
     note = rundir.dead_run(Path(args.bag).resolve().parent)  # a run whose runner died
     if note:
@@ -90,6 +95,12 @@ def main(args: argparse.Namespace) -> int:
     if results_yaml.exists():
         print(f"labtwin calibrate: {results_yaml} exists already: expected a new "
               "output directory", file=sys.stderr)
+        return 2
+    try:
+        if args.spec:
+            load_spec(args.spec)  # a bad spec refused before the replay
+    except ParameterError as exc:
+        print(f"labtwin calibrate: {exc}", file=sys.stderr)
         return 2
     replayed = replay("calibrate", lambda: offline.calibrate_bag(
         args.bag, offline.calibration_params(scenario_path(args), args.schedule)))
@@ -101,4 +112,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"results: {path}  ({len(doc['poses'])} poses, status {doc['run']['status']})")
     if not source.complete:
         print(f"recovered {source.recovered} messages")
+    if args.spec:
+        print("certificate: " + ", ".join(map(str, certificate_files.write(
+            out, args.spec, scenario_path(args)))))
     return 0
