@@ -36,7 +36,8 @@ def pytest_xdist_auto_num_workers(config) -> int:
 # the most tests go first), and one of these started last would leave a worker running alone
 # at the end (the 15 slowest tests are printed by every run).
 LONGEST_FIRST = ("test_wall_lab.py", "test_hardware_graph.py", "test_study.py",
-                 "test_calibration_hardware.py", "test_runner.py", "test_montecarlo.py")
+                 "test_calibration_hardware.py", "test_runner.py", "test_montecarlo.py",
+                 "test_history_runs.py")
 
 
 def pytest_collection_modifyitems(session, config, items) -> None:

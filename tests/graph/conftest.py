@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from harness import ACCEL_DEG, DATA, RATE_DEG, Harness, leased_harness
-from labtwin.topics import JOINT_NAMES
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin_cli.runner import run
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer

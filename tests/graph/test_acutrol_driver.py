@@ -32,8 +32,9 @@ from harness import (
 )
 from lab_interfaces.srv import GetAxesStatus
 from labtwin import ros_common as rc
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.params import ParameterError
-from labtwin.topics import JOINT_NAMES, JOINT_STATES
+from labtwin.topics import JOINT_STATES
 from labtwin_cli.spawn import DomainLease
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer

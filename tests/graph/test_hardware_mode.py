@@ -25,9 +25,10 @@ from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.params import ParameterError, validate
 from labtwin.table_client import TableClient
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES, TRUE_UUT_MOTION
+from labtwin.topics import IMU_DATA, JOINT_STATES, TRUE_UUT_MOTION
 from turntable_node import schema as table_schema
 from turntable_node.node import TurntableNode
 

@@ -30,6 +30,7 @@ from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.params import ParameterError
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.topics import (
@@ -38,7 +39,6 @@ from labtwin.topics import (
     GROUND_MOTION,
     IMU_DATA,
     IMU_INJECTED_ERRORS,
-    JOINT_NAMES,
     JOINT_STATES,
     RECORDED_TOPICS,
     TRUE_JOINT_STATES,

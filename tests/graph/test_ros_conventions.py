@@ -26,15 +26,9 @@ from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import CalibrationResult, FlowCredit
 from lab_recorder.node import RecorderNode
 from labtwin import ros_common as rc
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.params import ParameterError
-from labtwin.topics import (
-    CALIBRATION_RESULT,
-    DIAGNOSTICS,
-    FLOW_CREDIT,
-    IMU_DATA,
-    JOINT_NAMES,
-    JOINT_STATES,
-)
+from labtwin.topics import CALIBRATION_RESULT, DIAGNOSTICS, FLOW_CREDIT, IMU_DATA, JOINT_STATES
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer
 from turntable_node.node import TurntableNode

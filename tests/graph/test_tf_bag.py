@@ -23,7 +23,8 @@ from labtwin import ros_common as rc
 from labtwin.bag_source import iter_raw, open_bag
 from labtwin.bag_types import typestore
 from labtwin.cdr import parse_joint_states
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
+from labtwin.gimbals import NAMES as JOINT_NAMES
+from labtwin.topics import IMU_DATA, JOINT_STATES
 from labtwin_cli.runner import run
 
 EDGES = [("t0", "t3"), ("t3", "t2"), ("t2", "t1")]

@@ -14,20 +14,14 @@ from calibration_node.schema import SCHEMA
 from imu_node.node import imu_serializer
 from labtwin.angles import wrap_angle
 from labtwin.bag_types import typestore
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.kinematics import uut_motion
 from labtwin.lab_motion import JointMotion, Lab, Mount
 from labtwin.mcap_writer import BagWriter
 from labtwin.params import validate
 from labtwin.sampling import sample_stamp_ns
 from labtwin.schedule import six_position
-from labtwin.topics import (
-    IMU_DATA,
-    IMU_INJECTED_ERRORS,
-    JOINT_NAMES,
-    JOINT_STATES,
-    RECORDED_TOPICS,
-    TOPIC_TYPES,
-)
+from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, JOINT_STATES, RECORDED_TOPICS, TOPIC_TYPES
 
 ALL_TOPICS = [(t, m) for t, m, _ in RECORDED_TOPICS]
 

@@ -18,7 +18,7 @@ from acutrol_driver.controller import (
     TransportError,
 )
 from acutrol_driver.transport import Transport
-from labtwin.topics import JOINT_NAMES
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from turntable_node.acl_controller import AclController
 from turntable_node.acl_tcp import AclServer
 from turntable_node.servo import AxisLimits, AxisServo

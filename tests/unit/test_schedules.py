@@ -25,6 +25,7 @@ from labtwin.angles import wrap_angle
 from labtwin.bag_types import typestore
 from labtwin.cdr import parse_imu, parse_joint_states
 from labtwin.estimation import UnderdeterminedError, design_matrix, estimate_triad
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.lab_motion import Lab, Mount
 from labtwin.params import ParameterError, validate
 from labtwin.schedule import (
@@ -35,7 +36,7 @@ from labtwin.schedule import (
     six_rate,
     twelve_rate,
 )
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
+from labtwin.topics import IMU_DATA, JOINT_STATES
 from labtwin.units import EARTH_RATE
 
 SCHEDULES = Path(__file__).resolve().parents[2] / "scenarios" / "schedules"

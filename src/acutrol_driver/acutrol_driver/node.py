@@ -29,9 +29,10 @@ from acutrol_driver.services import TableServices
 from acutrol_driver.transport import Transport, TransportError
 from labtwin import ros_common as rc
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.params import ParameterError
 from labtwin.ros_params import read_parameters
-from labtwin.topics import JOINT_NAMES, JOINT_STATES
+from labtwin.topics import JOINT_STATES
 
 INACTIVE_WATCH_S = 1.0  # while inactive the link is still checked, this often
 

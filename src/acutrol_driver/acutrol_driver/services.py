@@ -15,8 +15,9 @@ from acutrol_driver.controller import ControllerError, targets_from_request
 from acutrol_driver.transport import TransportError
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.table_interface import answer
-from labtwin.topics import JOINT_NAMES, SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP
+from labtwin.topics import SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP
 
 
 class TableServices:

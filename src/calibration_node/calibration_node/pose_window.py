@@ -23,10 +23,11 @@ from calibration_node.procedure import WindowMean
 from calibration_node.settle import SettleDetector
 from calibration_node.stream_buffer import StreamBuffer
 from labtwin.cdr import parse_imu, parse_joint_states
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.lab_motion import Lab, Mount
 from labtwin.schedule import AXES, Step
 from labtwin.streams import Gap, StreamStats
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
+from labtwin.topics import IMU_DATA, JOINT_STATES
 
 if TYPE_CHECKING:  # the annotation only: the sequencer imports this module
     from calibration_node.sequencer import ImuTransform

@@ -58,10 +58,11 @@ from calibration_node.schema import SCHEMA
 from calibration_node.settle import SettleDetector, SettleRule
 from calibration_node.stream_buffer import StreamBuffer
 from labtwin.cdr import parse_joint_states
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.lab_motion import Lab, Mount
 from labtwin.schedule import Step
 from labtwin.streams import GAP_PERIODS, StreamStats
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES
+from labtwin.topics import IMU_DATA, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
 SCHEMA_DEFAULTS = {name: param.default for name, param in SCHEMA.items()}

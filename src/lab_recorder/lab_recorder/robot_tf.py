@@ -21,15 +21,9 @@ from std_msgs.msg import String
 from labtwin import ros_common as rc
 from labtwin.bag_types import typestore
 from labtwin.cdr import CdrError, parse_joint_states
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.mcap_writer import BagWriter
-from labtwin.tf_tree import (
-    JOINT_NAMES,
-    JointTfSerializer,
-    Mount,
-    decimate,
-    robot_description,
-    static_transforms,
-)
+from labtwin.tf_tree import JointTfSerializer, Mount, decimate, robot_description, static_transforms
 from labtwin.topics import ROBOT_DESCRIPTION, TF, TF_STATIC
 
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,  # tf2_ros' TransformBroadcaster

@@ -11,7 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from labtwin.topics import IMU_DATA, JOINT_NAMES, JOINT_STATES, RECORDED_TOPICS
+from labtwin.gimbals import NAMES as JOINT_NAMES
+from labtwin.topics import IMU_DATA, JOINT_STATES, RECORDED_TOPICS
 
 MIN_SAMPLES = 16  # the fewest IMU samples of a usable static record
 PARSE_BLOCK = 1 << 16  # messages parsed at a time

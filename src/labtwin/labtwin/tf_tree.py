@@ -38,7 +38,6 @@ UUT = "uut"
 # (joint name as in /joint_states, parent frame, child frame, unit axis in the parent)
 JOINTS = tuple(zip(gimbals.NAMES, (BASE, "t3", "t2"), ("t3", "t2", "t1"), gimbals.UNIT_AXES,
                    strict=True))
-JOINT_NAMES = gimbals.NAMES
 FRAMES = (WORLD, BASE, *(j[2] for j in JOINTS), UUT)
 BASE_JOINT = "base_mount"  # URDF fixed joint l -> t0
 UUT_JOINT = "uut_mount"  # URDF fixed joint t1 -> uut

@@ -1,8 +1,6 @@
 """Topic and service names of the node graph and what the recorder writes
 (docs/topics-and-qos.md). Pure, so the bag readers share them without importing rclpy."""
 
-from labtwin.gimbals import NAMES as JOINT_NAMES  # noqa: F401 (the names in /joint_states)
-
 CLOCK = "/clock"
 GROUND_MOTION = "/lab/ground_motion"
 FOUNDATION_STATE = "/lab/foundation_state"

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.lab_motion import JointMotion
-from labtwin.topics import JOINT_NAMES
 from turntable_node.acl_controller import AclController, Measure
 from turntable_node.acl_tcp import AclServer
 from turntable_node.imperfections import Imperfections, apply

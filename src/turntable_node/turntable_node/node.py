@@ -35,6 +35,7 @@ from labtwin.axis_errors import AxisTilts
 from labtwin.bag_types import zero_padding
 from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
+from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.kinematics import uut_motion
 from labtwin.lab_motion import BaseMotion, JointMotion, Mount
 from labtwin.ros_params import read_parameters
@@ -47,7 +48,6 @@ from labtwin.table_interface import (
     stop_refusal,
 )
 from labtwin.topics import (
-    JOINT_NAMES,
     JOINT_STATES,
     SRV_MOVE,
     SRV_SPIN,
