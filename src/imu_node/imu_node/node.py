@@ -23,8 +23,8 @@ from imu_node.ieee647 import ImuModel, ImuModelParams
 from imu_node.schema import OPEN_PREFIXES, SCHEMA, check_hardware, model_params
 from lab_interfaces.msg import ImuErrors, SampleBatch
 from labtwin import ros_common as rc
-from labtwin.bag_types import zero_padding
-from labtwin.cdr import BatchSerializer, locate_double
+from labtwin.bag_types import template_serializer
+from labtwin.cdr import BatchSerializer
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.estimation import SENSORS
 from labtwin.ros_params import read_parameters
@@ -58,9 +58,8 @@ def imu_serializer(frame_id: str, gyro_var: float = 0.0, accel_var: float = 0.0
     msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = 1e300, 1.1e300, 1.2e300
     a = msg.linear_acceleration
     a.x, a.y, a.z = 2e300, 2.1e300, 2.2e300
-    buf = zero_padding(serialize_message(msg), "sensor_msgs/msg/Imu")
-    return BatchSerializer(buf, {"angular_velocity": (locate_double(buf, 1e300), 3),
-                                 "linear_acceleration": (locate_double(buf, 2e300), 3)})
+    return template_serializer(serialize_message(msg), "sensor_msgs/msg/Imu",
+                               {"angular_velocity": 1e300, "linear_acceleration": 2e300})
 
 
 class ImuNode(Node):

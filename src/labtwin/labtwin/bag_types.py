@@ -19,6 +19,7 @@ from rosbags.interfaces import (
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from labtwin.cdr import BatchSerializer, locate_double
 from labtwin.share import share_candidates
 
 INTERFACE_PACKAGE = "lab_interfaces"
@@ -68,6 +69,15 @@ def zero_padding(raw: bytes, typename: str) -> bytes:
     byte for byte)."""
     store = typestore()
     return bytes(store.serialize_cdr(store.deserialize_cdr(raw, typename), typename))
+
+
+def template_serializer(raw: bytes, typename: str, markers: dict[str, float]
+                        ) -> BatchSerializer:
+    """A BatchSerializer of a template message `raw` (rmw-serialized) whose float64 triples
+    start with the marker values `markers` (field name -> marker), padding zeroed."""
+    buf = zero_padding(raw, typename)
+    return BatchSerializer(buf, {name: (locate_double(buf, marker), 3)
+                                 for name, marker in markers.items()})
 
 
 def imu_errors_block(raw: bytes) -> dict:

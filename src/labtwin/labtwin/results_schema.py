@@ -124,20 +124,22 @@ def lost_samples(missing: int, repeats: int, late: int) -> int:
     return missing + repeats + late
 
 
-def estimate_block(est: TriadEstimate) -> dict:
-    block = {"bias": est.bias.tolist(), "scale_factor": est.scale_factor.tolist(),
-             "misalignment": est.misalignment.tolist()}
-    if est.g_sensitivity is not None:
-        block["g_sensitivity"] = est.g_sensitivity.tolist()
+def _triad_block(est: TriadEstimate, suffix: str) -> dict:
+    """The blocks of BLOCKS (and g_sensitivity when estimated) of `est`, its values
+    (suffix '') or their 1-sigma ('_sigma')."""
+    block = {name: getattr(est, name + suffix).tolist() for name in BLOCKS}
+    g_sensitivity = getattr(est, "g_sensitivity" + suffix)
+    if g_sensitivity is not None:
+        block["g_sensitivity"] = g_sensitivity.tolist()
     return block
+
+
+def estimate_block(est: TriadEstimate) -> dict:
+    return _triad_block(est, "")
 
 
 def sigma_block(est: TriadEstimate) -> dict:
-    block = {"bias": est.bias_sigma.tolist(), "scale_factor": est.scale_factor_sigma.tolist(),
-             "misalignment": est.misalignment_sigma.tolist()}
-    if est.g_sensitivity_sigma is not None:
-        block["g_sensitivity"] = est.g_sensitivity_sigma.tolist()
-    return block
+    return _triad_block(est, "_sigma")
 
 
 def _residuals(estimates: Mapping[str, TriadEstimate], poses: Sequence[AveragedPose]) -> dict:

@@ -12,6 +12,7 @@ import warnings
 
 from labtwin import early_signals
 from labtwin_cli import commands
+from labtwin_cli.spec import add_spec_argument
 
 
 def _command_modules() -> list:
@@ -26,9 +27,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     run.add_argument("scenario", help="scenario file (a ROS 2 parameters file)")
     run.add_argument("--out", help="output directory (default runs/<scenario>-<time>)")
     run.add_argument("--seed", type=int, help="seed of every random process")
-    run.add_argument("--spec", metavar="SPEC",
-                     help="also write the calibration certificate against this spec YAML "
-                          "(docs/certificates.md)")
+    add_spec_argument(run, "also write the calibration certificate (RUN/certificate.*)")
     handlers = {}
     for module in _command_modules():
         module.add_arguments(sub.add_parser(module.NAME, help=module.HELP))

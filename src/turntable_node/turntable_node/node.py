@@ -32,8 +32,8 @@ from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.axis_errors import AxisTilts
-from labtwin.bag_types import zero_padding
-from labtwin.cdr import BatchSerializer, locate_double
+from labtwin.bag_types import template_serializer
+from labtwin.cdr import BatchSerializer
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.kinematics import uut_motion
@@ -78,9 +78,8 @@ def joint_state_serializer(frame_id: str = "turntable_base") -> BatchSerializer:
     msg.position = [1.0e300, 1.1e300, 1.2e300]
     msg.velocity = [2.0e300, 2.1e300, 2.2e300]
     msg.effort = list(UNMEASURED_EFFORT)
-    buf = zero_padding(serialize_message(msg), "sensor_msgs/msg/JointState")
-    return BatchSerializer(buf, {"position": (locate_double(buf, 1.0e300), 3),
-                                 "velocity": (locate_double(buf, 2.0e300), 3)})
+    return template_serializer(serialize_message(msg), "sensor_msgs/msg/JointState",
+                               {"position": 1.0e300, "velocity": 2.0e300})
 
 
 class TurntableNode(Node):

@@ -21,6 +21,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from labtwin_cli.spec import add_spec_argument
+
 NAME = "calibrate"
 HELP = "calibrate offline from a recorded bag (same estimator as the online node)"
 
@@ -36,9 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="FILE",
                         help="scenario with the calibration_node parameters (default "
                              "BAG_DIR/../scenario.yaml if it exists, else defaults)")
-    parser.add_argument("--spec", metavar="SPEC",
-                        help="also write OUT/certificate.html and .pdf against this spec YAML "
-                             "(docs/certificates.md)")
+    add_spec_argument(parser, "also write OUT/certificate.html and .pdf")
 
 
 def scenario_path(args: argparse.Namespace) -> Path | None:

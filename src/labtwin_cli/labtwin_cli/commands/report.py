@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from labtwin_cli.spec import add_spec_argument
+
 NAME = "report"
 HELP = "(re)write a run's report.md and, with --certificate, its calibration certificate"
 
@@ -19,9 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run", metavar="RUN", help="run directory with a results.yaml")
     parser.add_argument("--certificate", action="store_true",
                         help="also write RUN/certificate.html and RUN/certificate.pdf")
-    parser.add_argument("--spec", metavar="SPEC",
-                        help="spec YAML file (limit per term; default: the scenario's grade's "
-                             "data sheet); implies --certificate")
+    add_spec_argument(parser, "implies --certificate (default: the scenario's grade's data "
+                              "sheet)")
 
 
 def main(args: argparse.Namespace) -> int:
