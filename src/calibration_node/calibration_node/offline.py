@@ -35,9 +35,10 @@ from rosbags.serde import SerdeError
 from calibration_node import procedure
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
 from calibration_node.plan import resolve_schedule_file
+from calibration_node.pose_window import ImuTransform
 from calibration_node.run_report import run_block
 from calibration_node.schema import SCHEMA, validate_extra
-from calibration_node.sequencer import STREAMS, Event, ImuTransform, Sequencer
+from calibration_node.sequencer import STREAMS, Event, Sequencer
 from calibration_node.sequencer_setup import sequencer_from_params
 from labtwin import results_schema
 from labtwin.bag_source import BagSource

@@ -15,7 +15,6 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,9 +28,8 @@ from labtwin.schedule import AXES, Step
 from labtwin.streams import Gap, StreamStats
 from labtwin.topics import IMU_DATA, JOINT_STATES
 
-if TYPE_CHECKING:  # the annotation only: the sequencer imports this module
-    from calibration_node.sequencer import ImuTransform
-
+# maps each IMU sample's (omega, force) before it is averaged (labtwin verify's correction)
+ImuTransform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 HISTORY = 16  # joint samples kept from before a window (the IMU's first interval needs them)
 
 

@@ -46,13 +46,13 @@ When a command takes effect:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from calibration_node.loss_rule import LossRule
-from calibration_node.pose_window import HISTORY, JointHistory, PoseWindow
+from calibration_node.pose_window import HISTORY, ImuTransform, JointHistory, PoseWindow
 from calibration_node.procedure import PoseMean
 from calibration_node.schema import SCHEMA
 from calibration_node.settle import SettleDetector, SettleRule
@@ -66,7 +66,6 @@ from labtwin.topics import IMU_DATA, JOINT_STATES
 
 STREAMS = (IMU_DATA, JOINT_STATES)
 SCHEMA_DEFAULTS = {name: param.default for name, param in SCHEMA.items()}
-ImuTransform = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
