@@ -26,7 +26,7 @@ from labtwin import ros_common as rc
 from labtwin.bag_source import open_bag
 from labtwin.cdr import header_stamp_ns
 from labtwin.gimbals import NAMES as JOINT_NAMES
-from labtwin.params import ParameterError, validate
+from labtwin.params import ParameterError, sample_queue_depth, validate
 from labtwin.table_client import TableClient
 from labtwin.topics import IMU_DATA, JOINT_STATES, TRUE_UUT_MOTION
 from turntable_node import schema as table_schema
@@ -309,4 +309,5 @@ def test_recorder_keeps_the_twins_stream_qos_for_the_twins_publishers(ros, tmp_p
         probe.create_publisher(msg_type, topic, rc.stream_qos(4000))
     assert ros.spin_until(lambda: len(recorder.stream_subs) == 2)
     for sub in recorder.stream_subs.values():
-        assert sub.qos_profile == rc.stream_qos(recorder.p["sample_topic_depth"])
+        assert sub.qos_profile == rc.stream_qos(sample_queue_depth(
+            recorder.p["sample_topic_depth"], recorder.window))

@@ -218,3 +218,20 @@ def test_runner_overrides_beat_the_scenarios_own_node_block(ideal_run):
     assert [p["samples"] for p in static_poses] == [401] * 6
     assert doc["run"]["seed"] == 5
     assert_recovered(doc)
+
+
+@pytest.mark.graph
+def test_a_run_at_2000_hz_needs_only_the_sample_rate(tmp_path):
+    """ideal_short.yaml with only its `/**` sample_rate_hz raised to 2000 Hz (its credit
+    windows then cover 8000 samples, twice the queues' old fixed depth; they follow by
+    themselves: labtwin.params.sample_queue_depth), on IDEAL_SHORT's schedule: the injected
+    errors recovered, no sample lost, both streams at the new rate."""
+    text = (SCENARIOS / "ideal_short.yaml").read_text()
+    assert text.count("sample_rate_hz: 400.0") == 1
+    path = tmp_path / "ideal_short_2000.yaml"
+    path.write_text(text.replace("sample_rate_hz: 400.0", "sample_rate_hz: 2000.0"))
+    doc = run(path, tmp_path / "run", seed=3, overrides=IDEAL_SHORT)
+    assert_recovered(doc)
+    assert all(doc["run"]["lost_samples"][s] == 0 for s in STREAMS), doc["run"]
+    for topic in ("/imu/data", "/joint_states"):
+        assert doc["run"]["streams"][topic]["period_s"] == pytest.approx(1 / 2000, rel=1e-9)

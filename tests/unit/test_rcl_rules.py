@@ -89,11 +89,15 @@ def test_payload_and_free_space_of_the_table(tmp_path):
 
 
 def test_recorder_credit_window_must_fit_its_queue(tmp_path):
-    """2 x window + 10 <= depth 4000: 1995 samples (4.9875 s at 400 Hz) fit, 1996 do not."""
-    block = "recorder_node:\n  ros__parameters:\n    credit_window_s: {}\n"
+    """2 x window + 10 <= an explicit depth of 4000: 1995 samples (4.9875 s at 400 Hz) fit,
+    1996 do not; the default depth (0, auto) follows the window."""
+    block = ("recorder_node:\n  ros__parameters:\n    credit_window_s: {}\n"
+             "    sample_topic_depth: 4000\n")
     validate_scenario(scenario(tmp_path, BASE + block.format(4.9875)))
     refused(tmp_path, BASE + block.format(4.99), "recorder_node", "1996 samples",
             "sample_topic_depth = 4000")
+    auto = "recorder_node:\n  ros__parameters:\n    credit_window_s: 30.0\n"
+    validate_scenario(scenario(tmp_path, BASE + auto))
 
 
 def test_calibration_queue_depth_against_its_window(tmp_path):
@@ -168,3 +172,33 @@ def test_the_node_reads_the_file_as_the_runner_now_does(tmp_path):
     assert said in node.stdout + node.stderr
     with pytest.raises(ParameterError, match=said.replace(".", r"\.")):
         validate_scenario(mixed)
+
+
+def test_a_scenario_that_only_raises_the_sample_rate_runs_its_queues_follow(tmp_path):
+    """ideal_short at 2000 Hz, nothing else changed: the 4 s credit windows cover 8000
+    samples (the calibration's: its shortest averaging window, 1 s = 2000), beyond the
+    4000 the queues once had; the queues' depth is auto (0) and follows: the per-sample
+    publishers get 2 x 8000 + 10 (the recorder's window is the largest). An explicit depth
+    that cannot hold the window is still refused with the rule."""
+    from labtwin_cli.scenario_check import consumer_windows, publisher_depths
+
+    text = replaced("sample_rate_hz: 400.0", "sample_rate_hz: 2000.0")
+    checked = validate_scenario(scenario(tmp_path, text))
+    assert consumer_windows(checked) == {"recorder_node": 8000, "calibration_node": 2000}
+    assert publisher_depths(checked) == {"imu_node": {"sample_topic_depth": "16010"},
+                                         "turntable_node": {"sample_topic_depth": "16010"}}
+    explicit = text + "recorder_node:\n  ros__parameters:\n    sample_topic_depth: 16009\n"
+    refused(tmp_path, explicit, "recorder_node", "8000 samples", "sample_topic_depth = 16009")
+
+
+def test_an_offline_replay_has_no_credit_window_rule(tmp_path):
+    """`labtwin calibrate` of a 1000 Hz bag with a scenario whose `/**` says so and whose
+    queues are shallow: the lockstep's queue rule does not apply to a replay (it has no
+    credit window), while `labtwin run` of the same scenario refuses it."""
+    from calibration_node import offline
+
+    text = replaced("sample_rate_hz: 400.0", "sample_rate_hz: 1000.0") + (
+        "calibration_node:\n  ros__parameters:\n    sample_topic_depth: 100\n")
+    path = scenario(tmp_path, text)
+    assert offline.calibration_params(path)["sample_rate_hz"] == 1000.0
+    refused(tmp_path, text, "calibration_node", "sample_topic_depth = 100")

@@ -36,7 +36,7 @@ from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
-from labtwin.params import check_window_fits_queue
+from labtwin.params import check_window_fits_queue, sample_queue_depth
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import Step
@@ -70,8 +70,9 @@ class CalibrationNode(Node):
         # The clock may run ahead by at most one averaging window: a command must never be
         # due at a sample that has already been produced.
         self.window = credit_window_samples(self.p, self.steps)
-        check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
-        self.depth = self.p["sample_topic_depth"]
+        if self.p["use_sim_time"]:  # only the lockstep has a credit window
+            check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
+        self.depth = sample_queue_depth(self.p["sample_topic_depth"], self.window)
         self.stream_qos: dict[str, QoSProfile] = {}  # topic -> the subscription's QoS
         self.qos_events: dict[str, str] = {}  # topic -> incompatible policy DDS reported
         self.pub_credit = self.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos())

@@ -109,7 +109,7 @@ def calibration_params(scenario: str | Path | None = None, schedule: str | None 
                                  "schedule: expected a built-in schedule, one of "
                                  f"{', '.join(BUILTIN_SCHEDULES)}, or a schedule YAML file")
     values = resolve_schedule_file(validate(NODE, SCHEMA, given), scenario)
-    validate_extra(values)
+    validate_extra(values, lockstep=False)  # a replay has no credit window
     return values
 
 

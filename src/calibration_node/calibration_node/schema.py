@@ -7,7 +7,13 @@ The `survey.*` and `uut.*` values are the lab and the mount AS THE CALIBRATION A
 from typing import Any
 
 from labtwin import schema_entries as entries
-from labtwin.params import SUBSCRIPTION_QOS, Param, ParameterError, check_window_fits_queue
+from labtwin.params import (
+    SUBSCRIPTION_QOS,
+    Param,
+    ParameterError,
+    check_window_fits_queue,
+    window_samples,
+)
 from labtwin.schedule import BUILTIN_SCHEDULES
 
 SCHEMA = {
@@ -29,8 +35,7 @@ SCHEMA = {
     "settle_rate_tol_deg_s": Param("float", 1e-3, "rate tolerance of 'settled' (deg/s)", 0.0, 10.0),
     "settle_position_tol_deg": Param("float", 1e-3, "position tolerance of 'settled' (deg)",
                                      0.0, 10.0),
-    "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of this node (s)",
-                             0.01, 3600.0),
+    "credit_window_s": entries.credit_window_s("this node"),
     "wait_for_recorder": Param("bool", False, "the first command waits until a recorder "
                                "has subscribed to /calibration/progress and /calibration/result "
                                "and, at wall time, has written both streams (/recorder/status; "
@@ -93,18 +98,21 @@ def credit_window_samples(values: dict[str, Any], steps: list) -> int:
     window (a command must never be due at a sample already produced)."""
     rate = values["sample_rate_hz"]
     shortest = min(step.window_samples(rate) for step in steps)
-    return min(max(1, round(values["credit_window_s"] * rate)), shortest)
+    return min(window_samples(values["credit_window_s"], rate), shortest)
 
 
-def validate_extra(values: dict[str, Any]) -> None:
+def validate_extra(values: dict[str, Any], lockstep: bool | None = None) -> None:
     """The schedule (built-in or file) loads and determines every unknown it calibrates:
     refused before any process starts (plan.checked_steps; ScheduleError names the step,
-    key and value, or the unknowns that cannot be separated)."""
+    key and value, or the unknowns that cannot be separated). The credit window must fit
+    the queues only in the twin's lockstep (`lockstep`, default use_sim_time): an offline
+    replay and a wall-time graph have no credit window."""
     from calibration_node.plan import checked_steps
 
     steps = checked_steps(values)
-    check_window_fits_queue("calibration_node", credit_window_samples(values, steps),
-                            values["sample_topic_depth"])
+    if values["use_sim_time"] if lockstep is None else lockstep:
+        check_window_fits_queue("calibration_node", credit_window_samples(values, steps),
+                                values["sample_topic_depth"])
     gap = values["joint_states_gap_periods"]
     if 0.0 < gap < SCHEMA["gap_periods"].low:
         raise ParameterError(f"calibration_node.joint_states_gap_periods = {gap}: expected 0 "

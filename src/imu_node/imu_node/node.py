@@ -27,6 +27,7 @@ from labtwin.bag_types import template_serializer
 from labtwin.cdr import BatchSerializer
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.estimation import SENSORS
+from labtwin.params import publisher_queue_depth
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_stamp_ns
 from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, TRUE_UUT_MOTION
@@ -80,7 +81,7 @@ class ImuNode(Node):
         self.errors = self._ideal_errors() if self.model is None else self._model_errors()
         self.serializer = imu_serializer(self.p["frame_id"],
                                          *noise_variance(self.params, out_rate))
-        depth = self.p["sample_topic_depth"]
+        depth = publisher_queue_depth(self.p["sample_topic_depth"], out_rate)
         self.pub_imu = self.create_publisher(Imu, IMU_DATA, (
             rc.named_qos(self.p["hardware.qos"], depth) if self.hardware
             else rc.stream_qos(depth)))

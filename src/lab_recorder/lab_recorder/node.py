@@ -39,6 +39,7 @@ from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.diskspace import EXIT_DISK_FULL, disk_error
 from labtwin.mcap_writer import CHUNK_SECONDS, BagWriter
+from labtwin.params import sample_queue_depth
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index
 from labtwin.topics import (
@@ -174,8 +175,8 @@ class RecorderNode(Node):
             if kind != "sample" or topic in self.stream_subs:
                 continue
             if all_topics or self.publishers(topic):
-                qos = rc.subscription_qos(self, topic, self.p["stream_qos"],
-                                          self.p["sample_topic_depth"])
+                qos = rc.subscription_qos(self, topic, self.p["stream_qos"], sample_queue_depth(
+                    self.p["sample_topic_depth"], self.window))
                 self.stream_subs[topic] = self.create_subscription(
                     rc.message_class(msgtype), topic, self._sample_callback(topic), qos, raw=True)
 

@@ -2,18 +2,17 @@
 
 from typing import Any
 
-from labtwin.params import SUBSCRIPTION_QOS, Param, check_window_fits_queue
+from labtwin import schema_entries as entries
+from labtwin.params import SUBSCRIPTION_QOS, Param, check_window_fits_queue, window_samples
 
 SCHEMA = {
     "bag_path": Param("str", "bag", "rosbag2 directory to create (MCAP storage)"),
-    "credit_window_s": Param("float", 4.0, "sim time the clock may run ahead of the recording (s)",
-                             0.01, 3600.0),
+    "credit_window_s": entries.credit_window_s("the recording"),
     "drain_timeout_s": Param("float", 10.0, "wall time to wait for the tail after end of "
                              "stream (s)", 0.1, 600.0,
                              runtime="from the end of stream on (a deadline set keeps its time)"),
     "batch_topic_depth": Param("int", 200, "queue depth of the batched streams", 10, 100000),
-    "sample_topic_depth": Param("int", 4000, "queue depth of the per-sample streams", 10,
-                                1000000),
+    "sample_topic_depth": entries.sample_topic_depth("the per-sample streams"),
     "discovery_timeout_s": Param("float", 10.0, "wall time to wait for a publisher on every "
                                  "stream topic before granting the first credit (s)", 0.0, 600.0,
                                  runtime="at once, while waiting for the publishers"),
@@ -39,11 +38,12 @@ SCHEMA = {
 
 def credit_window_samples(values: dict[str, Any]) -> int:
     """The recorder's credit window in samples (at least one)."""
-    return max(1, round(values["credit_window_s"] * values["sample_rate_hz"]))
+    return window_samples(values["credit_window_s"], values["sample_rate_hz"])
 
 
 def validate_extra(values: dict[str, Any]) -> None:
-    """The credit window must fit the per-sample queues twice over (the node refuses it
-    otherwise: labtwin.params.check_window_fits_queue)."""
-    check_window_fits_queue("recorder_node", credit_window_samples(values),
-                            values["sample_topic_depth"])
+    """In the twin's lockstep (use_sim_time) the credit window must fit the per-sample queues
+    (the node refuses it otherwise: labtwin.params.check_window_fits_queue)."""
+    if values["use_sim_time"]:
+        check_window_fits_queue("recorder_node", credit_window_samples(values),
+                                values["sample_topic_depth"])

@@ -324,11 +324,41 @@ def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
     return "?:?: " + " ".join(str(exc).split())
 
 
+CREDIT_WINDOW_S = 4.0  # the flow-credit consumers' default window (calibration, recorder)
+
+
+def window_samples(window_s: float, rate_hz: float) -> int:
+    """A window of `window_s` at `rate_hz` in samples (at least one)."""
+    return max(1, round(window_s * rate_hz))
+
+
+def queue_depth_for(window: int) -> int:
+    """The least KEEP_LAST depth of a per-sample queue in front of a credit window of
+    `window` samples: twice the window plus 10, so samples in flight are never overwritten
+    before they are read (the one rule; docs/topics-and-qos.md)."""
+    return 2 * window + 10
+
+
+def sample_queue_depth(depth: int, window: int) -> int:
+    """`sample_topic_depth` as a node uses it: as set, or 0 (auto) queue_depth_for(window),
+    so the queues follow sample_rate_hz and credit_window_s."""
+    return depth or queue_depth_for(window)
+
+
+def publisher_queue_depth(depth: int, rate_hz: float) -> int:
+    """A per-sample publisher's depth (imu_node, turntable_node): as set, or 0 (auto) the depth
+    for the default credit window at `rate_hz` (the runner sets it from the scenario's
+    largest consumer window: labtwin_cli.scenario_check.publisher_depths)."""
+    return sample_queue_depth(depth, window_samples(CREDIT_WINDOW_S, rate_hz))
+
+
 def check_window_fits_queue(node: str, window: int, depth: int) -> None:
-    """A credit window of samples must fit the KEEP_LAST queues twice over, or samples in
-    flight could be overwritten before they are read. The node and the runner (through the
-    node's schema.validate_extra) both call this, so the runner refuses what the node would."""
-    if 2 * window + 10 > depth:
+    """A credit window of samples must fit the KEEP_LAST queues (queue_depth_for), or samples
+    in flight could be overwritten before they are read. Only the twin's lockstep has credit
+    windows: the node and the runner (through the node's schema.validate_extra) call this
+    there, so the runner refuses what the node would. Depth 0 (auto) always fits."""
+    if depth and queue_depth_for(window) > depth:
         raise ParameterError(f"{node}: credit_window_s covers {window} samples, but "
                              f"sample_topic_depth = {depth} holds fewer than 2 x {window} + 10: "
-                             "shorten the window or deepen the queue")
+                             "shorten the window, deepen the queue, or leave "
+                             "sample_topic_depth at 0 (auto)")

@@ -4,7 +4,7 @@ own (the topic, the device, what the seed drives)."""
 
 from __future__ import annotations
 
-from labtwin.params import PUBLISHER_QOS, SEED_MAX, Param
+from labtwin.params import CREDIT_WINDOW_S, PUBLISHER_QOS, SEED_MAX, Param
 
 
 def own_seed(what: str) -> Param:
@@ -13,8 +13,16 @@ def own_seed(what: str) -> Param:
 
 
 def sample_topic_depth(queues: str) -> Param:
-    """The KEEP_LAST depth of per-sample topics (check_window_fits_queue bounds it below)."""
-    return Param("int", 4000, f"queue depth of {queues}", 10, 1000000)
+    """The KEEP_LAST depth of per-sample topics: 0 = auto (labtwin.params.sample_queue_depth),
+    else bounded below by check_window_fits_queue."""
+    return Param("int", 0, f"queue depth of {queues}; 0 = auto: 2 x the credit window + 10 "
+                 "samples (follows sample_rate_hz)", 0, 1000000)
+
+
+def credit_window_s(whom: str) -> Param:
+    """A flow-credit consumer's window: how far the twin's clock may run ahead of it."""
+    return Param("float", CREDIT_WINDOW_S, f"sim time the clock may run ahead of {whom} (s)",
+                 0.01, 3600.0)
 
 
 def batch_topic_depth(queues: str) -> Param:

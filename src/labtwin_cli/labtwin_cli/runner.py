@@ -27,6 +27,7 @@ from labtwin_cli.scenario_check import (
     check_seed,
     flat_out,
     keep_schedule_file,
+    publisher_depths,
     recorder_mount,
     validate_scenario,
 )
@@ -128,7 +129,8 @@ def _prepare(scenario: Scenario, out: Path,
              overrides: dict[str, dict[str, str]] | None) -> dict[str, dict[str, str]]:
     """The run directory made ready before any process starts (no earlier run's results or
     bag in it, the scenario copied in, disk enough); the nodes' overrides: the run's paths,
-    the caller's `overrides`, the recorder's mount."""
+    the per-sample publishers' queue depths, the caller's `overrides`, the recorder's
+    mount."""
     for stale in (results_schema.RESULTS_FILE, "bag"):
         if (out / stale).exists():
             raise RunError(f"{out / stale} exists: choose a new --out directory")
@@ -139,7 +141,7 @@ def _prepare(scenario: Scenario, out: Path,
                                            # before the first command (calibration_node)
                                            "wait_for_recorder": "true",
                                            **keep_schedule_file(scenario, out)}}
-    for node, values in (overrides or {}).items():
+    for node, values in (*publisher_depths(scenario).items(), *(overrides or {}).items()):
         node_overrides.setdefault(node, {}).update(values)
     recorder_mount(scenario, node_overrides)
     # The scenario travels with its bag: `labtwin calibrate` reads the surveyed lab from it.

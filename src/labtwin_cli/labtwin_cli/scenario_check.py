@@ -13,7 +13,14 @@ import yaml
 
 from calibration_node.plan import resolve_schedule_file
 from labtwin import diskspace
-from labtwin.params import COMMON, Param, ParameterError, load_scenario, validate
+from labtwin.params import (
+    COMMON,
+    Param,
+    ParameterError,
+    load_scenario,
+    queue_depth_for,
+    validate,
+)
 from labtwin.topics import IMU_DATA
 from labtwin_cli.run_errors import RunError
 
@@ -159,13 +166,12 @@ def check_clock(scenario: Scenario) -> None:
                          f"master (it starts {nodes}): set use_sim_time: false")
 
 
-def check_consumer_windows(scenario: Scenario) -> None:
-    """Cross-node: each flow-credit consumer's window (its own schema's
-    credit_window_samples) must fit lab_env_node's batch history, or lab_env_node refuses
-    the first credit (lab_env_node.schema.check_consumer_windows)."""
+def consumer_windows(scenario: Scenario) -> dict[str, int]:
+    """Each flow-credit consumer's window in samples (its own schema's credit_window_samples);
+    none without lab_env_node (no lockstep)."""
     checked = scenario.sections
     if "lab_env_node" not in checked:
-        return
+        return {}
     from calibration_node.plan import checked_steps
 
     known = schema_modules()
@@ -177,7 +183,28 @@ def check_consumer_windows(scenario: Scenario) -> None:
         values = checked["calibration_node"]
         windows["calibration_node"] = known["calibration_node"].credit_window_samples(
             values, checked_steps(values))
-    known["lab_env_node"].check_consumer_windows(checked["lab_env_node"], windows)
+    return windows
+
+
+def check_consumer_windows(scenario: Scenario) -> None:
+    """Cross-node: each flow-credit consumer's window must fit lab_env_node's batch history,
+    or lab_env_node refuses the first credit (lab_env_node.schema.check_consumer_windows)."""
+    windows = consumer_windows(scenario)
+    if windows:
+        schema_modules()["lab_env_node"].check_consumer_windows(
+            scenario.sections["lab_env_node"], windows)
+
+
+def publisher_depths(scenario: Scenario) -> dict[str, dict[str, str]]:
+    """Overrides for the per-sample publishers whose sample_topic_depth is 0 (auto): the
+    depth the scenario's largest credit window needs (labtwin.params.queue_depth_for), so a
+    scenario that only sets sample_rate_hz (or credit_window_s) runs."""
+    windows = consumer_windows(scenario)
+    if not windows:
+        return {}
+    depth = str(queue_depth_for(max(windows.values())))
+    return {node: {"sample_topic_depth": depth} for node in ("imu_node", "turntable_node")
+            if node in scenario.sections and scenario.sections[node]["sample_topic_depth"] == 0}
 
 
 def check_seed(seed: int | None) -> None:

@@ -29,6 +29,7 @@ from lab_interfaces.msg import SampleBatch
 from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.lab_motion import JointMotion
+from labtwin.params import publisher_queue_depth
 from labtwin.sampling import sample_stamp_ns
 from labtwin.topics import FOUNDATION_STATE, JOINT_STATES
 from turntable_node import acl_grammar, acl_params, acl_tcp, config
@@ -50,7 +51,11 @@ class TableMode:
 
     def joint_states_qos(self) -> QoSProfile | None:
         """The /joint_states publisher's QoS; None: the node publishes no /joint_states."""
-        return rc.stream_qos(self.node.p["sample_topic_depth"])
+        return rc.stream_qos(self.depth())
+
+    def depth(self) -> int:
+        """The /joint_states queue depth (labtwin.params.publisher_queue_depth)."""
+        return publisher_queue_depth(self.node.p["sample_topic_depth"], self.node.rate_hz)
 
     def start(self, services: list[Service]) -> None:
         """Start the clock (and what else the mode runs) once the node's publishers and
@@ -147,7 +152,7 @@ class HardwareLike(WallClock):
 
     def joint_states_qos(self) -> QoSProfile | None:
         p = self.node.p
-        return rc.named_qos(p["hardware.qos"], p["sample_topic_depth"])
+        return rc.named_qos(p["hardware.qos"], self.depth())
 
     def start(self, services: list[Service]) -> None:
         super().start(services)

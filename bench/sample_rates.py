@@ -1,0 +1,66 @@
+"""Cost per sample against the sample rate: one scenario run through the node graph at
+several `sample_rate_hz` (only that value changed: the credit windows' queues follow it,
+labtwin.params.sample_queue_depth), each node's CPU per recorded sample printed side by side.
+
+    .venv/bin/python bench/sample_rates.py [--scenario scenarios/ideal_short.yaml]
+                                           [--rates 400,1000,2000]
+
+Flat means the cost per sample does not grow with the rate (issue 26: 400 to 2000 Hz).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+from graph_rtf import graph_rtf  # noqa: E402  (the bench beside this one)
+
+NODES = ("lab_env_node", "turntable_node", "imu_node", "calibration_node", "recorder_node")
+
+
+def at_rate(scenario: Path, rate_hz: float, folder: Path) -> Path:
+    """The scenario with only its `/**` sample_rate_hz set to `rate_hz`."""
+    text, count = re.subn(r"(sample_rate_hz:\s*)[0-9.eE+-]+", rf"\g<1>{rate_hz}",
+                          scenario.read_text())
+    if count != 1:
+        raise SystemExit(f"{scenario}: expected one sample_rate_hz line, found {count}")
+    path = folder / f"{scenario.stem}_{rate_hz:g}hz.yaml"
+    path.write_text(text)
+    return path
+
+
+def cpu_us_per_sample(usage: str, samples: float) -> float:
+    fields = dict(f.split("=", 1) for f in usage.split())
+    return 1e6 * (float(fields["cpu_user_s"]) + float(fields["cpu_sys_s"])) / samples
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal_short.yaml")
+    parser.add_argument("--rates", default="400,1000,2000")
+    args = parser.parse_args()
+    os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
+    folder = Path(tempfile.mkdtemp(prefix="labtwin-rates-"))
+    rates = [float(r) for r in args.rates.split(",")]
+    print(f"{args.scenario.name}: node CPU per sample (us), RTF")
+    print(f"{'rate Hz':>8s} {'RTF':>6s} {'samples/s':>10s} "
+          + " ".join(f"{n[:-5]:>14s}" for n in NODES))
+    for rate in rates:
+        rtf, detail = graph_rtf(at_rate(args.scenario, rate, folder))
+        samples = detail["sim_time_s"] * rate  # the calibration's span (start-up excluded)
+        cells = [f"{cpu_us_per_sample(detail[n], samples):14.1f}" if n in detail else
+                 f"{'-':>14s}" for n in NODES]
+        print(f"{rate:8g} {rtf:6.1f} {rtf * rate:10.0f} " + " ".join(cells))
+    print("(CPU is each process' whole life over the samples of the calibration's span: "
+          "start-up adds a constant that weighs less at higher rates)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
