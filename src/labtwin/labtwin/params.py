@@ -339,10 +339,14 @@ def queue_depth_for(window: int) -> int:
     return 2 * window + 10
 
 
+SAMPLE_QUEUE_DEPTH = 4000  # the least auto depth: 10 s at 400 Hz for a wall-time burst
+
+
 def sample_queue_depth(depth: int, window: int) -> int:
-    """`sample_topic_depth` as a node uses it: as set, or 0 (auto) queue_depth_for(window),
-    so the queues follow sample_rate_hz and credit_window_s."""
-    return depth or queue_depth_for(window)
+    """`sample_topic_depth` as a node uses it: as set, or 0 (auto) queue_depth_for(window)
+    but at least SAMPLE_QUEUE_DEPTH, so the queues follow sample_rate_hz and credit_window_s
+    upwards and never hold less than they did at 400 Hz."""
+    return depth or max(SAMPLE_QUEUE_DEPTH, queue_depth_for(window))
 
 
 def publisher_queue_depth(depth: int, rate_hz: float) -> int:

@@ -16,7 +16,7 @@ def sample_topic_depth(queues: str) -> Param:
     """The KEEP_LAST depth of per-sample topics: 0 = auto (labtwin.params.sample_queue_depth),
     else bounded below by check_window_fits_queue."""
     return Param("int", 0, f"queue depth of {queues}; 0 = auto: 2 x the credit window + 10 "
-                 "samples (follows sample_rate_hz)", 0, 1000000)
+                 "samples, at least 4000 (follows sample_rate_hz)", 0, 1000000)
 
 
 def credit_window_s(whom: str) -> Param:

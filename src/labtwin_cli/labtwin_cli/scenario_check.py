@@ -18,7 +18,7 @@ from labtwin.params import (
     Param,
     ParameterError,
     load_scenario,
-    queue_depth_for,
+    sample_queue_depth,
     validate,
 )
 from labtwin.topics import IMU_DATA
@@ -197,12 +197,12 @@ def check_consumer_windows(scenario: Scenario) -> None:
 
 def publisher_depths(scenario: Scenario) -> dict[str, dict[str, str]]:
     """Overrides for the per-sample publishers whose sample_topic_depth is 0 (auto): the
-    depth the scenario's largest credit window needs (labtwin.params.queue_depth_for), so a
+    depth the scenario's largest credit window needs (labtwin.params.sample_queue_depth), so a
     scenario that only sets sample_rate_hz (or credit_window_s) runs."""
     windows = consumer_windows(scenario)
     if not windows:
         return {}
-    depth = str(queue_depth_for(max(windows.values())))
+    depth = str(sample_queue_depth(0, max(windows.values())))
     return {node: {"sample_topic_depth": depth} for node in ("imu_node", "turntable_node")
             if node in scenario.sections and scenario.sections[node]["sample_topic_depth"] == 0}
 
