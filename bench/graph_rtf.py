@@ -155,7 +155,9 @@ def graph_rtf(scenario: Path) -> tuple[float, dict]:
     lost = sum(doc["run"]["lost_samples"].values())
     if lost:
         raise RuntimeError(f"the graph lost {lost} samples")
-    return (s1 - s0) / (t1 - t0), {"sim_time_s": s1 - s0, "wall_s": t1 - t0, **usage}
+    samples = doc["run"]["samples"]["/imu/data"]
+    return (s1 - s0) / (t1 - t0), {"sim_time_s": s1 - s0, "wall_s": t1 - t0,
+                                   "samples": samples, **usage}
 
 
 def graph_transport(scenario: Path) -> dict:

@@ -53,12 +53,12 @@ def main() -> int:
           + " ".join(f"{n[:-5]:>14s}" for n in NODES))
     for rate in rates:
         rtf, detail = graph_rtf(at_rate(args.scenario, rate, folder))
-        samples = detail["sim_time_s"] * rate  # the calibration's span (start-up excluded)
+        samples = detail["samples"]  # every recorded sample (per node: its whole life)
         cells = [f"{cpu_us_per_sample(detail[n], samples):14.1f}" if n in detail else
                  f"{'-':>14s}" for n in NODES]
         print(f"{rate:8g} {rtf:6.1f} {rtf * rate:10.0f} " + " ".join(cells))
-    print("(CPU is each process' whole life over the samples of the calibration's span: "
-          "start-up adds a constant that weighs less at higher rates)")
+    print("(CPU is each process' whole life over the recorded samples: start-up adds a "
+          "constant that weighs less at higher rates)")
     return 0
 
 
