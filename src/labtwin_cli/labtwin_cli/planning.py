@@ -190,8 +190,9 @@ class Planner:
         limit, why = self.rate_limit()
         if fixed is not None:
             if not 0 < fixed <= limit * (1 + 1e-12):
-                raise PlanError(f"--rate {math.degrees(fixed):g} deg/s: expected a rate in "
-                                f"(0, {math.degrees(limit):g}] deg/s ({why})")
+                raise PlanError(f"--rate {math.degrees(fixed):g} deg/s: "
+                                + (f"above the limit {math.degrees(limit):g} deg/s ({why})"
+                                   if fixed > 0 else "expected a rate > 0 deg/s"))
             return [fixed]
         rates = [r * DEG for r in RATE_CANDIDATES_DEG_S if r * DEG <= limit * (1 + 1e-12)]
         return rates or [limit]
