@@ -28,6 +28,10 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     run.add_argument("--out", help="output directory (default runs/<scenario>-<time>)")
     run.add_argument("--seed", type=int, help="seed of every random process")
     add_spec_argument(run, "also write the calibration certificate (RUN/certificate.*)")
+    run.add_argument("--view", action="store_true",
+                     help="also serve a live view to Foxglove (docs/live-view.md)")
+    run.add_argument("--view-port", type=int, metavar="PORT",
+                     help="the live view's port (default 8765; implies --view)")
     handlers = {}
     for module in _command_modules():
         module.add_arguments(sub.add_parser(module.NAME, help=module.HELP))
@@ -63,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         command = f" {args.command}"
         _one_line_warnings(command)
         if args.command == "run":
-            return main_run(args.scenario, args.out, args.seed, args.spec)
+            return main_run(args.scenario, args.out, args.seed, args.spec,
+                            args.view or args.view_port is not None, args.view_port)
         return handlers[args.command](args)
     except KeyboardInterrupt:
         pass

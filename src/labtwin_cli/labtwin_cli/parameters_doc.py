@@ -13,11 +13,13 @@ import json
 import sys
 
 from labtwin.params import COMMON, Param
-from labtwin_cli.scenario_check import DRIVER, GRAPH, RUN_SCHEMA, RUN_SECTION
+from labtwin_cli.scenario_check import DRIVER, GRAPH, RUN_SCHEMA, RUN_SECTION, VIEWER
 
-# Every node with a schema, (package, node): the twin's graph, the ACL driver, the corrector.
+# Every node with a schema, (package, node): the twin's graph, the ACL driver, the corrector,
+# the live view.
 NODES = tuple((pkg, node) for pkg, _, node in (*GRAPH, DRIVER)) + (("imu_corrector",
-                                                                    "imu_corrector"),)
+                                                                    "imu_corrector"),
+                                                                   (VIEWER[0], VIEWER[2]))
 HEADER = ("| name | type | default | range | runtime change | description |\n"
           "| --- | --- | --- | --- | --- | --- |")
 

@@ -29,6 +29,7 @@ from labtwin_cli.scenario_check import (
     keep_schedule_file,
     recorder_mount,
     validate_scenario,
+    viewer_overrides,
 )
 from labtwin_cli.spawn import DomainLease, Launch, graph_env
 from labtwin_cli.supervise import Liveness, Run
@@ -59,16 +60,19 @@ def make_out_dir(out: Path) -> None:
 def run(scenario: Path, out: Path, seed: int | None = None,
         on_progress: Callable[[dict], None] | None = None,
         overrides: dict[str, dict[str, str]] | None = None,
-        augment: Callable[[dict], None] | None = None) -> dict:
+        augment: Callable[[dict], None] | None = None, view: bool = False,
+        view_port: int | None = None) -> dict:
     """Run one scenario end to end; returns the results document. Raises RunError.
     `augment(doc)` adds to the document before results.yaml and the report are written
-    (labtwin study: the influence block), so they are written once."""
+    (labtwin study: the influence block), so they are written once. `view`: also the live
+    view in Foxglove (lab_viewer) on `view_port` (None: viewer_node.port)."""
     check_seed(seed)
     checked = validate_scenario(scenario)  # the one reading of the file
     make_out_dir(out)
     lock = take_out_dir(out)  # before any process starts, held until the run ends
     try:
-        return _run_in(checked, out, seed, on_progress, overrides, lock.fileno(), augment)
+        return _run_in(checked, out, seed, on_progress, overrides, lock.fileno(), augment,
+                       (view, view_port))
     finally:
         lock.close()
 
@@ -88,13 +92,18 @@ def take_out_dir(out: Path) -> IO[str]:
 def _run_in(scenario: Scenario, out: Path, seed: int | None,
             on_progress: Callable[[dict], None] | None,
             overrides: dict[str, dict[str, str]] | None, lock_fd: int,
-            augment: Callable[[dict], None] | None = None) -> dict:
+            augment: Callable[[dict], None] | None = None,
+            live_view: tuple[bool, int | None] = (False, None)) -> dict:
     """run() once the directory is held (`lock_fd`: the nodes inherit it, so the directory
-    stays taken until the last of them is gone, even after the runner's death)."""
+    stays taken until the last of them is gone, even after the runner's death);
+    `live_view`: run()'s (view, view_port)."""
+    view, view_port = live_view
     node_overrides = _prepare(scenario, out, overrides)
+    if view:
+        viewer_overrides(scenario, node_overrides, view_port)
     write_status(out, "running")
     launch = Launch(scenario, out, seed, node_overrides,
-                    batch=flat_out(scenario, node_overrides), hold_fds=(lock_fd,))
+                    batch=flat_out(scenario, node_overrides), hold_fds=(lock_fd,), view=view)
     the_run = Run(launch, on_progress, liveness=Liveness.of(scenario, out))
     graph_done = False
     try:
@@ -184,10 +193,10 @@ def _run_graph(the_run: Run) -> dict:
                             the_run.launch.seed)
 
 
-def main_run(scenario: str, out: str | None, seed: int | None, spec: str | None = None
-             ) -> int:
+def main_run(scenario: str, out: str | None, seed: int | None, spec: str | None = None,
+             view: bool = False, view_port: int | None = None) -> int:
     """CLI entry of `labtwin run`: progress on the terminal, one line per error; with `spec`
-    the certificate too (the spec read before the run starts)."""
+    the certificate too (the spec read before the run starts); `view`: the live view."""
     from labtwin_cli import certificate_files
     from labtwin_cli.progress import ProgressView
     from labtwin_cli.spec import load_spec
@@ -201,10 +210,11 @@ def main_run(scenario: str, out: str | None, seed: int | None, spec: str | None 
     scenario_path = Path(scenario)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out_path = Path(out) if out else Path("runs") / f"{scenario_path.stem}-{stamp}"
-    view = ProgressView()
+    progress = ProgressView()
     try:
-        with view:
-            doc = run(scenario_path, out_path, seed, view.update)
+        with progress:
+            doc = run(scenario_path, out_path, seed, progress.update, view=view,
+                      view_port=view_port)
     except RunInterrupted as exc:
         partial = f"; partial bag in {out_path / 'bag'}" if (out_path / "bag").exists() else ""
         print(f"labtwin run: INTERRUPTED: {exc}{partial}", file=sys.stderr)

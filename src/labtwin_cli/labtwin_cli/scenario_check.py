@@ -5,6 +5,7 @@ file's copy, the disk it needs, whether it runs flat out)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,8 @@ GRAPH = (RECORDER, CALIBRATION, IMU, TABLE, LAB_ENV)  # the twin
 ACL_TWIN_GRAPH = (RECORDER, CALIBRATION, IMU, TABLE, DRIVER)
 # The real lab: the real table through the driver, the user's own IMU driver on `imu_topic`.
 REAL_LAB_GRAPH = (RECORDER, CALIBRATION, DRIVER)
+# `labtwin run --view`: the live view in Foxglove, beside any graph (first: up before data).
+VIEWER = ("lab_viewer", "viewer_node", "viewer_node")
 # The runner's own section of a scenario: a block no node is named after, so rcl ignores it.
 RUN_SECTION = "labtwin_run"
 RUN_SCHEMA = {
@@ -67,7 +70,7 @@ def schema_modules() -> dict:
     import importlib
 
     return {node: importlib.import_module(f"{pkg}.schema")
-            for pkg, _, node in (*GRAPH, DRIVER)}
+            for pkg, _, node in (*GRAPH, DRIVER, VIEWER)}
 
 
 def graph_of(scenario: dict[str, dict]) -> tuple[tuple[str, str, str], ...]:
@@ -110,7 +113,7 @@ def _validate_sections(path: Path, scenario: dict[str, dict]) -> dict[str, dict]
     checked = {RUN_SECTION: run_values}
     graph = graph_of({**scenario, RUN_SECTION: run_values})
     nodes = [node for _, _, node in graph]
-    idle = sorted(set(scenario) & set(known) - set(nodes))
+    idle = sorted(set(scenario) & set(known) - set(nodes) - {VIEWER[2]})  # --view: any graph
     if idle:
         raise ParameterError(f"{path}: section(s) {idle} name nodes that graph "
                              f"'{run_values['graph']}' does not start (it starts {nodes})")
@@ -233,13 +236,32 @@ def recorder_mount(scenario: Scenario, node_overrides: dict[str, dict[str, str]]
             recorder[key] = str([float(v) for v in values])  # a ROS double array
 
 
+def viewer_overrides(scenario: Scenario, node_overrides: dict[str, dict[str, str]],
+                     port: int | None) -> None:
+    """`labtwin run --view`: viewer_node's overrides, its `port` (None: the scenario's or the
+    default) and the recorder's UUT mount and URDF (so the live view shows the bag's table),
+    checked with the viewer's schema before anything starts (a ParameterError)."""
+    from lab_viewer.schema import ROBOT_PARAMETERS, SCHEMA
+
+    recorder = {**scenario.sections["recorder_node"],
+                **{k: yaml.safe_load(v) for k, v in node_overrides["recorder_node"].items()}}
+    viewer = node_overrides.setdefault(VIEWER[2], {})
+    viewer.update({key: json.dumps(recorder[key]) for key in ROBOT_PARAMETERS})
+    if port is not None:
+        viewer["port"] = str(port)
+    doc = scenario.doc
+    validate(VIEWER[2], SCHEMA, {**doc.get(VIEWER[2], doc["/**"]),
+                                 **{k: yaml.safe_load(v) for k, v in viewer.items()}})
+
+
 def remaps(scenario: Scenario) -> dict[str, list[str]]:
-    """A real lab's IMU topic: calibration and recorder read it as /imu/data (the bag keeps
-    the calibration's names, so `labtwin calibrate` reads it as any other)."""
+    """A real lab's IMU topic: calibration and recorder (and a viewer) read it as /imu/data
+    (the bag keeps the calibration's names, so `labtwin calibrate` reads it as any other)."""
     topic = scenario.sections[RUN_SECTION]["imu_topic"]
     if topic == IMU_DATA:
         return {}
-    return {node: [f"{IMU_DATA}:={topic}"] for node in ("calibration_node", "recorder_node")}
+    return {node: [f"{IMU_DATA}:={topic}"]
+            for node in ("calibration_node", "recorder_node", VIEWER[2])}
 
 
 def keep_schedule_file(scenario: Scenario, out: Path) -> dict[str, str]:

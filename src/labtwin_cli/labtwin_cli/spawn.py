@@ -22,7 +22,7 @@ import yaml
 
 from labtwin import early_signals, heartbeat
 from labtwin_cli.run_errors import RunError
-from labtwin_cli.scenario_check import Scenario, remaps
+from labtwin_cli.scenario_check import VIEWER, Scenario, remaps
 
 ENCLAVE_ROOT = "/labtwin"  # each node's SROS2 enclave: /labtwin/<node name>
 DOMAIN_LOCK_DIR = Path(os.environ.get("LABTWIN_LOCK_DIR", "/tmp"))
@@ -164,13 +164,19 @@ class Launch:
     overrides: dict[str, dict[str, str]] = field(default_factory=dict)
     batch: bool = False  # flat out: every node under SCHED_BATCH (batch_scheduling)
     hold_fds: tuple[int, ...] = ()  # the --out lock: every node holds it too (rundir)
+    view: bool = False  # also the live view (labtwin run --view)
+
+    @property
+    def processes(self) -> tuple[tuple[str, str, str], ...]:
+        """(package, executable, node name) of each process, in the order they start."""
+        return ((VIEWER,) if self.view else ()) + self.scenario.graph
 
     def overrides_file(self) -> Path:
         """A second parameters file with the runner's values (seed, paths, overrides) in
         node blocks: it comes after the scenario, so it wins even over the scenario's own node
         block (a `-p name:=value` would not: rcl applies it as `/**`, below a node block)."""
         doc = {}
-        for _, _, node in self.scenario.graph:
+        for _, _, node in self.processes:
             values = {name: yaml.safe_load(value)  # typed as `-p name:=value` would be
                       for name, value in self.overrides.get(node, {}).items()}
             if self.seed is not None:
@@ -190,7 +196,7 @@ class Launch:
             self._start_all(env, extra, procs)
 
     def _start_all(self, env: dict[str, str], extra: Path, procs: list[Proc]) -> None:
-        for package, exe, node in self.scenario.graph:
+        for package, exe, node in self.processes:
             args = [str(executable(package, exe)), *self.ros_args(node, extra)]
             log_path = self.out / "logs" / f"{node}.log"
             log = open(log_path, "w")  # noqa: SIM115

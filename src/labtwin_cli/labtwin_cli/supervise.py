@@ -14,7 +14,7 @@ from pathlib import Path
 
 from labtwin import diskspace, early_signals, heartbeat, log_lines
 from labtwin_cli.run_errors import RunError
-from labtwin_cli.scenario_check import Scenario
+from labtwin_cli.scenario_check import VIEWER, Scenario
 from labtwin_cli.spawn import Launch, Proc
 
 STUCK_EXIT_S = 8.0  # after a node's final RESOURCES line (its own exit guard: 5 s)
@@ -110,14 +110,15 @@ class Run:
 
     def stop(self, graceful: bool) -> None:
         """Graceful: the sources end first and each node drains and exits: in sim time
-        through the clock master's end of stream, at wall time (no clock master) by a SIGTERM
-        to each source, the recorder last. Otherwise SIGTERM to all. Whatever is still alive
-        after the timeout is killed."""
+        through the clock master's end of stream (a viewer by a SIGTERM), at wall time (no
+        clock master) by a SIGTERM to each source, the recorder last. Otherwise SIGTERM to
+        all. Whatever is still alive after the timeout is killed."""
         recorder = [p for p in self.procs if p.node == "recorder_node"]
+        viewer = [p for p in self.procs if p.node == VIEWER[2]]  # drains nothing: ends at once
         if not graceful:
             self._end(self.procs, self.procs)
         elif any(p.node == "lab_env_node" for p in self.procs):
-            self._end([self.proc("lab_env_node")], self.procs)
+            self._end([self.proc("lab_env_node"), *viewer], self.procs)
         else:
             sources = [p for p in self.procs if p not in recorder]
             self._end(sources, sources)
