@@ -9,6 +9,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import foxglove
+
 from labtwin.bag_types import typestore
 from labtwin.cdr import CdrError, parse_joint_states
 from labtwin.gimbals import NAMES as JOINT_NAMES

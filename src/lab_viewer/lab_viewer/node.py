@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import time
 
+import foxglove
 from foxglove.websocket import Capability, ChannelView, Client, ServerListener
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.task import Future
 
-import foxglove
 from lab_viewer.channels import (
     FORWARDED_TOPICS,
     SAMPLED_TOPICS,
@@ -67,15 +67,14 @@ class ViewerNode(Node):
         self.p = read_parameters(self, SCHEMA)
         self.done: Future = Future()
         self.wall = not self.p["use_sim_time"]
-        robot = RobotView(self.p, time.time_ns() if self.wall else 0)
-        self.fox = foxglove.Context()
+        self.robot = RobotView(self.p, time.time_ns() if self.wall else 0)
+        self.fox = foxglove.Context()  # the server's and the channels'
         self.view = ViewChannels(self.fox, VIEW_TOPICS)
         self.listener = Subscribers()
         self.server = self._serve()
         self.newest_ns = 0  # the newest sample stamp sent: log time of unsampled topics
-        self.robot = robot
-        self.view.send(ROBOT_DESCRIPTION, robot.description, self.log_ns(0))
-        self.view.send(TF_STATIC, robot.static, self.log_ns(0))
+        self.view.send(ROBOT_DESCRIPTION, self.robot.description, self.log_ns(0))
+        self.view.send(TF_STATIC, self.robot.static, self.log_ns(0))
         # Never added to an executor: its subscriptions are only taken from (tick).
         self.sampler = Node(f"{self.get_name()}_streams", context=self.context)
         self.sampled: dict[str, tuple[Subscription, Decimator]] = {

@@ -255,13 +255,12 @@ def viewer_overrides(scenario: Scenario, node_overrides: dict[str, dict[str, str
 
 
 def remaps(scenario: Scenario) -> dict[str, list[str]]:
-    """A real lab's IMU topic: calibration and recorder (and a viewer) read it as /imu/data
-    (the bag keeps the calibration's names, so `labtwin calibrate` reads it as any other)."""
+    """A real lab's IMU topic: calibration and recorder read it as /imu/data (the bag keeps
+    the calibration's names, so `labtwin calibrate` reads it as any other)."""
     topic = scenario.sections[RUN_SECTION]["imu_topic"]
     if topic == IMU_DATA:
         return {}
-    return {node: [f"{IMU_DATA}:={topic}"]
-            for node in ("calibration_node", "recorder_node", VIEWER[2])}
+    return {node: [f"{IMU_DATA}:={topic}"] for node in ("calibration_node", "recorder_node")}
 
 
 def keep_schedule_file(scenario: Scenario, out: Path) -> dict[str, str]:

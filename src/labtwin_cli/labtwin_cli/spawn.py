@@ -212,6 +212,7 @@ class Launch:
         keystore, on an apt install; the pip Fast DDS has no security plugins)."""
         args = ["--ros-args", "--params-file", str(self.scenario.path.resolve()),
                 "--params-file", str(extra.resolve())]
-        for rule in remaps(self.scenario).get(node, []):
+        rules = remaps(self.scenario)  # the viewer shows what the recorder records
+        for rule in rules.get("recorder_node" if node == VIEWER[2] else node, []):
             args += ["--remap", rule]
         return [*args, "--enclave", f"{ENCLAVE_ROOT}/{node}"]
