@@ -12,10 +12,10 @@ SCHEMA = {
                   "(loopback: only this machine can watch)"),
     "port": Param("int", 8765, "port of the Foxglove WebSocket server (0 = any free port; the "
                   "log says which: `serving ws://HOST:PORT`)", 0, 65535),
-    "tf_rate_hz": Param("float", 30.0, "wall-clock rate of the /tf and /joint_states sent to "
-                        "the viewer (Hz; the newest joint state each 1/rate, whatever the "
-                        "sample rate and the run's speed)", 0.1, 1000.0),
-    "imu_rate_hz": Param("float", 100.0, "wall-clock rate of the /imu/data sent to the viewer "
-                         "(Hz; the newest sample each 1/rate)", 0.1, 1000.0),
+    "tf_rate_hz": Param("float", 30.0, "most /tf and /joint_states sent per second of wall "
+                        "time (Hz; the newest joint state once per 1/rate, whatever the sample "
+                        "rate and the run's speed)", 0.1, 1000.0),
+    "imu_rate_hz": Param("float", 100.0, "most /imu/data sent per second of wall time (Hz; "
+                         "the newest sample once per 1/rate)", 0.1, 1000.0),
     **{name: RECORDER_SCHEMA[name] for name in ROBOT_PARAMETERS},
 }
