@@ -10,7 +10,8 @@ import pytest
 import slowness
 from harness import RATE, collect, overrides
 from lab_env_node.environment import LabEnvironment
-from lab_env_node.node import LabEnvNode, propagate
+from lab_env_node.lab_model import propagate
+from lab_env_node.node import LabEnvNode
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.params import ParameterError

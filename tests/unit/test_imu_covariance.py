@@ -11,7 +11,7 @@ import pytest
 
 from imu_node.grades import preset
 from imu_node.ieee647 import ImuModel
-from imu_node.node import noise_variance
+from imu_node.uut import noise_variance
 
 RATE = 400.0
 G0 = 9.80665

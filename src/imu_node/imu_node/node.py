@@ -17,10 +17,9 @@ from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from sensor_msgs.msg import Imu
 
-from imu_node.error_model import apply_simplified
 from imu_node.hardware import DeviceClock, DeviceSampler
-from imu_node.ieee647 import ImuModel, ImuModelParams
-from imu_node.schema import OPEN_PREFIXES, SCHEMA, check_hardware, model_params
+from imu_node.schema import OPEN_PREFIXES, SCHEMA, check_hardware
+from imu_node.uut import Uut, noise_variance
 from lab_interfaces.msg import ImuErrors, SampleBatch
 from labtwin import ros_common as rc
 from labtwin.bag_types import template_serializer
@@ -33,14 +32,6 @@ from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, TRUE_UUT_MOTION
 
 HARDWARE_TICK_S = 0.01  # hardware mode: wall time between emissions of the covered samples
 NOISE_STREAM = 0x1E0  # seed key of drops and stamp jitter: independent of the table's drops
-
-
-def noise_variance(params: ImuModelParams | None, rate_hz: float) -> tuple[float, float]:
-    """Per-sample noise variance of gyro and accel at the output rate (white noise,
-    quantisation, LSB rounding: SensorParams.sample_variance); 0 for the ideal sensor."""
-    if params is None:
-        return 0.0, 0.0
-    return params.gyro.sample_variance(rate_hz), params.accel.sample_variance(rate_hz)
 
 
 def imu_serializer(frame_id: str, gyro_var: float = 0.0, accel_var: float = 0.0
@@ -74,10 +65,8 @@ class ImuNode(Node):
         self.rate_hz = self.p["sample_rate_hz"]
         # the sensor's own rate: the graded model's noise and covariance are per output sample
         out_rate = self.p["hardware.rate_hz"] if self.hardware else self.rate_hz
-        self.params = model_params(self.p)
-        self.model = (None if self.params is None
-                      else ImuModel(self.params, out_rate, self.p["seed"]))
-        self.errors = self._ideal_errors() if self.model is None else self._model_errors()
+        self.uut = Uut(self.p, out_rate)
+        self.params, self.model, self.errors = self.uut.params, self.uut.model, self.uut.errors
         self.serializer = imu_serializer(self.p["frame_id"],
                                          *noise_variance(self.params, out_rate))
         depth = self.p["sample_topic_depth"]
@@ -111,26 +100,6 @@ class ImuNode(Node):
             "lost_samples": self.lost_samples, "dropped_samples": self.dropped},
             dict(self.counts))
 
-    def _ideal_errors(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """(bias, scale factor, misalignment) per triad from the gyro.* / accel.* parameters."""
-        errors = {sensor: (np.array(self.p[f"{sensor}.bias"]),
-                           np.array(self.p[f"{sensor}.scale_factor"]),
-                           np.array(self.p[f"{sensor}.misalignment"]).reshape(3, 3))
-                  for sensor in SENSORS}
-        for sensor, (_, _, m) in errors.items():
-            if np.any(np.diag(m) != 0.0):
-                raise rc.ParameterError(f"imu_node.{sensor}.misalignment diagonal is "
-                                        f"{np.diag(m).tolist()}: expected zeros (scale factor "
-                                        "errors go into scale_factor)")
-        return errors
-
-    def _model_errors(self) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """The graded model's deterministic errors, its turn-on bias included."""
-        return {name: (sensor.bias, np.asarray(cfg.scale_factor, dtype=float),
-                       np.asarray(cfg.misalignment, dtype=float))
-                for name, sensor, cfg in (("gyro", self.model.gyro, self.params.gyro),
-                                          ("accel", self.model.accel, self.params.accel))}
-
     def _injected_errors(self) -> ImuErrors:
         msg = ImuErrors()
         msg.header.frame_id = self.p["frame_id"]
@@ -143,10 +112,7 @@ class ImuNode(Node):
 
     def measure(self, omega: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The sensor's view of true rate and specific force, (N, 3) each."""
-        if self.model is None:
-            return (apply_simplified(omega, *self.errors["gyro"]),
-                    apply_simplified(force, *self.errors["accel"]))
-        return self.model.apply(omega, force)
+        return self.uut.measure(omega, force)
 
     def on_signal(self, signum: int) -> None:
         rc.end_on_signal(self.done, self.p["use_sim_time"], signum)

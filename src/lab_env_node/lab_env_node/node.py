@@ -24,6 +24,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
 from lab_env_node.credit_rules import CreditLog, credit_refusal
+from lab_env_node.lab_model import carried_joints, lab_model
 from lab_env_node.schema import OPEN_PREFIXES, SCHEMA, environment_config, window_history_error
 from lab_interfaces.msg import FlowCredit, SampleBatch
 from labtwin import ros_common as rc
@@ -31,47 +32,6 @@ from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_stamp_ns
 from labtwin.topics import CLOCK, FLOW_CREDIT, FOUNDATION_STATE, GROUND_MOTION, TRUE_JOINT_STATES
-
-GROUND_CHANNELS = (("displacement", "m"), ("velocity", "m/s"), ("acceleration", "m/s^2"))
-FOUNDATION_CHANNELS = (("attitude", "rad"), ("angular_rate", "rad/s"),
-                       ("angular_acceleration", "rad/s^2"), ("position", "m"),
-                       ("velocity", "m/s"), ("acceleration", "m/s^2"))
-
-
-class MotionlessLab:
-    """The ideal lab: no ground motion, the foundation at rest."""
-
-    needs_joints = False
-
-    def step(self, n: int, joints: tuple | None = None) -> tuple[dict, dict]:
-        zeros = np.zeros((n, 3))
-        return ({name: (zeros, unit) for name, unit in GROUND_CHANNELS},
-                {name: (zeros, unit) for name, unit in FOUNDATION_CHANNELS})
-
-
-class SimulatedLab:
-    """LabEnvironment's outputs as the two published streams."""
-
-    def __init__(self, config: dict, rate_hz: float) -> None:
-        from lab_env_node.environment import LabEnvironment  # scipy: only for a moving lab
-
-        self.env = LabEnvironment(config, 1.0 / rate_hz)
-        self.needs_joints = self.env.needs_gimbals
-
-    def step(self, n: int, joints: tuple | None = None) -> tuple[dict, dict]:
-        out = self.env.step(n, *(joints or ()))
-        return ({name: (out[f"ground_{name}"], unit) for name, unit in GROUND_CHANNELS},
-                {name: (out[name], unit) for name, unit in FOUNDATION_CHANNELS})
-
-
-def propagate(state: tuple[np.ndarray, np.ndarray, np.ndarray], steps: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Joint (position, velocity, acceleration), each (3,), carried `steps` (n,) sample
-    periods of dt ahead at constant acceleration; steps already multiplied by dt (s)."""
-    position, velocity, acceleration = state
-    t = steps[:, None]
-    return (position + velocity * t + 0.5 * acceleration * t * t, velocity + acceleration * t,
-            np.broadcast_to(acceleration, (len(steps), 3)).copy())
 
 
 class LabEnvNode(Node):
@@ -83,7 +43,7 @@ class LabEnvNode(Node):
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]
         config = environment_config(self.p)
-        self.model = MotionlessLab() if config is None else SimulatedLab(config, self.rate_hz)
+        self.model = lab_model(config, self.rate_hz)
         self.next_index = 0
         # Last true joint state (index, (position, velocity, acceleration)) for the unbalance.
         self.joints: tuple[int, tuple] = (-1, (np.zeros(3), np.zeros(3), np.zeros(3)))
@@ -186,10 +146,7 @@ class LabEnvNode(Node):
         """True joints over samples first.. : the last known state carried forward."""
         if not self.model.needs_joints:
             return None
-        last, state = self.joints
-        if last < 0:  # nothing received yet: the table starts at rest at zero
-            return propagate(state, np.zeros(count))
-        return propagate(state, (first + np.arange(count) - last) / self.rate_hz)
+        return carried_joints(self.joints, first, count, self.rate_hz)
 
     def on_signal(self, _signum: int) -> None:
         self.stopping = True

@@ -16,8 +16,9 @@ import numpy as np
 from labtwin import earth
 from labtwin.axis_errors import AxisErrors, Gimbals, Wobble
 from labtwin.gimbals import NAMES as AXES
-from labtwin.lab_motion import BaseMotion, Lab
+from labtwin.lab_motion import BaseMotion, Lab, Mount
 from labtwin.params import ParameterError
+from labtwin.rotations import rot_zyx
 from labtwin.units import ARCSEC, PPM
 from turntable_node.imperfections import (
     AxisImperfections,
@@ -189,3 +190,9 @@ def servos_from_params(p: Mapping[str, Any]) -> dict[str, AxisServo]:
 def build(p: Mapping[str, Any]) -> tuple[Lab, Gimbals | None, Imperfections]:
     """All three models; raises ParameterError naming the parameter."""
     return true_lab(p), gimbals(p), imperfections(p)
+
+
+def uut_mount(p: Mapping[str, Any]) -> Mount:
+    """The UUT's true mount on the inner gimbal (uut.mount_rpy_deg, uut.lever_arm_m)."""
+    roll, pitch, yaw = np.radians(p["uut.mount_rpy_deg"])
+    return Mount(rot_zyx(yaw, pitch, roll), np.array(p["uut.lever_arm_m"]))

@@ -36,10 +36,8 @@ from labtwin.bag_types import template_serializer
 from labtwin.cdr import BatchSerializer
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.gimbals import NAMES as JOINT_NAMES
-from labtwin.kinematics import uut_motion
-from labtwin.lab_motion import BaseMotion, JointMotion, Mount
+from labtwin.lab_motion import BaseMotion, JointMotion
 from labtwin.ros_params import read_parameters
-from labtwin.rotations import rot_zyx
 from labtwin.table_interface import (
     answer,
     move_refusal,
@@ -57,10 +55,10 @@ from labtwin.topics import (
     TRUE_UUT_MOTION,
 )
 from turntable_node import config
-from turntable_node.imperfections import apply
 from turntable_node.modes import table_mode
 from turntable_node.request_rules import request_refusal, table_state
 from turntable_node.schema import SCHEMA, check_acl_server, check_hardware, check_payload
+from turntable_node.table_motion import table_joints, uut_motion_parts
 
 # /joint_states effort (N m): NaN = not measured. The servo model is kinematic (rate and
 # acceleration limits, no gimbal inertia or friction), so it implies no drive torque.
@@ -99,8 +97,7 @@ class TurntableNode(Node):
         self.servos = config.servos_from_params(self.p)
         self.lab, self.gimbals, self.imperfections = config.build(self.p)
         self.unbalance = config.unbalance(self.p)  # the acentric UUT's load (issue 17)
-        roll, pitch, yaw = np.radians(self.p["uut.mount_rpy_deg"])
-        self.mount = Mount(rot_zyx(yaw, pitch, roll), np.array(self.p["uut.lever_arm_m"]))
+        self.mount = config.uut_mount(self.p)
         self.next_index = 0
         self.js_serializer = joint_state_serializer()
         depth = self.p["batch_topic_depth"]
@@ -161,31 +158,17 @@ class TurntableNode(Node):
         true, measured, _ = self.loaded_joints(times, first)
         return true, measured
 
-    def _commanded(self, times: np.ndarray) -> JointMotion:
-        pva = [servo.evaluate(times) for servo in self.servos.values()]
-        return JointMotion(*(np.stack([axis[i] for axis in pva], -1) for i in range(3)))
-
     def loaded_joints(self, times: np.ndarray, first: int
                       ) -> tuple[JointMotion, JointMotion, AxisTilts | None]:
         """joints() and the bearings' tilts under the acentric UUT (None without: issue 17)."""
         with self.servo_lock:
-            ideal = self._commanded(times)
-            load = (None if self.unbalance is None
-                    else self.unbalance.response(times, self._commanded, self.lab))
-        true, measured = apply(times, ideal, self.imperfections, first, load)
-        return true, measured, None if load is None else load.tilts
+            return table_joints(self.servos.values(), self.imperfections, self.unbalance,
+                                self.lab, times, first)
 
     def motion(self, true: JointMotion, base: BaseMotion | None, tilts: AxisTilts | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """UUT rate and specific force (eq (3)/(4), true lab, gimbals, base), and the part of
-        each due to the foundation's motion (with base minus without; zeros without base)."""
-        omega, force = uut_motion(true, self.lab, self.mount, base=base, gimbals=self.gimbals,
-                                  tilts=tilts)
-        if base is None:
-            return omega, force, np.zeros_like(omega), np.zeros_like(force)
-        still_omega, still_force = uut_motion(true, self.lab, self.mount, gimbals=self.gimbals,
-                                              tilts=tilts)
-        return omega, force, omega - still_omega, force - still_force
+        """UUT rate and specific force and the foundation's part of each (table_motion)."""
+        return uut_motion_parts(true, self.lab, self.mount, self.gimbals, base, tilts)
 
     def step(self, count: int, base: BaseMotion | None = None) -> None:
         first = self.next_index
