@@ -13,6 +13,7 @@ from imu_node.node import imu_serializer as node_imu_serializer
 from labtwin.params import ParameterError
 from labtwin_cli.engine import messages
 from labtwin_cli.engine.run import max_difference, run_scenario
+from labtwin_cli.run_errors import RunError
 from turntable_node.node import joint_state_serializer as node_joint_state_serializer
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -59,3 +60,23 @@ def test_max_difference_names_the_largest_gap():
     assert max_difference({"a": [1.0, 2.0], "b": {"c": 3}}, {"a": [1.0, 2.5], "b": {"c": 3}}) \
         == 0.5
     assert max_difference({"a": [1.0]}, {"a": [1.0]}) == 0.0
+
+
+def test_an_engine_case_is_laid_out_as_a_graph_run(tmp_path):
+    """run_case by the engine over an ideal lab: no influence (to rounding), results.yaml with
+    it and the report, read from the engine's bag as from a graph run's."""
+    from labtwin_cli.commands.study import run_case
+
+    out = tmp_path / "ideal"
+    doc = run_case("ideal", DATA / "tiny.yaml", out, quick=False, engine="process")
+    for sensor in ("gyro", "accel"):
+        for block, value in doc["influence"][sensor].items():
+            assert np.abs(value).max() < 1e-11, (sensor, block, value)
+    written = yaml.safe_load((out / "results.yaml").read_text())
+    assert written["influence"] == doc["influence"] and written["truth"] == doc["truth"]
+    assert written["run"]["samples"]["/imu/data"] == 9529  # tiny_run's (the graph test)
+    assert yaml.safe_load((out / "status.yaml").read_text())["status"] == "completed"
+    report = (out / "report.md").read_text()
+    assert "## Influence of the lab errors" in report and "(uut_motion.png)" in report
+    with pytest.raises(RunError, match="exists"):  # a run directory is never reused
+        run_case("ideal", DATA / "tiny.yaml", out, quick=False, engine="process")

@@ -1,17 +1,20 @@
 """Monte Carlo over a scenario (issue 7 "Beyond the paper"): N runs through the node graph,
 each with its own seed for the noisy sensor and, drawn from the same seed, random lab errors
 within their specified bounds; the distribution of every estimated parameter's error.
+Each run goes through the in-process study engine (labtwin_cli.engine, `--engine process`,
+the command's default: the graph's results to the last bit, without DDS) or the graph.
 
 The runs are spread by dask.distributed (pure-Python wheels, no daemon, the same API on a
 local cluster of this machine's cores and on a user's cluster given its scheduler address;
-Ray would bring a large native runtime for what is here a map over independent runs). Each
-run is a `labtwin run` with its own ROS domain (spawn.DomainLease). A run's outcome depends
+Ray would bring a large native runtime for what is here a map over independent runs). A
+graph run is a `labtwin run` with its own ROS domain (spawn.DomainLease). A run's outcome depends
 only on its seed, and the results are gathered by run index, so the statistics are the same
 however many workers there are.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -37,25 +40,46 @@ def draw_lab_errors(seed: int) -> dict[str, object]:
     return out
 
 
-def run_one(scenario: str, out: str, seed: int, lab_errors: bool,
-            calibration: dict[str, str] | None = None) -> dict:
-    """One run (on a dask worker): its error block and the lab errors it was given."""
-    from labtwin_cli.runner import run
+ENGINES = ("process", "graph")  # labtwin_cli.engine in the worker's process, or `labtwin run`
 
+
+def run_one(scenario: str, out: str, seed: int, lab_errors: bool,
+            calibration: dict[str, str] | None = None, engine: str = "graph") -> dict:
+    """One run (on a dask worker): its error block and the lab errors it was given.
+    `engine`: the in-process study engine (labtwin_cli.engine, its run directory written
+    as a graph run's) or the node graph."""
     drawn = draw_lab_errors(seed) if lab_errors else {}
     overrides = {"turntable_node": {k: repr(v) for k, v in drawn.items()}}
     if calibration:
         overrides["calibration_node"] = dict(calibration)
-    doc = run(Path(scenario), Path(out), seed=seed, overrides=overrides)
+    doc = run_with(engine, Path(scenario), Path(out), seed=seed, overrides=overrides)
     if "error" not in doc:
         raise RuntimeError(f"run {out}: the bag holds no injected errors to compare with")
     return {"seed": seed, "lab_errors": drawn, "error": doc["error"]}
 
 
+def run_with(engine: str, scenario: Path, out: Path, seed: int | None = None,
+             overrides: dict[str, dict[str, str]] | None = None,
+             augment: Callable[[dict], None] | None = None) -> dict:
+    """One run of `scenario` into `out` by `engine` (ENGINES), as runner.run's arguments."""
+    if engine == "graph":
+        from labtwin_cli.runner import run
+
+        seeded = {} if seed is None else {"seed": seed}  # runner.run's own default else
+        return run(scenario, out, overrides=overrides, augment=augment, **seeded)
+    if engine != "process":
+        raise ValueError(f"engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    from labtwin_cli.engine.run import run_scenario
+    from labtwin_cli.engine.run_dir import write_run
+
+    return write_run(out, run_scenario(scenario, seed, overrides), augment)
+
+
 def run_all(scenario: Path, out: Path, runs: int, first_seed: int, lab_errors: bool,
             workers: int, scheduler: str | None,
-            calibration: dict[str, str] | None = None) -> list[dict]:
-    """All runs through dask: a LocalCluster of `workers` processes, or `scheduler`."""
+            calibration: dict[str, str] | None = None, engine: str = "graph") -> list[dict]:
+    """All runs through dask: a LocalCluster of `workers` processes, or `scheduler`; each
+    task one run by `engine` (run_one)."""
     from dask.distributed import Client, LocalCluster
 
     cluster = None if scheduler else LocalCluster(
@@ -63,7 +87,7 @@ def run_all(scenario: Path, out: Path, runs: int, first_seed: int, lab_errors: b
     client = Client(scheduler or cluster)
     try:
         futures = [client.submit(run_one, str(scenario.resolve()), str(out / f"run_{i:04d}"),
-                                 first_seed + i, lab_errors, calibration, pure=False)
+                                 first_seed + i, lab_errors, calibration, engine, pure=False)
                    for i in range(runs)]
         return client.gather(futures)
     finally:

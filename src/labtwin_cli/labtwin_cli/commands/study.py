@@ -2,7 +2,8 @@
 `labtwin study sensitivity`: the schedule check (labtwin_cli.sensitivity), and
 `labtwin study montecarlo`: error statistics over seeded runs (labtwin_cli.montecarlo).
 
-Runs each case's scenario through the node graph (noise-free ideal IMU), computes the
+Runs each case's scenario (noise-free ideal IMU) in the in-process study engine
+(labtwin_cli.engine; `--engine graph`: through the node graph), computes the
 calibration from the true motion recorded in its bag (labtwin_cli.influence) and writes, per
 case, an `influence` block into its results.yaml (same shape as `error`), and for the study
 `influence.csv`, `influence.md` and the Figure 11 analogue `influence.png` (absolute influence
@@ -50,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="folder of the case scenarios (default: the project's)")
     influence.add_argument("--quick", action="store_true",
                            help="short schedules (one turn per rate pose, 1 s static windows)")
+    add_engine_argument(influence)
     monte = sub.add_parser("montecarlo", help="N runs with their own seeds (noisy sensor, "
                            "random lab errors within bounds) spread by dask; error statistics")
     monte.add_argument("scenario", type=Path, help="scenario file")
@@ -62,6 +64,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="the scenario's lab only (no random lab errors)")
     monte.add_argument("--quick", action="store_true", help="short schedules, as for influence")
     monte.add_argument("--out", help="output directory (default runs/montecarlo-<time>)")
+    add_engine_argument(monte)
     check = sub.add_parser("sensitivity", help="schedule check: linearised influence of each "
                            "table and levelling error on each estimate (pure cores)")
     check.add_argument("--schedule", default="six_rate_six_position",
@@ -72,17 +75,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        "(calibration_node.estimate_table_axes; e.g. --schedule axis_compensating)")
 
 
-def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
-    """One case through the graph; its results.yaml gains the `influence` block."""
+def run_case(case: str, scenario: Path, out: Path, quick: bool, engine: str = "graph"
+             ) -> dict:
+    """One case through `engine` (montecarlo.ENGINES: the in-process engine or the graph);
+    its results.yaml gains the `influence` block."""
     from labtwin_cli import influence
-    from labtwin_cli.runner import run
+    from labtwin_cli.montecarlo import run_with
 
     def add_influence(doc: dict) -> None:
         doc["influence"] = influence.influence_block(
             doc, influence.true_motion_calibration(out / "bag", doc))
 
     overrides = {"calibration_node": dict(QUICK)} if quick else None
-    return run(scenario, out, overrides=overrides, augment=add_influence)
+    return run_with(engine, scenario, out, overrides=overrides, augment=add_influence)
+
+
+def add_engine_argument(parser: argparse.ArgumentParser) -> None:
+    """--engine: each run in this process (labtwin_cli.engine) or through the node graph."""
+    parser.add_argument("--engine", choices=("process", "graph"), default="process",
+                        help="process: each run in-process without DDS (the graph's results "
+                        "to the last bit, labtwin_cli.engine; default); graph: each run "
+                        "through the node graph (labtwin run)")
 
 
 def write_tables(rows: dict[str, dict], out: Path) -> None:
@@ -214,7 +227,7 @@ def montecarlo_main(args: argparse.Namespace) -> int:
     try:
         results = montecarlo.run_all(args.scenario, out, args.runs, args.first_seed,
                                      not args.no_lab_errors, args.workers, args.scheduler,
-                                     dict(QUICK) if args.quick else None)
+                                     dict(QUICK) if args.quick else None, args.engine)
     except Exception as exc:  # a run's RunError arrives through dask as itself
         print(f"labtwin study montecarlo: FAILED: {exc}", file=sys.stderr)
         return 1
@@ -260,7 +273,8 @@ def main(args: argparse.Namespace) -> int:
     for case in cases:
         print(f"study influence: {case} ...", flush=True)
         try:
-            doc = run_case(case, args.scenarios / CASES[case], out / case, args.quick)
+            doc = run_case(case, args.scenarios / CASES[case], out / case, args.quick,
+                           args.engine)
         except (RunError, ParameterError, InfluenceError) as exc:
             print(f"labtwin study: case {case} FAILED: {exc}", file=sys.stderr)
             return 1
