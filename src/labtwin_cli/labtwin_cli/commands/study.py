@@ -18,6 +18,9 @@ import csv
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 
 import yaml
@@ -254,6 +257,30 @@ def montecarlo_main(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextmanager
+def case_runs(cases: list[str], args: argparse.Namespace, out: Path
+              ) -> Iterator[list[tuple[str, Callable[[], dict]]]]:
+    """(case, its results document when called) in case order. In-process engine runs go
+    side by side, one per core (each case is independent); graph runs one after the other
+    in this thread, each when asked for (five processes each already)."""
+    def case_run(case: str) -> tuple:
+        return (case, args.scenarios / CASES[case], out / case, args.quick, args.engine)
+
+    workers = min(len(cases), len(os.sched_getaffinity(0)))
+    if args.engine != "process" or workers < 2:
+        yield [(case, partial(run_case, *case_run(case))) for case in cases]
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [(case, pool.submit(run_case, *case_run(case))) for case in cases]
+        try:
+            yield [(case, future.result) for case, future in futures]
+        finally:
+            for _, future in futures:
+                future.cancel()
+
+
 def main(args: argparse.Namespace) -> int:
     if args.study == "sensitivity":
         return sensitivity_main(args)
@@ -270,15 +297,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"labtwin study: no scenario for {missing} in {args.scenarios}", file=sys.stderr)
         return 2
     rows = {}
-    for case in cases:
-        print(f"study influence: {case} ...", flush=True)
-        try:
-            doc = run_case(case, args.scenarios / CASES[case], out / case, args.quick,
-                           args.engine)
-        except (RunError, ParameterError, InfluenceError) as exc:
-            print(f"labtwin study: case {case} FAILED: {exc}", file=sys.stderr)
-            return 1
-        rows[case] = doc["influence"]
+    with case_runs(cases, args, out) as runs:
+        for case, result in runs:
+            print(f"study influence: {case} ...", flush=True)
+            try:
+                rows[case] = result()["influence"]
+            except (RunError, ParameterError, InfluenceError) as exc:
+                print(f"labtwin study: case {case} FAILED: {exc}", file=sys.stderr)
+                return 1
     write_tables(rows, out)
     plot(rows, out / "influence.png")
     (out / "report.md").write_text((out / "influence.md").read_text() + "\nPer case: "
