@@ -2,7 +2,8 @@
 `labtwin study sensitivity`: the schedule check (labtwin_cli.sensitivity), and
 `labtwin study montecarlo`: error statistics over seeded runs (labtwin_cli.montecarlo).
 
-Runs each case's scenario through the node graph (noise-free ideal IMU), computes the
+Runs each case's scenario (noise-free ideal IMU) in the in-process study engine
+(labtwin_cli.engine; `--engine graph`: through the node graph), computes the
 calibration from the true motion recorded in its bag (labtwin_cli.influence) and writes, per
 case, an `influence` block into its results.yaml (same shape as `error`), and for the study
 `influence.csv`, `influence.md` and the Figure 11 analogue `influence.png` (absolute influence
@@ -17,6 +18,9 @@ import csv
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 
 import yaml
@@ -50,6 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="folder of the case scenarios (default: the project's)")
     influence.add_argument("--quick", action="store_true",
                            help="short schedules (one turn per rate pose, 1 s static windows)")
+    add_engine_argument(influence)
     monte = sub.add_parser("montecarlo", help="N runs with their own seeds (noisy sensor, "
                            "random lab errors within bounds) spread by dask; error statistics")
     monte.add_argument("scenario", type=Path, help="scenario file")
@@ -62,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="the scenario's lab only (no random lab errors)")
     monte.add_argument("--quick", action="store_true", help="short schedules, as for influence")
     monte.add_argument("--out", help="output directory (default runs/montecarlo-<time>)")
+    add_engine_argument(monte)
     check = sub.add_parser("sensitivity", help="schedule check: linearised influence of each "
                            "table and levelling error on each estimate (pure cores)")
     check.add_argument("--schedule", default="six_rate_six_position",
@@ -72,17 +78,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        "(calibration_node.estimate_table_axes; e.g. --schedule axis_compensating)")
 
 
-def run_case(case: str, scenario: Path, out: Path, quick: bool) -> dict:
-    """One case through the graph; its results.yaml gains the `influence` block."""
+def run_case(case: str, scenario: Path, out: Path, quick: bool, engine: str = "graph"
+             ) -> dict:
+    """One case through `engine` (montecarlo.ENGINES: the in-process engine or the graph);
+    its results.yaml gains the `influence` block."""
     from labtwin_cli import influence
-    from labtwin_cli.runner import run
+    from labtwin_cli.montecarlo import run_with
 
     def add_influence(doc: dict) -> None:
         doc["influence"] = influence.influence_block(
             doc, influence.true_motion_calibration(out / "bag", doc))
 
     overrides = {"calibration_node": dict(QUICK)} if quick else None
-    return run(scenario, out, overrides=overrides, augment=add_influence)
+    return run_with(engine, scenario, out, overrides=overrides, augment=add_influence)
+
+
+def add_engine_argument(parser: argparse.ArgumentParser) -> None:
+    """--engine: each run in this process (labtwin_cli.engine) or through the node graph."""
+    parser.add_argument("--engine", choices=("process", "graph"), default="process",
+                        help="process: each run in-process without DDS (the graph's results "
+                        "to the last bit, labtwin_cli.engine; default); graph: each run "
+                        "through the node graph (labtwin run)")
 
 
 def write_tables(rows: dict[str, dict], out: Path) -> None:
@@ -214,7 +230,7 @@ def montecarlo_main(args: argparse.Namespace) -> int:
     try:
         results = montecarlo.run_all(args.scenario, out, args.runs, args.first_seed,
                                      not args.no_lab_errors, args.workers, args.scheduler,
-                                     dict(QUICK) if args.quick else None)
+                                     dict(QUICK) if args.quick else None, args.engine)
     except Exception as exc:  # a run's RunError arrives through dask as itself
         print(f"labtwin study montecarlo: FAILED: {exc}", file=sys.stderr)
         return 1
@@ -241,6 +257,30 @@ def montecarlo_main(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextmanager
+def case_runs(cases: list[str], args: argparse.Namespace, out: Path
+              ) -> Iterator[list[tuple[str, Callable[[], dict]]]]:
+    """(case, its results document when called) in case order. In-process engine runs go
+    side by side, one per core (each case is independent); graph runs one after the other
+    in this thread, each when asked for (five processes each already)."""
+    def case_run(case: str) -> tuple:
+        return (case, args.scenarios / CASES[case], out / case, args.quick, args.engine)
+
+    workers = min(len(cases), len(os.sched_getaffinity(0)))
+    if args.engine != "process" or workers < 2:
+        yield [(case, partial(run_case, *case_run(case))) for case in cases]
+        return
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [(case, pool.submit(run_case, *case_run(case))) for case in cases]
+        try:
+            yield [(case, future.result) for case, future in futures]
+        finally:
+            for _, future in futures:
+                future.cancel()
+
+
 def main(args: argparse.Namespace) -> int:
     if args.study == "sensitivity":
         return sensitivity_main(args)
@@ -257,14 +297,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"labtwin study: no scenario for {missing} in {args.scenarios}", file=sys.stderr)
         return 2
     rows = {}
-    for case in cases:
-        print(f"study influence: {case} ...", flush=True)
-        try:
-            doc = run_case(case, args.scenarios / CASES[case], out / case, args.quick)
-        except (RunError, ParameterError, InfluenceError) as exc:
-            print(f"labtwin study: case {case} FAILED: {exc}", file=sys.stderr)
-            return 1
-        rows[case] = doc["influence"]
+    with case_runs(cases, args, out) as runs:
+        for case, result in runs:
+            print(f"study influence: {case} ...", flush=True)
+            try:
+                rows[case] = result()["influence"]
+            except (RunError, ParameterError, InfluenceError) as exc:
+                print(f"labtwin study: case {case} FAILED: {exc}", file=sys.stderr)
+                return 1
     write_tables(rows, out)
     plot(rows, out / "influence.png")
     (out / "report.md").write_text((out / "influence.md").read_text() + "\nPer case: "
