@@ -3,6 +3,7 @@ project(lab_interfaces)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(action_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 
@@ -18,7 +19,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SpinAxis.srv"
   "srv/StopAxes.srv"
   "srv/GetAxesStatus.srv"
-  DEPENDENCIES builtin_interfaces std_msgs
+  "action/RunCalibration.action"
+  DEPENDENCIES action_msgs builtin_interfaces std_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -3,12 +3,13 @@
 <package format="3">
   <name>lab_interfaces</name>
   <version>0.1.0</version>
-  <description>Messages and services of the labtwin inertial-lab digital twin (batched sample streams, turntable services, calibration results).</description>
+  <description>Messages and services of the labtwin inertial-lab digital twin (batched sample streams, turntable services, calibration results, the calibration action).</description>
   <maintainer email="labtwin@example.org">labtwin</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <depend>action_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>

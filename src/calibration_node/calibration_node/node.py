@@ -10,6 +10,9 @@ at wall time the same code drives a real table and a real IMU.
 Step sequencing (command index, settle detection, window, timeout, gap refusal) is the pure
 `sequencer.Sequencer`, which the offline replay (`offline.py`) drives from a bag; this node
 only turns its events into table commands, progress, flow credit and the result.
+
+With `autostart: false` it runs no schedule of its own but serves goals on the
+/calibration/run action, one at a time, a new sequencer each (run_action).
 """
 
 from __future__ import annotations
@@ -22,13 +25,14 @@ from rclpy.qos import QoSProfile, qos_policy_name_from_kind
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
-from calibration_node import procedure
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
 from calibration_node.result_message import result_message
-from calibration_node.run_report import run_block
+from calibration_node.run_action import RunAction, RunEnd
+from calibration_node.run_report import online_document
 from calibration_node.schema import SCHEMA, credit_window_samples
-from calibration_node.sequencer import STREAMS, Event
+from calibration_node.sequencer import Event
 from calibration_node.sequencer_setup import sequencer_from_params
+from calibration_node.startup_check import STREAM_TYPES, recorder_timeout, stream_problem
 from calibration_node.table_call import call_chain
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from labtwin import log_lines, results_schema
@@ -44,16 +48,15 @@ from labtwin.table_client import TableClient, move_request, spin_request
 from labtwin.topics import (
     CALIBRATION_PROGRESS,
     CALIBRATION_RESULT,
+    CALIBRATION_RUN,
     FLOW_CREDIT,
     IMU_DATA,
     JOINT_STATES,
     RECORDER_STATUS,
-    TOPIC_TYPES,
 )
 
 WALL_ADVANCE_S = 0.02  # at wall time the samples are taken in every 20 ms
 WALL_ADVANCE_SAMPLES = 2000  # ... or once this many wait
-STREAM_TYPES = {topic: TOPIC_TYPES[topic] for topic in STREAMS}
 
 
 class CalibrationNode(Node):
@@ -65,12 +68,8 @@ class CalibrationNode(Node):
         self.done: Future = Future()
         self.rate_hz = self.p["sample_rate_hz"]  # the twin's clock (lockstep credit only)
         self.lockstep = bool(self.p["use_sim_time"])
-        self.seq = sequencer_from_params(self.p)
-        self.steps: list[Step] = self.seq.steps
-        # The clock may run ahead by at most one averaging window: a command must never be
-        # due at a sample that has already been produced.
-        self.window = credit_window_samples(self.p, self.steps)
-        check_window_fits_queue(self.get_name(), self.window, self.p["sample_topic_depth"])
+        self.hold = 0  # lockstep: the clock is held below it while a window is open
+        self.prepare(self.p)
         self.depth = self.p["sample_topic_depth"]
         self.stream_qos: dict[str, QoSProfile] = {}  # topic -> the subscription's QoS
         self.qos_events: dict[str, str] = {}  # topic -> incompatible policy DDS reported
@@ -80,13 +79,14 @@ class CalibrationNode(Node):
         self.pub_result = self.create_publisher(CalibrationResult, CALIBRATION_RESULT,
                                                 rc.latched_qos())
         self.table = TableClient(self)
-        self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
+        self.commands_in_flight = 0  # table commands not answered yet (table_call)
         self.started_schedule = False
+        self.collecting = self.p["autostart"]  # samples go to the sequencer
+        self.serving: RunAction | None = None  # autostart false: once the table and IMU are
+        self.ending: RunEnd | None = None  # a goal's run is ending: the table stops
         self.failed = False
         self.failure = ""  # why the calibration failed (also on /calibration/result)
         self.credit = 0
-        self.hold = 0  # lockstep: the clock is held below it while a window is open
-        self.window_step: Step | None = None
         self.newest = dict.fromkeys(STREAM_TYPES, -1)  # lockstep: newest sample index
         self.next_check = 0  # lockstep: processed count at which to advance next
         self.arrived = dict.fromkeys(STREAM_TYPES, 0)
@@ -105,6 +105,18 @@ class CalibrationNode(Node):
         if not self.lockstep:
             rc.steady_timer(self, WALL_ADVANCE_S, self.advance)
         Diagnostics(self, self.diagnostics)
+
+    def prepare(self, p: dict) -> None:
+        """The run of parameters `p` (the node's own, or a goal's): its sequencer and credit
+        window; ParameterError (one line) when its schedule cannot run."""
+        seq = sequencer_from_params(p)
+        # The clock may run ahead by at most one averaging window: a command must never be
+        # due at a sample that has already been produced.
+        window = credit_window_samples(p, seq.steps)
+        check_window_fits_queue(self.get_name(), window, p["sample_topic_depth"])
+        self.run_p, self.seq, self.steps, self.window = p, seq, seq.steps, window
+        self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
+        self.window_step: Step | None = None
 
     def diagnostics(self) -> Report:
         """Phase and pose, per stream what its stamps say (rate, lost, gaps, duplicates,
@@ -134,10 +146,15 @@ class CalibrationNode(Node):
 
     @property
     def phase(self) -> str:
-        """startup, then the sequencer's (command, settle, window, done), or failed."""
+        """startup, then the sequencer's (command, settle, window, done), or failed; serving
+        goals: idle between them, stopping at the end of each."""
         if self.failed:
             return "failed"
-        return self.seq.phase if self.started_schedule else "startup"
+        if self.ending is not None:
+            return "stopping"
+        if not self.started_schedule:
+            return "idle" if self.serving else "startup"
+        return self.seq.phase
 
     # --- startup ------------------------------------------------------------------------------
     def subscribe(self) -> None:
@@ -157,7 +174,7 @@ class CalibrationNode(Node):
         if self.started_schedule:
             return
         missing = [f"service {name}" for name in self.table.missing()]
-        missing += [problem for t in STREAM_TYPES if (problem := self.stream_problem(t))]
+        missing += [problem for t in STREAM_TYPES if (problem := stream_problem(self, t))]
         if missing:
             if time.monotonic() - self.started > self.p["startup_timeout_s"]:
                 self.fail(f"timed out after {self.p['startup_timeout_s']} s waiting for "
@@ -168,9 +185,13 @@ class CalibrationNode(Node):
         if not self.recorder_ready():
             return
         self.startup_timer.cancel()
-        self.started_schedule = True
         self.grant(0)
-        self.start_step()
+        if self.p["autostart"]:
+            self.started_schedule = True
+            self.start_step()
+        else:
+            self.serving = RunAction(self)
+            self.get_logger().info(f"ready: waiting for goals on {CALIBRATION_RUN}")
 
     def recorder_ready(self) -> bool:
         """Whether the first command may go with `wait_for_recorder` (labtwin run sets it):
@@ -191,52 +212,11 @@ class CalibrationNode(Node):
         if self.recorder_since is None:
             self.recorder_since = time.monotonic()
         elif time.monotonic() - self.recorder_since > self.p["recorder_timeout_s"]:
-            self.fail(self.recorder_timeout(written, streams, unheard))
+            self.fail(recorder_timeout(self.p, written, streams, unheard))
         return False
-
-    def recorder_timeout(self, written: set[str], streams: bool, unheard: list[str]) -> str:
-        waited = f"timed out after {self.p['recorder_timeout_s']} s waiting for the recorder"
-        if not streams:
-            missing = ", ".join(t for t in STREAM_TYPES if t not in written)
-            return (f"{waited} to write {missing} ({RECORDER_STATUS}: "
-                    + (f"it has written {', '.join(sorted(written))}" if written else
-                       "no status from a recorder") + "): the bag would miss the start")
-        return (f"{waited} to subscribe to {', '.join(unheard)}: the bag would miss the "
-                "calibration's progress and result")
 
     def on_recorder(self, msg: RecorderStatus) -> None:
         self.recorder_streams = list(msg.streams)
-
-    def expected_qos(self, topic: str) -> QoSProfile | None:
-        """The QoS a publisher must be compatible with (None: auto adapts to any)."""
-        if self.p["stream_qos"] == "auto":
-            return self.stream_qos.get(topic)
-        return rc.named_qos(self.p["stream_qos"], self.depth)
-
-    def stream_problem(self, topic: str) -> str | None:
-        """None if `topic` has a publisher this node can match, else what is wrong with it:
-        no publisher, or only publishers of another type or incompatible QoS (named)."""
-        expected_qos = self.expected_qos(topic)
-        expected = STREAM_TYPES[topic] + (f" with QoS {rc.qos_text(expected_qos)}"
-                                          if expected_qos is not None else " (any QoS)")
-        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))  # remaps
-        bad = []
-        for info in infos:
-            why = (None if expected_qos is None
-                   else rc.incompatibility(info.qos_profile, expected_qos))
-            if info.topic_type != STREAM_TYPES[topic]:
-                why = f"type {info.topic_type}"
-            if why is None:
-                return None
-            offered = info.qos_profile  # discovery carries no history / depth
-            bad.append(f"node '{info.node_namespace.rstrip('/')}/{info.node_name}' offers "
-                       f"{offered.reliability.name}, {offered.durability.name} ({why})")
-        if not infos:
-            return f"topic {topic} (no publisher; expected {expected})"
-        event = self.qos_events.get(topic)
-        return (f"topic {topic} (publisher(s) with incompatible QoS: {'; '.join(bad)}; "
-                f"expected {expected}" + (f"; DDS reports incompatible {event}" if event
-                                          else "") + ")")
 
     def on_incompatible(self, topic: str, status: object) -> None:
         """DDS found a publisher on `topic` whose QoS cannot match ours: say so at once."""
@@ -249,7 +229,7 @@ class CalibrationNode(Node):
         """Wall-clock watchdog: data must keep coming while a pose settles or averages."""
         done, since = self.last_progress
         arrived = sum(self.arrived.values())
-        if arrived != done or self.phase not in ("settle", "window"):
+        if arrived != done or self.phase not in ("settle", "window", "stopping"):
             self.last_progress = (arrived, time.monotonic())
         elif time.monotonic() - since > self.p["stall_timeout_s"]:
             self.fail(f"no data for {self.p['stall_timeout_s']} s on "
@@ -271,14 +251,17 @@ class CalibrationNode(Node):
             return
         stamp = header_stamp_ns(raw)
         self.arrived[topic] += 1
+        if self.ending is not None and topic == JOINT_STATES:
+            self.ending.on_joints(stamp, raw)
         if self.lockstep:
-            self.seq.add(topic, stamp, raw)
+            if self.collecting:
+                self.seq.add(topic, stamp, raw)
             index = sample_index(stamp, self.rate_hz)
             if index > self.newest[topic]:
                 self.newest[topic] = index
                 if self.processed() >= self.next_check:
                     self.advance()
-        else:
+        elif self.collecting:
             self.seq.add(topic, stamp, raw, time.time_ns())
             self.waiting += 1
             if self.waiting >= WALL_ADVANCE_SAMPLES:
@@ -292,8 +275,9 @@ class CalibrationNode(Node):
         if self.failed or not self.started_schedule:
             return
         self.waiting = 0
-        self.on_events(self.seq.advance())
-        if self.lockstep and not self.failed:
+        if self.ending is None:
+            self.on_events(self.seq.advance())
+        if self.lockstep and not self.failed and self.started_schedule:
             self.grant_lockstep()
 
     def on_events(self, events: list[Event]) -> None:
@@ -324,11 +308,11 @@ class CalibrationNode(Node):
         """Credit: a credit window ahead while settling; while a window is open, never past
         the hold (moved on by the slack while the window is still open when all samples
         below it are in); none while a command is in flight."""
-        done, phase = self.processed(), self.seq.phase
+        done, phase = self.processed(), self.phase
         if phase == "window":
             self.hold = lockstep_extend(self.window_step, self.hold, done, self.rate_hz)
             credit = min(done + self.window, self.hold)
-        elif phase == "settle":
+        elif phase in ("settle", "stopping"):  # stopping: until the table is at rest
             credit = done + self.window
         else:
             credit = self.credit
@@ -354,10 +338,11 @@ class CalibrationNode(Node):
 
     def begin_settle(self) -> None:
         """The command acts: in lockstep at the hold (the clock is held there; step 0 at the
-        first sample), at wall time in the joint samples that arrive from now on."""
-        if self.failed:
+        first sample, or of a later goal at the credit where the last one left the clock),
+        at wall time in the joint samples that arrive from now on."""
+        if self.failed or self.ending is not None:
             return
-        if self.lockstep and self.seq.step_index > 0:
+        if self.lockstep and (self.seq.step_index > 0 or self.hold > 0):
             self.seq.command_effective(int(sample_stamp_ns(self.hold, self.rate_hz)) - 1)
             self.grant(self.hold + self.window)
         else:
@@ -376,6 +361,8 @@ class CalibrationNode(Node):
         step, number = self.seq.step, self.seq.step_index + 1
         msg = CalibrationProgress(step=number, steps=len(self.steps), label=step.label,
                                   phase=self.phase)
+        if self.serving is not None:
+            self.serving.feedback(number, len(self.steps), step.label, self.phase)
         if stamp_ns is not None:
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10**9)
         self.pub_progress.publish(msg)
@@ -384,29 +371,61 @@ class CalibrationNode(Node):
               flush=True)
 
     def complete(self) -> None:
-        warnings: list[str] = []
+        if self.serving is not None:  # the goal's results once the table is at rest
+            self.end_run("complete")
+            return
         try:
-            estimates, table = procedure.estimate_from_params(self.seq.poses, warnings,
-                                                              self.p, self.steps)
+            doc, estimates, table, warnings = online_document(self.run_p, self.seq,
+                                                              self.table_requests)
         except UnderdeterminedError as exc:
             self.fail(f"no calibration from the poses averaged: {exc}")
             return
         for line in warnings:
             self.get_logger().error(line)
-        doc = results_schema.calibration(estimates, self.seq.poses, self.seq.origin_ns or 0,
-                                         table)
-        doc["run"] = run_block(self.p, self.seq)
-        results_schema.identify(doc, self.p, self.seq.origin_ns or 0)
-        results_schema.online_run(doc["run"], self.table_requests, warnings,
-                                  complete=len(self.seq.poses) == len(self.steps))
-        if self.p["results_path"]:
-            results_schema.write(doc, self.p["results_path"])
-        self.pub_result.publish(result_message(estimates, table))
+        self.deliver(doc, estimates, table)
         self.table.stop_async().add_done_callback(lambda _f: self._exit(0))
         print("CALIBRATION DONE", flush=True)
 
+    def deliver(self, doc: dict, estimates: dict, table: dict | None) -> str:
+        """results.yaml (at `results_path`, if set) and, with estimates, /calibration/result;
+        the path written ('' = none)."""
+        if self.p["results_path"]:
+            results_schema.write(doc, self.p["results_path"])
+        if estimates:
+            self.pub_result.publish(result_message(estimates, table))
+        return self.p["results_path"]
+
+    # --- goals (autostart false: run_action) -------------------------------------------------
+    def begin_run(self, p: dict) -> list[Step]:
+        """A goal's run with parameters `p`: a new sequencer, then its first command; in
+        lockstep that acts at the credit where the last run left the clock. Its steps."""
+        self.prepare(p)
+        self.collecting = self.started_schedule = True
+        self.hold = self.credit
+        self.start_step()
+        return self.steps
+
+    def end_run(self, status: str, reason: str = "") -> None:
+        """A goal's run ends (complete, cancelled, failed): every axis stops (RunEnd), then
+        the result; a failure while it stops ends it at once."""
+        if self.ending is None:
+            self.collecting = False
+            self.ending = RunEnd(self, status, reason)
+            self.publish_progress()
+            self.advance()  # lockstep: the clock goes on until the table is at rest
+        elif status == "failed":
+            self.ending.give_up(reason)
+
+    def run_over(self) -> None:
+        """After a goal's result: idle until the next one."""
+        self.ending, self.started_schedule = None, False
+
     def fail(self, reason: str) -> None:
         if self.failed:
+            return
+        if self.serving is not None and self.started_schedule:  # the goal fails, not the node
+            self.get_logger().error(f"calibration goal failed: {reason}")
+            self.end_run("failed", reason)
             return
         self.failed = True
         self.failure = reason

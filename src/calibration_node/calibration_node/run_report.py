@@ -1,13 +1,16 @@
 """results.yaml's `run` block of a finished calibration (pure), online and offline alike:
 durations from the run's first stamp, the streams as labtwin.streams judged them (rates,
-jitter, losses) and the IMU clock's drift (docs/results.md)."""
+jitter, losses) and the IMU clock's drift (docs/results.md); and the node's whole document
+(`online_document`)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 
+from calibration_node import procedure
 from calibration_node.sequencer import Sequencer
 from labtwin import results_schema
+from labtwin.estimation import TriadEstimate, UnderdeterminedError
 from labtwin.topics import IMU_DATA, JOINT_STATES
 
 
@@ -31,3 +34,27 @@ def run_block(p: Mapping, seq: Sequencer) -> dict:
         p["schedule_file"] or p["schedule"], p["sample_rate_hz"], seq.seconds(seq.closed_ns),
         stream_report(seq), imu_clock_drift_ppm(seq), seq.retries_used, seq.refusals,
         p["estimate_g_sensitivity"])
+
+
+def online_document(p: Mapping, seq: Sequencer, table_requests: Mapping[str, int],
+                    cancelled: str = "") -> tuple[dict, dict[str, TriadEstimate], dict | None,
+                                                  list[str]]:
+    """results.yaml of the node's run: (document, estimates, `table` block, warnings).
+    UnderdeterminedError when the poses averaged give no estimate, unless the run was
+    `cancelled` (its reason, first of the warnings): then the poses alone."""
+    warnings = [cancelled] if cancelled else []
+    try:
+        estimates, table = procedure.estimate_from_params(seq.poses, warnings, p, seq.steps)
+    except UnderdeterminedError as exc:
+        if not cancelled:
+            raise
+        estimates, table = {}, None
+        warnings.append(f"no estimate from the poses averaged: {exc}")
+    origin = seq.origin_ns or 0
+    doc = results_schema.calibration(estimates, seq.poses, origin, table)
+    doc["run"] = run_block(p, seq)
+    results_schema.identify(doc, p, origin)
+    results_schema.online_run(doc["run"], table_requests, warnings,
+                              complete=len(seq.poses) == len(seq.steps),
+                              cancelled=bool(cancelled))
+    return doc, estimates, table, warnings

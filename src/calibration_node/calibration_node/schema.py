@@ -14,6 +14,9 @@ SCHEMA = {
     "schedule": Param("str", "six_rate_six_position", "built-in pose schedule",
                       choices=BUILTIN_SCHEDULES),
     "schedule_file": Param("str", "", "pose schedule YAML file ('' = the built-in `schedule`)"),
+    "autostart": Param("bool", True, "run the schedule once at start-up and exit (false: "
+                       "wait for goals on the /calibration/run action, one at a time; "
+                       "docs/calibration-action.md)"),
     "estimate_g_sensitivity": Param("bool", False, "also estimate the gyro g-sensitivity "
                                     "(9 more unknowns; the schedule must excite it)"),
     "estimate_table_axes": Param("bool", False, "also estimate the table's three "

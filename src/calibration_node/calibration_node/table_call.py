@@ -1,7 +1,8 @@
 """The calibration node's table commands: each one a labtwin.table_command.TableCommand
 (takes effect exactly once) whose limits are the node's parameters, whose every send is
 counted into `table_requests` (results.yaml run.table_requests) and whose failure fails the
-calibration."""
+calibration. The node counts the commands in flight: the end of a goal's run stops the
+table only once none is (run_action.RunEnd)."""
 
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ class TableCall(TableCommand):
         super().__init__(node.table, name, request, p["service_timeout_s"],
                          p["service_retries"], math.radians(p["settle_position_tol_deg"]),
                          math.radians(p["settle_rate_tol_deg_s"]))
+        node.commands_in_flight += 1
         self.start()
 
     def retries(self) -> int:
@@ -41,18 +43,26 @@ class TableCall(TableCommand):
         requests = self.node.table_requests
         requests[self.name] = requests.get(self.name, 0) + 1
 
+    def answered(self) -> None:
+        """One command fewer in flight; an end of run waiting for it stops the table now."""
+        self.node.commands_in_flight -= 1
+        if self.node.ending is not None:
+            self.node.ending.stop_when_idle()
+
     def succeeded(self, _response: Any) -> None:
+        self.answered()
         self.on_success()
 
     def failed(self, error: TableRefused | TableTimeout) -> None:
+        self.answered()
         self.node.fail(str(error))
 
 
 def call_chain(node: CalibrationNode, calls: list[tuple[str, Any]],
                then: Callable[[], None]) -> None:
     """The commands `calls` ((service, request), ...) one after the other, then `then`;
-    nothing more once the calibration has failed."""
-    if node.failed:
+    nothing more once the calibration has failed or its run is ending."""
+    if node.failed or node.ending is not None:
         return
     if not calls:
         then()

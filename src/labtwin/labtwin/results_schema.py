@@ -45,8 +45,10 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("run.sample_rate_hz", "the twin's sample rate"),
     ("run.sim_time_s, run.duration_s", "from the run's first stamp to the last window's "
      "close: a duration, never epoch seconds"),
-    ("run.status", "`ok`, or `partial` (poses missing, warnings, a damaged or truncated bag)"),
-    ("run.warnings", "why the run is `partial`, in order"),
+    ("run.status", "`ok`, or `partial` (poses missing, warnings, a damaged or truncated bag), "
+     "or `cancelled` (a `/calibration/run` goal cancelled: the poses done before the table "
+     "was stopped; [calibration-action.md](calibration-action.md))"),
+    ("run.warnings", "why the run is `partial` or `cancelled`, in order"),
     ("run.scenario, run.seed", "the twin's scenario file and seed (the runner)"),
     ("run.samples", "samples per recorded stream"),
     ("run.lost_samples", "per stream, the samples the stream did not deliver where they "
@@ -186,11 +188,12 @@ def run_block(schedule: str, sample_rate_hz: float, duration_s: float, streams: 
 
 
 def online_run(run: dict, table_requests: Mapping[str, int], warnings: list[str],
-               complete: bool) -> None:
-    """The calibration node's additions: its table requests, `partial` with its warnings."""
+               complete: bool, cancelled: bool = False) -> None:
+    """The calibration node's additions: its table requests, `partial` (or, a goal
+    cancelled, `cancelled`) with its warnings."""
     run["table_requests"] = dict(table_requests)
-    if warnings or not complete:
-        run["status"] = "partial"
+    if warnings or not complete or cancelled:
+        run["status"] = "cancelled" if cancelled else "partial"
         run["warnings"] = warnings
 
 

@@ -12,6 +12,7 @@ IMU_DATA = "/imu/data"
 IMU_INJECTED_ERRORS = "/imu/injected_errors"
 CALIBRATION_PROGRESS = "/calibration/progress"
 CALIBRATION_RESULT = "/calibration/result"
+CALIBRATION_RUN = "/calibration/run"  # lab_interfaces/action/RunCalibration (autostart: false)
 DIAGNOSTICS = "/diagnostics"
 RECORDER_STATUS = "/recorder/status"  # lab_interfaces/RecorderStatus, latched
 SRV_MOVE = "/turntable/move_axes"

@@ -1,0 +1,64 @@
+"""What calibration_node waits for before its first command, named when it does not come: a
+publisher of each stream that it can match (type and QoS, as discovery shows them), and the
+recorder (`wait_for_recorder`)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+from rclpy.qos import QoSProfile
+
+from calibration_node.sequencer import STREAMS
+from labtwin import ros_common as rc
+from labtwin.topics import RECORDER_STATUS, TOPIC_TYPES
+
+if TYPE_CHECKING:
+    from calibration_node.node import CalibrationNode
+
+STREAM_TYPES = {topic: TOPIC_TYPES[topic] for topic in STREAMS}
+
+
+def expected_qos(node: CalibrationNode, topic: str) -> QoSProfile | None:
+    """The QoS a publisher must be compatible with (None: auto adapts to any)."""
+    if node.p["stream_qos"] == "auto":
+        return node.stream_qos.get(topic)
+    return rc.named_qos(node.p["stream_qos"], node.depth)
+
+
+def stream_problem(node: CalibrationNode, topic: str) -> str | None:
+    """None if `topic` has a publisher `node` can match, else what is wrong with it: no
+    publisher, or only publishers of another type or incompatible QoS (named)."""
+    wanted = expected_qos(node, topic)
+    expected = STREAM_TYPES[topic] + (f" with QoS {rc.qos_text(wanted)}"
+                                      if wanted is not None else " (any QoS)")
+    infos = node.get_publishers_info_by_topic(node.resolve_topic_name(topic))  # remaps
+    bad = []
+    for info in infos:
+        why = None if wanted is None else rc.incompatibility(info.qos_profile, wanted)
+        if info.topic_type != STREAM_TYPES[topic]:
+            why = f"type {info.topic_type}"
+        if why is None:
+            return None
+        offered = info.qos_profile  # discovery carries no history / depth
+        bad.append(f"node '{info.node_namespace.rstrip('/')}/{info.node_name}' offers "
+                   f"{offered.reliability.name}, {offered.durability.name} ({why})")
+    if not infos:
+        return f"topic {topic} (no publisher; expected {expected})"
+    event = node.qos_events.get(topic)
+    return (f"topic {topic} (publisher(s) with incompatible QoS: {'; '.join(bad)}; "
+            f"expected {expected}" + (f"; DDS reports incompatible {event}" if event
+                                      else "") + ")")
+
+
+def recorder_timeout(p: Mapping, written: set[str], streams: bool, unheard: list[str]) -> str:
+    """Why the wait for the recorder timed out: what it has not written, or which of the
+    node's topics it has not subscribed to."""
+    waited = f"timed out after {p['recorder_timeout_s']} s waiting for the recorder"
+    if not streams:
+        missing = ", ".join(t for t in STREAM_TYPES if t not in written)
+        return (f"{waited} to write {missing} ({RECORDER_STATUS}: "
+                + (f"it has written {', '.join(sorted(written))}" if written else
+                   "no status from a recorder") + "): the bag would miss the start")
+    return (f"{waited} to subscribe to {', '.join(unheard)}: the bag would miss the "
+            "calibration's progress and result")
