@@ -9,6 +9,11 @@ reason."""
 from __future__ import annotations
 
 import math
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
 
 import pytest
 import yaml
@@ -19,7 +24,15 @@ from sensor_msgs.msg import JointState
 import slowness
 from calibration_node.node import CalibrationNode
 from calibration_node.run_action import feedback_qos
-from harness import FAST_TABLE, IMU_ERRORS, assert_recovers_truth, collect, overrides, table_client
+from harness import (
+    FAST_TABLE,
+    IMU_ERRORS,
+    assert_recovers_truth,
+    collect,
+    overrides,
+    process_env,
+    table_client,
+)
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
 from lab_interfaces.action import RunCalibration
@@ -28,6 +41,8 @@ from labtwin.topics import CALIBRATION_RUN, JOINT_STATES
 from turntable_node.node import TurntableNode
 
 pytestmark = pytest.mark.graph
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "run_calibration_client.py"
 
 # the fewest poses that determine both sensors: four rate poses, four static ones
 SCHEDULE = """steps:
@@ -64,13 +79,21 @@ def twin(ros, tmp_path) -> CalibrationNode:
 
 
 class Goal:
-    """A goal sent from `client` (spun by the harness): its handle, feedback and result."""
+    """A goal sent from `client` (spun by the harness) to `calib`: its handle, feedback and
+    result."""
 
-    def __init__(self, ros, client: ActionClient, **goal) -> None:
+    def __init__(self, ros, client: ActionClient, calib: CalibrationNode, **goal) -> None:
         self.ros, self.feedback = ros, []
-        sent = client.send_goal_async(RunCalibration.Goal(static_window_s=0.25, **goal),
-                                      feedback_callback=lambda m: self.feedback.append(m.feedback))
-        assert ros.spin_until(sent.done, timeout=10.0)
+        for _ in range(3):
+            busy = calib.serving.busy
+            sent = client.send_goal_async(
+                RunCalibration.Goal(static_window_s=0.25, **goal),
+                feedback_callback=lambda m: self.feedback.append(m.feedback))
+            if ros.spin_until(sent.done, timeout=5.0):
+                break
+            # on a loaded host the server's endpoint may match the client's a moment after
+            # the client saw the server: resent only when the server never had the goal
+            assert calib.serving.busy == busy, "the goal was taken, its answer never came"
         self.handle = sent.result()
 
     def phases(self) -> set[tuple[int, str]]:
@@ -121,7 +144,8 @@ def assert_complete(goal: Goal, tmp_path) -> dict:
 
 
 def test_a_goal_runs_a_schedule_to_complete_with_feedback_for_every_step(ros, tmp_path):
-    goal = Goal(ros, action_client(ros, twin(ros, tmp_path)), schedule=SCHEDULE)
+    calib = twin(ros, tmp_path)
+    goal = Goal(ros, action_client(ros, calib), calib, schedule=SCHEDULE)
     assert goal.handle.accepted
     assert_complete(goal, tmp_path)
     window = [f for f in goal.feedback if f.phase == "window"]
@@ -133,7 +157,7 @@ def test_a_cancel_in_a_rate_pose_stops_the_table_and_the_next_goal_completes(ros
     calib = twin(ros, tmp_path)
     joints = collect(ros.nodes[1], JOINT_STATES, JointState)
     client = action_client(ros, calib)
-    goal = Goal(ros, client, schedule=LONG)
+    goal = Goal(ros, client, calib, schedule=LONG)
     goal.wait_for(2, "window")
     assert ros.spin_until(lambda: joints and abs(joints[-1].velocity[1]) > 3.0, timeout=10.0)
     cancel = goal.handle.cancel_goal_async()
@@ -153,15 +177,15 @@ def test_a_cancel_in_a_rate_pose_stops_the_table_and_the_next_goal_completes(ros
     assert doc["run"]["table_requests"]["stop"] == 1
     assert calib.phase == "idle"
     # the node takes the next goal and completes it
-    assert_complete(Goal(ros, client, schedule=SCHEDULE), tmp_path)
+    assert_complete(Goal(ros, client, calib, schedule=SCHEDULE), tmp_path)
 
 
 def test_a_second_goal_is_rejected_while_one_runs_and_a_bad_one_fails(ros, tmp_path):
     calib = twin(ros, tmp_path)
     client = action_client(ros, calib)
-    first = Goal(ros, client, schedule=LONG)
+    first = Goal(ros, client, calib, schedule=LONG)
     assert first.handle.accepted
-    second = Goal(ros, client, schedule=SCHEDULE)
+    second = Goal(ros, client, calib, schedule=SCHEDULE)
     assert not second.handle.accepted
     assert calib.serving.last_rejection.startswith("goal rejected: a calibration is running "
                                                    "(step ")
@@ -169,9 +193,40 @@ def test_a_second_goal_is_rejected_while_one_runs_and_a_bad_one_fails(ros, tmp_p
     first.wait_for(1, "window")
     assert ros.spin_until(first.handle.cancel_goal_async().done, timeout=10.0)
     assert first.result()[1].status == "cancelled"
-    status, result = Goal(ros, client, schedule="six_positon").result()
+    status, result = Goal(ros, client, calib, schedule="six_positon").result()
     assert status == GoalStatus.STATUS_ABORTED
     assert result.status == "failed" and result.poses_done == 0
     assert "did you mean 'six_position'" in result.reason, result.reason
-    status, result = Goal(ros, client, schedule="six_position", rate_turns=-1).result()
+    status, result = Goal(ros, client, calib, schedule="six_position", rate_turns=-1).result()
     assert result.status == "failed" and "rate_turns = -1" in result.reason, result.reason
+
+
+def test_the_example_client_prints_feedback_and_ctrl_c_cancels_the_goal(ros, tmp_path):
+    """examples/run_calibration_client.py as a user runs it, in a process of its own: a
+    feedback line per phase; Ctrl-C in the long rate pose cancels the goal (exit 130)."""
+    calib = twin(ros, tmp_path)
+    action_client(ros, calib)  # the node is ready
+    schedule = tmp_path / "long.yaml"
+    schedule.write_text(LONG)
+    client = subprocess.Popen(
+        [sys.executable, str(EXAMPLE), str(schedule), "--static-window-s", "0.25"],
+        env=process_env(ros), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(client.stdout), daemon=True)
+    reader.start()
+    try:
+        assert ros.spin_until(lambda: client.poll() is not None or any(
+            "window" in ln and "+x rate" in ln for ln in lines), timeout=slowness.scaled(60.0))
+        assert client.poll() is None, lines
+        client.send_signal(signal.SIGINT)
+        assert ros.spin_until(lambda: client.poll() is not None, timeout=30.0), lines
+    finally:
+        if client.poll() is None:
+            client.kill()
+        client.wait()
+        reader.join(timeout=5.0)
+    assert client.returncode == 130, lines
+    assert any(ln.startswith("step   1/8  command") for ln in lines), lines
+    assert "result: cancelled (1 of 8 poses)\n" in lines, lines
+    doc = yaml.safe_load((tmp_path / "results.yaml").read_text())
+    assert doc["run"]["status"] == "cancelled" and len(doc["poses"]) == 1
