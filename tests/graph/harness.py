@@ -30,6 +30,7 @@ from turntable_node.acl_tcp import AclServer  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 DATA = Path(__file__).resolve().parents[1] / "data"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 class Harness:

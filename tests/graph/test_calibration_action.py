@@ -13,7 +13,6 @@ import signal
 import subprocess
 import sys
 import threading
-from pathlib import Path
 
 import pytest
 import yaml
@@ -25,6 +24,7 @@ import slowness
 from calibration_node.node import CalibrationNode
 from calibration_node.run_action import feedback_qos
 from harness import (
+    EXAMPLES,
     FAST_TABLE,
     IMU_ERRORS,
     assert_recovers_truth,
@@ -41,8 +41,7 @@ from labtwin.topics import CALIBRATION_RUN, JOINT_STATES
 from turntable_node.node import TurntableNode
 
 pytestmark = pytest.mark.graph
-
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "run_calibration_client.py"
+EXAMPLE = EXAMPLES / "run_calibration_client.py"
 
 # the fewest poses that determine both sensors: four rate poses, four static ones
 SCHEDULE = """steps:
