@@ -434,6 +434,11 @@ class CalibrationNode(Node):
         self.pub_result.publish(CalibrationResult(success=False, reason=reason))
         self._exit(1)
 
+    def destroy_node(self) -> None:
+        if self.serving is not None:  # a waitable: Node.destroy_node leaves it to its owner
+            self.serving.server.destroy()
+        super().destroy_node()
+
     def _exit(self, code: int) -> None:
         rc.wait_all_acked(self, (self.pub_result, self.pub_credit))
         if not self.done.done():
