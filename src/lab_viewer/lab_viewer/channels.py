@@ -15,6 +15,8 @@ from labtwin.cdr import CdrError, parse_joint_states
 from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.tf_tree import JointTfSerializer, Mount, robot_description, static_transforms
 from labtwin.topics import (
+    CALIBRATION_FEEDBACK,
+    CALIBRATION_FEEDBACK_TYPE,
     CALIBRATION_PROGRESS,
     CALIBRATION_RESULT,
     DERIVED_TOPICS,
@@ -30,16 +32,18 @@ from labtwin.topics import (
 # Per-sample streams, sampled at a viewer's rate (lab_viewer.decimation): topic -> the
 # parameter that sets its rate. /joint_states also makes the /tf sent with it.
 SAMPLED_TOPICS = {JOINT_STATES: "tf_rate_hz", IMU_DATA: "imu_rate_hz"}
-# Forwarded message by message: topic -> latched (sent again to each new subscriber).
-# The calibration action's feedback topic joins here when it exists (issue 27, item 1),
-# with its type in labtwin.topics.
-FORWARDED_TOPICS = {CALIBRATION_PROGRESS: False, DIAGNOSTICS: False, CALIBRATION_RESULT: True}
+# Forwarded message by message: topic -> latched (sent again to each new subscriber); the
+# /calibration/run action's feedback (step, phase, time left) beside the progress.
+FORWARDED_TOPICS = {CALIBRATION_PROGRESS: False, DIAGNOSTICS: False, CALIBRATION_RESULT: True,
+                    CALIBRATION_FEEDBACK: False}
 DERIVED_TYPES = {topic: type_name for topic, type_name, _ in DERIVED_TOPICS}
+DERIVED_TYPES[CALIBRATION_FEEDBACK] = CALIBRATION_FEEDBACK_TYPE  # not recorded: the view's own
 LATCHED_DERIVED = tuple(topic for topic, _, latched in DERIVED_TOPICS if latched)
 
 
 def topic_type(topic: str) -> str:
-    """The ROS type of a topic the view sends, as the bag records it."""
+    """The ROS type of a topic the view sends, as the bag records it (the action's feedback,
+    which the bag does not hold, as ROS 2 publishes it)."""
     return TOPIC_TYPES.get(topic) or DERIVED_TYPES[topic]
 
 

@@ -51,8 +51,23 @@ def typestore() -> Typestore:
     types = {}
     for path in sorted(_interface_dir().glob("*.msg")):
         types.update(get_types_from_msg(path.read_text(), f"{INTERFACE_PACKAGE}/msg/{path.stem}"))
+    for path in sorted((_interface_dir().parent / "action").glob("*.action")):
+        types.update(action_feedback_types(path.read_text(), path.stem))
     store.register(types)
     return store
+
+
+def action_feedback_types(text: str, action: str) -> dict:
+    """An action's feedback as its topic carries it, `<pkg>/action/<action>_FeedbackMessage`
+    (goal_id, feedback), as rosidl generates it; the feedback itself (the .action file's
+    third part) is registered as `<pkg>/msg/<action>_Feedback`: the same CDR, under a name
+    rosbags can write a ros2msg schema for (it names dependencies by msg/ only)."""
+    feedback = text.split("\n---")[2].split("\n", 1)[1]
+    inner = f"{INTERFACE_PACKAGE}/msg/{action}_Feedback"
+    types = get_types_from_msg(feedback, inner)
+    types.update(get_types_from_msg(f"unique_identifier_msgs/UUID goal_id\n{inner} feedback\n",
+                                    f"{INTERFACE_PACKAGE}/action/{action}_FeedbackMessage"))
+    return types
 
 
 # rosbag2's offered QoS of a latched publisher (RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1),

@@ -60,9 +60,14 @@ def wait_all_acked(node: Node, publishers: Sequence[Any], timeout_s: float = ACK
 
 
 def message_class(type_name: str) -> Any:
-    """'sensor_msgs/msg/Imu' -> the rclpy message class."""
+    """'sensor_msgs/msg/Imu' -> the rclpy message class; an action's own messages too
+    ('pkg/action/Name_FeedbackMessage' -> Name.Impl.FeedbackMessage)."""
     package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+    module = importlib.import_module(f"{package}.{kind}")
+    if kind == "action" and not hasattr(module, name):
+        action, part = name.split("_", 1)
+        return getattr(getattr(module, action).Impl, part)
+    return getattr(module, name)
 
 
 def stream_qos(depth: int) -> QoSProfile:

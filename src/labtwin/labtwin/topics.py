@@ -13,6 +13,9 @@ IMU_INJECTED_ERRORS = "/imu/injected_errors"
 CALIBRATION_PROGRESS = "/calibration/progress"
 CALIBRATION_RESULT = "/calibration/result"
 CALIBRATION_RUN = "/calibration/run"  # lab_interfaces/action/RunCalibration (autostart: false)
+# the action's feedback as ROS 2 publishes it (what a live view forwards)
+CALIBRATION_FEEDBACK = f"{CALIBRATION_RUN}/_action/feedback"
+CALIBRATION_FEEDBACK_TYPE = "lab_interfaces/action/RunCalibration_FeedbackMessage"
 DIAGNOSTICS = "/diagnostics"
 RECORDER_STATUS = "/recorder/status"  # lab_interfaces/RecorderStatus, latched
 SRV_MOVE = "/turntable/move_axes"
