@@ -17,14 +17,19 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 import yaml  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
+import slowness  # noqa: E402
+from calibration_node.run_action import feedback_qos  # noqa: E402
+from lab_interfaces.action import RunCalibration  # noqa: E402
 from lab_interfaces.msg import SampleBatch  # noqa: E402
 from labtwin import ros_common as rc  # noqa: E402
 from labtwin.estimation import BLOCKS, SENSORS  # noqa: E402
 from labtwin.table_client import TableClient  # noqa: E402
+from labtwin.topics import CALIBRATION_RUN  # noqa: E402
 from labtwin_cli.spawn import DomainLease, executable, nest  # noqa: E402
 from turntable_node.acl_tcp import AclServer  # noqa: E402
 
@@ -233,3 +238,48 @@ def driver_params(server: AclServer, **extra: object) -> dict:
     """acutrol_driver parameters for the emulator `server` (the `emulator` fixture)."""
     return {"resource": f"TCPIP0::127.0.0.1::{server.port}::SOCKET", "reply_timeout_s": 0.3,
             "reconnect_backoff_s": [0.1, 0.4], "stop_timeout_s": 3.0, "seed": 7, **extra}
+
+
+# --- the /calibration/run action from a test ------------------------------------------------
+class Goal:
+    """A goal sent from `client` (spun by the harness) to `calib`: its handle, feedback and
+    result."""
+
+    def __init__(self, ros, client: ActionClient, calib, **goal) -> None:
+        self.ros, self.feedback = ros, []
+        for _ in range(3):
+            busy = calib.serving.busy
+            sent = client.send_goal_async(
+                RunCalibration.Goal(static_window_s=0.25, **goal),
+                feedback_callback=lambda m: self.feedback.append(m.feedback))
+            if ros.spin_until(sent.done, timeout=5.0):
+                break
+            # on a loaded host the server's endpoint may match the client's a moment after
+            # the client saw the server: resent only when the server never had the goal
+            assert calib.serving.busy == busy, "the goal was taken, its answer never came"
+        self.handle = sent.result()
+
+    def phases(self) -> set[tuple[int, str]]:
+        return {(f.step, f.phase) for f in self.feedback}
+
+    def wait_for(self, step: int, phase: str) -> None:
+        assert self.ros.spin_until(lambda: (step, phase) in self.phases(), timeout=60.0), \
+            self.feedback[-1:]
+
+    def result(self):
+        """(GoalStatus, RunCalibration.Result), bounded by the node's own watchdogs."""
+        future = self.handle.get_result_async()
+        assert self.ros.spin_until(future.done, timeout=slowness.scaled(120.0))
+        response = future.result()
+        return response.status, response.result
+
+
+def action_client(ros, calib) -> ActionClient:
+    """A client of /calibration/run; the server exists once the node is ready. Ready on
+    both sides: the client sees the server, and the server sees the client's goal service
+    client (else the first goal's answer can be sent before it reaches the client)."""
+    client = ActionClient(ros.node("client"), RunCalibration, CALIBRATION_RUN,
+                          feedback_sub_qos_profile=feedback_qos())
+    assert ros.spin_until(lambda: client.server_is_ready() and calib.count_clients(
+        f"{CALIBRATION_RUN}/_action/send_goal") > 0, timeout=30.0)
+    return client

@@ -17,16 +17,16 @@ import threading
 import pytest
 import yaml
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from sensor_msgs.msg import JointState
 
 import slowness
 from calibration_node.node import CalibrationNode
-from calibration_node.run_action import feedback_qos
 from harness import (
     EXAMPLES,
     FAST_TABLE,
     IMU_ERRORS,
+    Goal,
+    action_client,
     assert_recovers_truth,
     collect,
     overrides,
@@ -35,9 +35,8 @@ from harness import (
 )
 from imu_node.node import ImuNode
 from lab_env_node.node import LabEnvNode
-from lab_interfaces.action import RunCalibration
 from labtwin.table_client import at_rest
-from labtwin.topics import CALIBRATION_RUN, JOINT_STATES
+from labtwin.topics import JOINT_STATES
 from turntable_node.node import TurntableNode
 
 pytestmark = pytest.mark.graph
@@ -75,50 +74,6 @@ def twin(ros, tmp_path) -> CalibrationNode:
                      "consumers": ["calibration_node"]}))):
         ros.add(node)
     return calib
-
-
-class Goal:
-    """A goal sent from `client` (spun by the harness) to `calib`: its handle, feedback and
-    result."""
-
-    def __init__(self, ros, client: ActionClient, calib: CalibrationNode, **goal) -> None:
-        self.ros, self.feedback = ros, []
-        for _ in range(3):
-            busy = calib.serving.busy
-            sent = client.send_goal_async(
-                RunCalibration.Goal(static_window_s=0.25, **goal),
-                feedback_callback=lambda m: self.feedback.append(m.feedback))
-            if ros.spin_until(sent.done, timeout=5.0):
-                break
-            # on a loaded host the server's endpoint may match the client's a moment after
-            # the client saw the server: resent only when the server never had the goal
-            assert calib.serving.busy == busy, "the goal was taken, its answer never came"
-        self.handle = sent.result()
-
-    def phases(self) -> set[tuple[int, str]]:
-        return {(f.step, f.phase) for f in self.feedback}
-
-    def wait_for(self, step: int, phase: str) -> None:
-        assert self.ros.spin_until(lambda: (step, phase) in self.phases(), timeout=60.0), \
-            self.feedback[-1:]
-
-    def result(self):
-        """(GoalStatus, RunCalibration.Result), bounded by the node's own watchdogs."""
-        future = self.handle.get_result_async()
-        assert self.ros.spin_until(future.done, timeout=slowness.scaled(120.0))
-        response = future.result()
-        return response.status, response.result
-
-
-def action_client(ros, calib: CalibrationNode) -> ActionClient:
-    """A client of /calibration/run; the server exists once the node is ready. Ready on
-    both sides: the client sees the server, and the server sees the client's goal service
-    client (else the first goal's answer can be sent before it reaches the client)."""
-    client = ActionClient(ros.node("client"), RunCalibration, CALIBRATION_RUN,
-                          feedback_sub_qos_profile=feedback_qos())
-    assert ros.spin_until(lambda: client.server_is_ready() and calib.count_clients(
-        f"{CALIBRATION_RUN}/_action/send_goal") > 0, timeout=30.0)
-    return client
 
 
 def assert_complete(goal: Goal, tmp_path) -> dict:
