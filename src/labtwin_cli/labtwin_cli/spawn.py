@@ -106,7 +106,10 @@ def batch_scheduling() -> None:
         pass
 
 
-def _child_setup(batch: bool) -> Callable[[], None]:
+VIEWER_NICE = 10  # the live view yields the CPU to the graph: ~1/10 of a node's share
+
+
+def _child_setup(batch: bool, nice: int = 0) -> Callable[[], None]:
     def setup() -> None:
         # SIGINT / SIGTERM stay blocked (Launch.start holds them) through the node's python
         # start-up, which could lose one (labtwin.early_signals): its package's import
@@ -118,6 +121,8 @@ def _child_setup(batch: bool) -> Callable[[], None]:
         _die_with_parent()
         if batch:
             batch_scheduling()
+        if nice:  # a watcher, not a part of the run (the viewer): it must not slow it
+            os.nice(nice)
     return setup
 
 
@@ -203,7 +208,8 @@ class Launch:
             popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env,
                                      start_new_session=True,  # Ctrl-C reaches the runner only
                                      pass_fds=self.hold_fds,
-                                     preexec_fn=_child_setup(self.batch))
+                                     preexec_fn=_child_setup(
+                                         self.batch, VIEWER_NICE if node == VIEWER[2] else 0))
             procs.append(Proc(node, popen, log, log_path))
 
     def ros_args(self, node: str, extra: Path) -> list[str]:
