@@ -66,3 +66,59 @@ def test_the_statistics_do_not_depend_on_the_number_of_workers(tmp_path, capsys)
     stats = docs[0]["statistics"]
     assert np.all(np.array(stats["gyro"]["bias"]["std"]) > 0.0)  # noise and lab errors vary
     assert main(["study", "montecarlo", str(tmp_path / "missing.yaml")]) == 2
+
+
+@pytest.fixture
+def dask_cluster(tmp_path, host_slowness):
+    """A dask cluster started apart, as on other machines: `dask scheduler` and two
+    `dask worker` processes of this venv on 127.0.0.1; its scheduler's address."""
+    import socket
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from dask.distributed import Client
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    dask = str(Path(sys.executable).parent / "dask")
+    logs = [open(tmp_path / f"dask_{name}.log", "w")  # noqa: SIM115
+            for name in ("scheduler", "worker1", "worker2")]
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], stdout=logs[0], stderr=subprocess.STDOUT)]
+    procs += [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-dashboard"],
+                               stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+              for log in logs[1:]]
+    try:
+        with Client(address, timeout=30 * host_slowness) as client:
+            client.wait_for_workers(2, timeout=60 * host_slowness)
+        yield address
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.wait(timeout=30)
+        for log in logs:
+            log.close()
+
+
+@pytest.mark.graph
+def test_a_cluster_started_apart_gives_the_local_clusters_numbers(tmp_path, dask_cluster):
+    """`--scheduler ADDRESS`: the runs go to a dask cluster started apart (scheduler and two
+    workers as their own processes); the results come back by value, each run's directory is
+    written where --out says (a path the workers share), and the numbers are those of the
+    same seeds on this machine's own LocalCluster."""
+    scenario = str(DATA / "tiny_tactical.yaml")
+    apart, local = tmp_path / "apart", tmp_path / "local"
+    assert main(["study", "montecarlo", scenario, "--runs", "2", "--scheduler", dask_cluster,
+                 "--engine", "process", "--out", str(apart)]) == 0
+    assert main(["study", "montecarlo", scenario, "--runs", "2", "--workers", "1",
+                 "--engine", "process", "--out", str(local)]) == 0
+    docs = [yaml.safe_load((out / "montecarlo.yaml").read_text()) for out in (apart, local)]
+    assert docs[0]["statistics"] == docs[1]["statistics"]
+    for i in (0, 1):
+        run = apart / f"run_{i:04d}"
+        assert yaml.safe_load((run / "results.yaml").read_text())["run"]["seed"] == i
+        assert (run / "report.md").is_file()
