@@ -19,6 +19,8 @@ from lab_viewer.schema import SCHEMA
 from labtwin.bag_source import iter_raw, open_bag
 from labtwin.bag_types import typestore
 from labtwin.topics import (
+    CALIBRATION_FEEDBACK,
+    CALIBRATION_FEEDBACK_TYPE,
     CALIBRATION_PROGRESS,
     CALIBRATION_RESULT,
     IMU_DATA,
@@ -136,6 +138,10 @@ def test_the_table_model_and_the_clock_are_the_bags(live_run):
     bag_types = {c.topic: c.msgtype for c in reader.connections}
     schemas = {c.topic: c.msgdef.data for c in reader.connections}
     reader.close()
+    # the action's feedback is the one channel the bag has no topic for (the run had no goal)
+    bag_types[CALIBRATION_FEEDBACK] = CALIBRATION_FEEDBACK_TYPE
+    schemas[CALIBRATION_FEEDBACK] = typestore().generate_msgdef(CALIBRATION_FEEDBACK_TYPE,
+                                                                ros_version=2)[0]
     for channel in client.channels.values():
         assert channel["schemaName"] == bag_types[channel["topic"]]
         assert channel["schema"] == schemas[channel["topic"]]
