@@ -250,7 +250,7 @@ class Goal:
         for _ in range(3):
             busy = calib.serving.busy
             sent = client.send_goal_async(
-                RunCalibration.Goal(static_window_s=0.25, **goal),
+                RunCalibration.Goal(**{"static_window_s": 0.25, **goal}),
                 feedback_callback=lambda m: self.feedback.append(m.feedback))
             if ros.spin_until(sent.done, timeout=5.0):
                 break

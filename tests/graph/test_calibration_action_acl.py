@@ -41,6 +41,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def doc_refusals(tmp_path) -> list[str]:
+    """The run's refused windows, for a failure's message."""
+    path = tmp_path / "results.yaml"
+    return yaml.safe_load(path.read_text())["run"]["refusals"] if path.is_file() else []
+
+
 def test_a_goal_completes_through_the_driver_behind_the_acl_emulator(ros, tmp_path):
     port = free_port()
     lab = {"turntable_node": {"use_sim_time": False, "wall_batch_size": 4,
@@ -55,12 +61,15 @@ def test_a_goal_completes_through_the_driver_behind_the_acl_emulator(ros, tmp_pa
             "use_sim_time": False, "autostart": False, "settle_hold_s": 0.2,
             "settle_timeout_s": 20.0, "stall_timeout_s": 5.0,
             "results_path": str(tmp_path / "results.yaml")})))
-        goal = Goal(ros, action_client(ros, calib), calib, schedule=SCHEDULE)
+        # 1 s static windows: at wall time a loaded host's polls come up to ~45 ms apart,
+        # within a tenth of the window (max_gap_fraction)
+        goal = Goal(ros, action_client(ros, calib), calib, schedule=SCHEDULE,
+                    static_window_s=1.0)
         assert goal.handle.accepted
         status, result = goal.result()
         assert all(p.poll() is None for p in procs.values()), {n: p.poll()
                                                                  for n, p in procs.items()}
-    assert status == GoalStatus.STATUS_SUCCEEDED, result.reason
+    assert status == GoalStatus.STATUS_SUCCEEDED, (result.reason, doc_refusals(tmp_path))
     assert (result.status, result.poses_done, result.steps) == ("complete", 8, 8)
     doc = yaml.safe_load((tmp_path / "results.yaml").read_text())
     assert doc["run"]["status"] == "ok", doc["run"].get("warnings")

@@ -24,8 +24,16 @@ def test_the_view_forwards_the_actions_feedback(ros, host_slowness):
         probe = ros.node("probe")
         pub = probe.create_publisher(RunCalibration.Impl.FeedbackMessage, CALIBRATION_FEEDBACK,
                                      rc.control_qos())
-        assert ros.spin_until(lambda: pub.get_subscription_count() > 0
-                              and client.channels, 10 * host_slowness)
+
+        def received() -> list:
+            return client.messages.get(CALIBRATION_FEEDBACK, [])
+
+        # both ends matched and the client subscribed: a first message gets through (DDS
+        # discovery and the client's subscribe each take a moment: sent again until then)
+        primer = RunCalibration.Impl.FeedbackMessage()
+        primer.feedback.phase = "primer"
+        assert ros.spin_until(lambda: pub.publish(primer) or received(), 10 * host_slowness)
+        primed = len(received())
         sent = []
         for step, phase in ((1, "command"), (1, "settle"), (2, "window")):
             msg = RunCalibration.Impl.FeedbackMessage()
@@ -34,15 +42,16 @@ def test_the_view_forwards_the_actions_feedback(ros, host_slowness):
             msg.feedback.remaining_s = 10.0 - step
             pub.publish(msg)
             sent.append((step, phase, 1.5 * step, 10.0 - step))
-
-        def received() -> list:
-            return client.messages.get(CALIBRATION_FEEDBACK, [])
-
-        assert ros.spin_until(lambda: len(received()) == len(sent), 10 * host_slowness)
-        assert client.schema_name(CALIBRATION_FEEDBACK) == CALIBRATION_FEEDBACK_TYPE
         store = typestore()
-        got = [store.deserialize_cdr(raw, CALIBRATION_FEEDBACK_TYPE).feedback
-               for _, _, raw in received()]
+
+        def decoded() -> list:
+            feedback = [store.deserialize_cdr(raw, CALIBRATION_FEEDBACK_TYPE).feedback
+                        for _, _, raw in received()[primed:]]
+            return [f for f in feedback if f.phase != "primer"]  # a primer still on its way
+
+        assert ros.spin_until(lambda: len(decoded()) == len(sent), 10 * host_slowness)
+        assert client.schema_name(CALIBRATION_FEEDBACK) == CALIBRATION_FEEDBACK_TYPE
+        got = decoded()
         assert [(f.step, f.phase, f.elapsed_s, f.remaining_s) for f in got] == sent
         assert all(f.steps == 4 for f in got)
     finally:
