@@ -86,11 +86,13 @@ def leased_harness() -> Iterator[Harness]:
 
 
 def call(harness: Harness, client, request):
-    """A service call through `client`, spun until answered (asserts both within 10 s);
-    the table's services: table_client."""
-    assert harness.spin_until(client.service_is_ready, 10.0)
+    """A service call through `client`, spun until answered (asserts both within 10 s, times
+    the host-speed factor: on a loaded host DDS discovery of a new service has taken over
+    10 s); the table's services: table_client."""
+    bound = slowness.scaled(10.0)
+    assert harness.spin_until(client.service_is_ready, bound), f"{client.srv_name}: not found"
     future = client.call_async(request)
-    assert harness.spin_until(future.done, 10.0)
+    assert harness.spin_until(future.done, bound), f"{client.srv_name}: no answer"
     return future.result()
 
 

@@ -300,12 +300,14 @@ def trapezoid(tau: float, distance: float, vmax: float, amax: float) -> float:
 def watch(c: Client, start: str, axis: int, seconds: float) -> tuple[float, float, list]:
     """Send `start` (a command plus a query), then poll `axis` for `seconds`: (a, b, polls)
     with the command's arrival between a and b, each poll (sent, received, position, rate,
-    esr) answered by the emulator between sent and received."""
+    esr) answered by the emulator between sent and received. The last poll is sent after
+    `seconds` (on a loaded host one poll can take longer than what is left of them), so it
+    reads the state after what ends by then."""
     a = time.time()
     c.query(start)
     b = time.time()
-    polls = []
-    while time.time() < a + seconds:
+    polls: list = []
+    while not polls or polls[-1][0] < a + seconds:
         sent = time.time()
         reply = c.query(f":READ:SVECTOR? {axis};*ESR?")
         received = time.time()
