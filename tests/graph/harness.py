@@ -165,8 +165,10 @@ FAST_TABLE = {"max_rate_deg_s": [2000.0] * 3, "max_accel_deg_s2": [20000.0] * 3}
 def assert_timer_rate(rate_hz: float, nominal_hz: float, over: float = 1e-2) -> None:
     """A stream paced by an rclpy timer at wall time: the timer skips the periods it misses,
     so on a loaded host the stream is slower, never faster than nominal (by at most `over`:
-    the ends of a short measurement), and above half of it: its own rate, not another's."""
-    assert 0.5 * nominal_hz < rate_hz <= nominal_hz * (1.0 + over), (rate_hz, nominal_hz)
+    the ends of a short measurement), and above half of it divided by the host-speed factor
+    (37 Hz of 100 seen beside two busy loops at factor 2.16): its own rate, not another's."""
+    low = 0.5 * nominal_hz / slowness.factor()
+    assert low < rate_hz <= nominal_hz * (1.0 + over), (rate_hz, nominal_hz, low)
 
 
 def stamp_ns(msg) -> int:
