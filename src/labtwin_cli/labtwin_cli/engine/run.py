@@ -23,9 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration_node import procedure
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
-from calibration_node.run_report import run_block
+from calibration_node.run_report import online_document
 from calibration_node.schema import credit_window_samples
 from calibration_node.sequencer import Sequencer
 from calibration_node.sequencer_setup import sequencer_from_params
@@ -116,18 +115,13 @@ def drive(seq: Sequencer, twin: Twin, window: int) -> None:
 
 
 def calibration_document(seq: Sequencer, p: Mapping, requests: Mapping[str, int]) -> dict:
-    """The calibration node's part of results.yaml (CalibrationNode.complete)."""
-    warnings: list[str] = []
+    """The calibration node's part of results.yaml (run_report.online_document, as
+    CalibrationNode.complete writes it)."""
     try:
-        estimates, table = procedure.estimate_from_params(seq.poses, warnings, p, seq.steps)
+        doc, *_ = online_document(p, seq, requests)
     except UnderdeterminedError as exc:
         raise RunError(f"calibration failed: no calibration from the poses averaged: "
                        f"{exc}") from None
-    doc = results_schema.calibration(estimates, seq.poses, seq.origin_ns or 0, table)
-    doc["run"] = run_block(p, seq)
-    results_schema.identify(doc, p, seq.origin_ns or 0)
-    results_schema.online_run(doc["run"], requests, warnings,
-                              complete=len(seq.poses) == len(seq.steps))
     return doc
 
 
