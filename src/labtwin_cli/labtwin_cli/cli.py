@@ -12,7 +12,7 @@ import warnings
 
 from labtwin import early_signals
 from labtwin_cli import commands
-from labtwin_cli.spec import add_spec_argument
+from labtwin_cli.options import add_spec_argument
 
 
 def _command_modules() -> list:

@@ -14,7 +14,6 @@ the guard band w = U: pass when |x| + U <= L, fail when |x| - U > L, else condit
 
 from __future__ import annotations
 
-import argparse
 import math
 import re
 from collections.abc import Mapping
@@ -155,9 +154,3 @@ def verdict(value: float, expanded: float, limit: Limit | None) -> str:
 def worst(verdicts: list[str]) -> str:
     """A term's verdict: the worst of its components'."""
     return max(verdicts, key=_WORST.index, default=NO_LIMIT)
-
-
-def add_spec_argument(parser: argparse.ArgumentParser, writes: str) -> None:
-    """The one `--spec SPEC` option of `labtwin run`, `calibrate` and `report`."""
-    parser.add_argument("--spec", metavar="SPEC",
-                        help=f"spec YAML file, a limit per term (docs/certificates.md): {writes}")

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from labtwin_cli.spec import add_spec_argument
+from labtwin_cli.options import add_spec_argument
 
 NAME = "calibrate"
 HELP = "calibrate offline from a recorded bag (same estimator as the online node)"

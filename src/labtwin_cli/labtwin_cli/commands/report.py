@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from labtwin_cli.spec import add_spec_argument
+from labtwin_cli.options import add_spec_argument
 
 NAME = "report"
 HELP = "(re)write a run's report.md and, with --certificate, its calibration certificate"
