@@ -13,12 +13,14 @@ estimates, residuals, s^2, sigma_bias = s / sqrt(6) and sigma_coefficient = s / 
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from scipy import stats
 
-from labtwin.estimation import estimate_triad
+from labtwin.estimation import estimate_triad, student_t_factor
 
 G = 9.80665
 RATE = math.radians(10.0)
@@ -170,3 +172,28 @@ def test_no_residual_dof_gives_nan_sigma_not_zero():
     est = estimate_triad(truth_output(reference[picks], force[picks]), reference[picks],
                          "gyro", force[picks])
     assert est.dof == 0 and np.all(np.isnan(est.g_sensitivity_sigma))
+
+
+@pytest.mark.parametrize(("dof", "probability", "table"), [
+    (1, 0.95, 12.7062047),  # two-sided 95% points of a Student t table (e.g. NIST/SEMATECH
+    (6, 0.95, 2.4469119),   # e-Handbook 1.3.6.7.2)
+    (10, 0.99, 3.1692727),
+    (6, 0.9973, 4.9040),    # the "3 sigma" of six poses' 6 dof (labtwin verify)
+])
+def test_the_student_t_factor_is_the_tables_quantile(dof, probability, table):
+    assert student_t_factor(dof, probability) == pytest.approx(table, rel=2e-5)
+
+
+def test_the_student_t_factor_of_no_dof_is_nan():
+    assert math.isnan(student_t_factor(0, 0.95))
+
+
+def test_a_node_preloads_the_results_scipy_in_a_thread():
+    # a fresh interpreter: before the thread nothing has imported them, after it both are
+    code = ("import sys; from labtwin import preload; "
+            "loaded = lambda: all(m in sys.modules for m in preload.REPORT_MODULES); "
+            "before = loaded(); t = preload.in_background(); t.join(); "
+            "print(before, t.daemon, loaded())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False", "True"]

@@ -11,8 +11,7 @@ Step sequencing (command index, settle detection, window, timeout, gap refusal) 
 `sequencer.Sequencer`, which the offline replay (`offline.py`) drives from a bag; this node
 only turns its events into table commands, progress, flow credit and the result.
 
-With `autostart: false` it runs no schedule of its own but serves goals on the
-/calibration/run action, one at a time, a new sequencer each (run_action).
+With `autostart: false` it serves goals on /calibration/run, one at a time (run_action).
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ from calibration_node.sequencer_setup import sequencer_from_params
 from calibration_node.startup_check import STREAM_TYPES, recorder_timeout, stream_problem
 from calibration_node.table_call import call_chain
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
-from labtwin import log_lines, results_schema
+from labtwin import log_lines, preload, results_schema
 from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
@@ -105,6 +104,7 @@ class CalibrationNode(Node):
         if not self.lockstep:
             rc.steady_timer(self, WALL_ADVANCE_S, self.advance)
         Diagnostics(self, self.diagnostics)
+        preload.in_background()  # results.yaml's scipy, while the graph starts
 
     def prepare(self, p: dict) -> None:
         """The run of parameters `p` (the node's own, or a goal's): its sequencer and credit

@@ -73,15 +73,22 @@ class TriadEstimate:
         """k with P(|estimate - truth| < k sigma) = probability: the Student t quantile
         t_{(1 + probability) / 2, dof} (1.0 for a normal at 68.27%, 1.09 for dof 6); NaN with
         dof 0."""
-        if self.dof <= 0:
-            return math.nan
-        from scipy.stats import t
-
-        return float(t.ppf(0.5 + 0.5 * probability, self.dof))
+        return student_t_factor(self.dof, probability)
 
     def residual_rms(self) -> np.ndarray:
         """RMS over the three axes of each pose's residual (poses,)."""
         return np.sqrt((self.residuals**2).mean(axis=1))
+
+
+def student_t_factor(dof: int, probability: float) -> float:
+    """k with P(|t_dof| < k) = probability: the Student t quantile t_{(1 + probability) / 2,
+    dof} (Cephes stdtrit, what scipy.stats.t.ppf calls, without scipy.stats' 0.5 s import);
+    NaN with dof 0."""
+    if dof <= 0:
+        return math.nan
+    from scipy.special import stdtrit  # labtwin.preload imports it while a node starts
+
+    return float(stdtrit(dof, 0.5 + 0.5 * probability))
 
 
 def regressor_names(with_force: bool) -> list[str]:

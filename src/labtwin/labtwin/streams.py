@@ -316,8 +316,8 @@ class StreamStats:
 def _envelope_slope(x: np.ndarray, y: np.ndarray) -> float:
     """Slope b of the line a + b x above every (x, y) with the least sum of a + b x_i - y_i
     (Moon et al. 1999, the linear program: minimise n a + b sum x subject to
-    a + b x_i >= y_i). scipy.optimize is imported here: once per report, not at each
-    node's start-up."""
+    a + b x_i >= y_i). scipy.optimize is imported here, not at each import of this module
+    (a node imports it in a thread while it starts: labtwin.preload)."""
     from scipy.optimize import linprog
 
     fit = linprog(c=[len(x), float(x.sum())], A_ub=-np.column_stack([np.ones_like(x), x]),

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from labtwin import results_schema
-from labtwin.estimation import SENSORS
+from labtwin.estimation import SENSORS, student_t_factor
 from labtwin.params import dump_yaml
 from labtwin_cli.commands.calibrate import out_dir, replay, scenario_path
 
@@ -125,11 +125,9 @@ def statistics(recal: dict, sensor: str) -> dict:
     """The re-calibration's degrees of freedom 3 (n - p) (labtwin.estimation) and the Student t
     factor k with P(|x| < k sigma) = 99.73%: the bound that means "3 sigma" with a sigma from
     few residuals (4.90 for the 6 dof of six poses; a normal's 3 as dof grows)."""
-    from scipy.stats import t
-
     poses = sum(1 for p in recal["poses"] if f"{sensor}_residual" in p)
     dof = 3 * (poses - (7 if "g_sensitivity" in recal[sensor] else 4))
-    return {"dof": dof, "coverage_factor_3_sigma": (float(t.ppf(0.5 + 0.5 * COVERAGE, dof))
+    return {"dof": dof, "coverage_factor_3_sigma": (student_t_factor(dof, COVERAGE)
                                                     if dof > 0 else None)}
 
 
