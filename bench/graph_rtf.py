@@ -7,23 +7,23 @@ RTF = sim time of the calibration / wall time from its first to its last pose (s
 shutdown excluded).
 
 Ceiling (measured right before and right after the graph; their mean): the raw rclpy
-cross-process pipeline of the graph's per-sample transport, no physics:
-one process publishing pre-serialized sensor_msgs/Imu and sensor_msgs/JointState per sample,
-two subscriber processes (the calibration node's and the recorder's places) taking both as raw
-bytes on an EventsExecutor, with the graph's credit-window flow control (its window: the
-scenario's credit_window_s) and the graph's process scheduling (SCHED_BATCH when the runner
-runs the scenario flat out: labtwin_cli.spawn.batch_scheduling). Its samples/s divided
+cross-process pipeline of the graph's per-sample transport, no physics (bench/machine.py),
+shaped as the scenario's graph (its credit window and scheduling). Its samples/s divided
 by 400 Hz is the RTF no graph that keeps the per-sample topics (a real IMU driver's /imu/data
 and a real table driver's /joint_states, both recorded) could beat on this machine; the
 twin-only truth chain travels in batches and costs little beside it. A single-stream figure
 (one Imu topic, one subscriber) is printed too, for scale.
+
+Where the time goes: each node's CPU per sample during the poses (from /proc at the first
+and the last pose) beside the ceiling's processes', and the graph's own work beyond the
+transport: the bag and the estimate in the two consumers, the physics in the two
+publishers, the clock master.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -31,122 +31,28 @@ from pathlib import Path
 from statistics import median
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent))
+from machine import RATE_HZ, Ceiling, ceiling, graph_shape, print_reference  # noqa: E402
+
+CONSUMERS = ("calibration_node", "recorder_node")  # the per-sample streams' subscribers
+PUBLISHERS = ("turntable_node", "imu_node")  # the per-sample streams' publishers
 SHORT_WINDOW = 400  # samples: the ceiling's own best window, printed for scale
 
-PUBLISHER = r"""
-import sys, numpy as np, rclpy
-from rclpy.experimental import EventsExecutor
-from rclpy.task import Future
-from sensor_msgs.msg import Imu, JointState
-from lab_interfaces.msg import FlowCredit
-from labtwin import ros_common as rc
-from labtwin.sampling import sample_stamp_ns
-from imu_node.node import imu_serializer
-from turntable_node.node import joint_state_serializer
-n, window, topics, consumers = (int(a) for a in sys.argv[1:5])
-rclpy.init(); node = rclpy.create_node("ceiling_pub")
-qos = rc.stream_qos(2 * window + 10)
-stamps = sample_stamp_ns(np.arange(n), 400.0)
-zeros = np.zeros((n, 3))
-streams = [(node.create_publisher(Imu, "/ceiling/imu", qos), imu_serializer("uut").build(
-    stamps, {"angular_velocity": zeros, "linear_acceleration": zeros}))]
-if topics == 2:
-    streams.append((node.create_publisher(JointState, "/ceiling/joints", qos),
-                    joint_state_serializer().build(stamps, {"position": zeros,
-                                                            "velocity": zeros})))
-credit, sent, finished = {}, [0], Future()
-def on_credit(m):  # publish as far as the slowest consumer's credit allows, as the graph does
-    credit[m.consumer] = m.credit
-    allowed = min(min(credit.values()), n) if len(credit) == consumers else 0
-    for pub, bufs in streams:  # per stream, as the graph's publishers (separate processes)
-        rc.publish_serialized(pub, bufs[sent[0]:allowed])
-    sent[0] = max(sent[0], allowed)
-    if sent[0] >= n and not finished.done():
-        finished.set_result(True)
-node.create_subscription(FlowCredit, "/ceiling/credit", on_credit, rc.control_qos())
-ex = EventsExecutor(); ex.add_node(node)
-while not finished.done():  # the graph's spin (labtwin.ros_common.run_node)
-    ex.spin_until_future_complete(finished, timeout_sec=0.2)
-for pub, _ in streams:
-    pub.wait_for_all_acked()
-"""
-
-SUBSCRIBER = r"""
-import sys, time, rclpy
-from rclpy.experimental import EventsExecutor
-from rclpy.task import Future
-from sensor_msgs.msg import Imu, JointState
-from lab_interfaces.msg import FlowCredit
-from labtwin import ros_common as rc
-n, window, topics, name = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
-rclpy.init(); node = rclpy.create_node(name)
-cred = node.create_publisher(FlowCredit, "/ceiling/credit", rc.control_qos())
-qos = rc.stream_qos(2 * window + 10)
-got, first, finished, granted = [0] * topics, [None], Future(), [0]
-def on_msg(i):
-    def callback(raw):
-        got[i] += 1
-        if first[0] is None: first[0] = time.monotonic()
-        done = min(got)
-        if done >= granted[0] + window // 4:  # whichever stream completes the quarter
-            granted[0] = done
-            cred.publish(FlowCredit(consumer=name, credit=done + window))
-        if done >= n and not finished.done():
-            finished.set_result(True)
-    return callback
-node.create_subscription(Imu, "/ceiling/imu", on_msg(0), qos, raw=True)
-if topics == 2:
-    node.create_subscription(JointState, "/ceiling/joints", on_msg(1), qos, raw=True)
-ex = EventsExecutor(); ex.add_node(node)
-while node.count_publishers("/ceiling/imu") == 0: ex.spin_once(timeout_sec=0.05)
-deadline = time.monotonic() + 300
-while not finished.done() and time.monotonic() < deadline:  # the graph's spin
-    if got[0] == 0: cred.publish(FlowCredit(consumer=name, credit=window))
-    ex.spin_until_future_complete(finished, timeout_sec=0.05)
-print(min(got), (min(got) - 1) / (time.monotonic() - first[0]))
-"""
-
-
-def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400,
-            batch: bool = False) -> float:
-    """Samples/s of a raw pipeline: one process publishing `topics` pre-serialized per-sample
-    streams (sensor_msgs/Imu, then sensor_msgs/JointState) to `consumers` subscriber
-    processes that each take every stream, gated by the slowest consumer's credit window
-    (samples); `batch`: every process under SCHED_BATCH, as the runner's flat-out graph."""
-    from labtwin_cli.spawn import DomainLease, batch_scheduling, graph_env
-
-    setup = batch_scheduling if batch else None
-
-    lease = DomainLease()
-    env = graph_env(lease.domain, Path(tempfile.mkdtemp(prefix="labtwin-ceiling-")))
-    try:
-        subs = [subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(samples), str(window),
-                                  str(topics), f"consumer_{i}"],
-                                 env=env, stdout=subprocess.PIPE, text=True, preexec_fn=setup)
-                for i in range(consumers)]
-        pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(samples), str(window),
-                                str(topics), str(consumers)], env=env, preexec_fn=setup)
-        outs = [sub.communicate(timeout=600)[0] for sub in subs]
-        pub.wait(timeout=60)
-    finally:
-        lease.release()
-    rates = []
-    for out in outs:
-        received, rate = out.split()
-        if int(received) != samples:
-            raise RuntimeError(f"ceiling run lost samples: {received} of {samples}")
-        rates.append(float(rate))
-    return min(rates)
-
-
 def graph_rtf(scenario: Path) -> tuple[float, dict]:
+    """RTF over the poses and its details: sim and wall time, the samples, each node's
+    RESOURCES line and its CPU per sample during the poses (`poses_us`)."""
     from labtwin import log_lines
     from labtwin_cli.runner import run
+    from labtwin_cli.scenario_check import validate_scenario
 
-    marks: list[tuple[float, float]] = []
+    marks: list[tuple[float, float, dict[str, float]]] = []
     out = Path(tempfile.mkdtemp(prefix="labtwin-bench-")) / "run"
-    doc = run(scenario, out, on_progress=lambda p: marks.append((time.monotonic(), p["sim_time"])))
-    (t0, s0), (t1, s1) = marks[0], marks[-1]
+    doc = run(scenario, out, on_progress=lambda p: marks.append(
+        (time.monotonic(), p["sim_time"], node_cpu_s(out))))
+    (t0, s0, cpu0), (t1, s1, cpu1) = marks[0], marks[-1]
+    rate = validate_scenario(scenario).sections["calibration_node"]["sample_rate_hz"]
+    poses_us = {node: 1e6 * (cpu1[node] - cpu0[node]) / ((s1 - s0) * rate)
+                for node in cpu1 if node in cpu0}
     usage = {}
     for log in sorted((out / "logs").glob("*.log")):
         fields = log_lines.resources_fields(log.read_text())
@@ -157,20 +63,25 @@ def graph_rtf(scenario: Path) -> tuple[float, dict]:
         raise RuntimeError(f"the graph lost {lost} samples")
     samples = doc["run"]["samples"]["/imu/data"]
     return (s1 - s0) / (t1 - t0), {"sim_time_s": s1 - s0, "wall_s": t1 - t0,
-                                   "samples": samples, **usage}
+                                   "samples": samples, "poses_us": poses_us, **usage}
 
 
-def graph_transport(scenario: Path) -> dict:
-    """The ceiling's settings from the scenario: the graph's credit window (the smaller of
-    the two consumers', in samples) and whether the runner schedules it as a batch job."""
-    from labtwin_cli.scenario_check import flat_out, validate_scenario
-
-    checked = validate_scenario(scenario)
-    sections = checked.sections
-    seconds = min(sections[node]["credit_window_s"] for node in ("calibration_node",
-                                                                 "recorder_node"))
-    window = max(1, round(seconds * sections["calibration_node"]["sample_rate_hz"]))
-    return {"window": window, "batch": flat_out(checked, {})}
+def node_cpu_s(out: Path) -> dict[str, float]:
+    """CPU seconds so far (user + system, every thread) of each node process of the run
+    writing to `out`, by node name, from /proc (a process is found by its --params-file
+    under `out`)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    found = {}
+    for proc in Path("/proc").iterdir():
+        try:
+            args = (proc / "cmdline").read_bytes().split(b"\0")
+            stat = (proc / "stat").read_text()
+        except OSError:
+            continue
+        if b"--ros-args" in args and any(str(out).encode() in a for a in args):
+            fields = stat[stat.rfind(")") + 2:].split()
+            found[Path(args[1].decode()).name] = (int(fields[11]) + int(fields[12])) / tick
+    return found
 
 
 def main() -> int:
@@ -181,42 +92,76 @@ def main() -> int:
                         help="graph runs, each between two ceiling runs; medians (default 1)")
     args = parser.parse_args()
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
+    print_reference(samples=0)  # the ceiling is measured beside every run below
     # The machine's speed drifts (up to ~1.5x over a day, and from minute to minute): the
     # graph-shaped ceiling is measured right before and right after each graph run, and the
     # graph compared to their mean.
-    shape = {"topics": 2, "consumers": 2, **graph_transport(args.scenario)}
-    ceilings = [ceiling(args.samples, **shape) / 400.0]
-    rtfs, ratios = [], []
+    shape = graph_shape(args.scenario)
+    ceilings = [ceiling(args.samples, **shape)]
+    rtfs, ratios, poses = [], [], []
     for k in range(args.repeat):
         rtf, detail = graph_rtf(args.scenario)
-        ceilings.append(ceiling(args.samples, **shape) / 400.0)
-        shaped = (ceilings[-2] + ceilings[-1]) / 2
+        ceilings.append(ceiling(args.samples, **shape))
+        shaped = (ceilings[-2].rtf + ceilings[-1].rtf) / 2
         rtfs.append(rtf)
         ratios.append(rtf / shaped)
+        poses.append(detail["poses_us"])
         print(f"run {k + 1}: graph {args.scenario.name}: {detail['sim_time_s']:.1f} s sim in "
               f"{detail['wall_s']:.1f} s wall -> RTF {rtf:.1f}x; raw pipeline ceiling "
-              f"{shaped:.1f}x (mean of {ceilings[-2]:.1f}x before and {ceilings[-1]:.1f}x "
-              f"after) -> {100 * rtf / shaped:.0f}%")
+              f"{shaped:.1f}x (mean of {ceilings[-2].rtf:.1f}x before and "
+              f"{ceilings[-1].rtf:.1f}x after) -> {100 * rtf / shaped:.0f}%")
         for node, usage in detail.items():
             if node.endswith("_node"):
                 print(f"  {node:17s} {usage}")
-    single = ceiling(args.samples, window=shape["window"], batch=shape["batch"]) / 400.0
-    short = ceiling(args.samples, **{**shape, "window": SHORT_WINDOW}) / 400.0
+    single = ceiling(args.samples, window=shape["window"], batch=shape["batch"]).rtf
+    short = ceiling(args.samples, **{**shape, "window": SHORT_WINDOW}).rtf
+    rates = [c.rtf for c in ceilings]
     print(f"graph: RTF {median(rtfs):.1f}x, median of {len(rtfs)} (target >= 30x); "
           f"range {min(rtfs):.1f}-{max(rtfs):.1f}x")
     print(f"raw pipeline ceiling, the graph's per-sample transport (/imu/data and "
           f"/joint_states, each to 2 subscriber processes; credit window {shape['window']} "
           f"samples, {'SCHED_BATCH' if shape['batch'] else 'default scheduling'}): "
-          f"{min(ceilings):.1f}-{max(ceilings):.1f}x at 400 Hz")
-    print(f"  graph / ceiling: {100 * median(ratios):.0f}%, median (target >= 50%); range "
-          f"{100 * min(ratios):.0f}-{100 * max(ratios):.0f}%")
+          f"{min(rates):.1f}-{max(rates):.1f}x at 400 Hz")
+    print(f"  graph / ceiling: {100 * median(ratios):.0f}%, median (issue 26 target >= 70%); "
+          f"range {100 * min(ratios):.0f}-{100 * max(ratios):.0f}%")
     print(f"  the same pipeline with a credit window of {SHORT_WINDOW} samples: {short:.1f}x "
           f"(the DDS histories hold fewer unread samples; the graph itself is no faster with "
           "a shorter window: its truth batches get smaller)")
     print(f"raw single stream (one Imu stream, one subscriber): RTF {single:.1f}x; the graph "
           f"reaches {100 * median(rtfs) / single:.0f}% of it with 4 per-sample deliveries "
           "per sample")
+    print_where_the_time_goes(poses, ceilings, median(rtfs), median(rates))
     return 0
+
+
+def print_where_the_time_goes(poses: list[dict[str, float]], ceilings: list[Ceiling],
+                              graph_rtf: float, ceiling_rtf: float) -> None:
+    """CPU per sample during the poses, per node (medians over the runs), beside the
+    ceiling's processes: the graph pays the ceiling's transport plus its own work, and on
+    2 cores both are CPU-bound, so graph / ceiling is about their ratio of CPU per sample."""
+    nodes = {n: median(p[n] for p in poses) for n in poses[0]}
+    publisher = median(c.publisher_us for c in ceilings)
+    consumer = median(u for c in ceilings for u in c.consumer_us)
+    graph_total, ceiling_total = sum(nodes.values()), publisher + 2 * consumer
+    cores = os.cpu_count() or 1
+    print("where the time goes: CPU per sample during the poses (us, every thread of each "
+          "process; medians)")
+    print(f"  graph {graph_total:.1f} us: " + ", ".join(
+        f"{n} {nodes[n]:.1f}" for n in sorted(nodes, key=nodes.get, reverse=True))
+          + f"; busy {100 * graph_total * 1e-6 * graph_rtf * RATE_HZ / cores:.0f}% of "
+          f"{cores} cores")
+    print(f"  ceiling {ceiling_total:.1f} us: the publisher (both streams) {publisher:.1f}, "
+          f"each consumer (both streams) {consumer:.1f}; busy "
+          f"{100 * ceiling_total * 1e-6 * ceiling_rtf * RATE_HZ / cores:.0f}% of {cores} cores")
+    own = {"consumers' own work (calibration_node, recorder_node over a bare consumer each)":
+           sum(nodes.get(n, 0.0) for n in CONSUMERS) - 2 * consumer,
+           "publishers' physics (turntable_node + imu_node over the bare publisher)":
+           sum(nodes.get(n, 0.0) for n in PUBLISHERS) - publisher,
+           "the clock master (lab_env_node)": nodes.get("lab_env_node", 0.0)}
+    print(f"  the graph's own work, {graph_total - ceiling_total:.1f} us beyond the transport: "
+          + "; ".join(f"{what} {us:.1f}" for what, us in own.items()))
+    print(f"  CPU ratio ceiling / graph {100 * ceiling_total / graph_total:.0f}% (graph / "
+          "ceiling in RTF follows it while both keep the cores busy)")
 
 
 if __name__ == "__main__":

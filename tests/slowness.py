@@ -44,7 +44,8 @@ def calibration_loop() -> float:
     return time.perf_counter() - start
 
 
-def _median_loop(_: int = 0) -> float:
+def median_loop_s(_: int = 0) -> float:
+    """The loop's median time (s) over CALIBRATION_REPEATS runs, after a warm-up."""
     calibration_loop()  # warm-up: imports, caches
     return statistics.median(calibration_loop() for _ in range(CALIBRATION_REPEATS))
 
@@ -54,10 +55,10 @@ def measure(parallel: int = 1) -> float:
     moves it little) against REFERENCE_S, at least 1. With `parallel` > 1 the loops run in
     that many processes at once and the slowest one's median counts."""
     if parallel <= 1:
-        median = _median_loop()
+        median = median_loop_s()
     else:
         with multiprocessing.get_context("fork").Pool(parallel) as pool:
-            median = max(pool.map(_median_loop, range(parallel)))
+            median = max(pool.map(median_loop_s, range(parallel)))
     return max(1.0, median / REFERENCE_S)
 
 

@@ -10,7 +10,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from sensor_msgs.msg import Imu, JointState  # noqa: E402
 
 from imu_node.node import imu_serializer  # noqa: E402
-from labtwin.cdr import CdrError, parse_imu, parse_joint_states  # noqa: E402
+from labtwin.cdr import CdrError, parse_imu, parse_joint_states, same_length  # noqa: E402
 from turntable_node.node import joint_state_serializer  # noqa: E402
 
 
@@ -119,3 +119,9 @@ def test_zero_padding_clears_dirty_padding_and_nothing_else():
     for k in JOINT_STATE_PADDING:
         dirty[k] = 0xAA
     assert zero_padding(bytes(dirty), "sensor_msgs/msg/JointState") == clean
+
+
+def test_same_length_tells_one_layout_from_mixed_lengths():
+    assert same_length([]) and same_length([b"ab"]) and same_length([b"ab", b"cd", b"ef"])
+    assert not same_length([b"ab", b"abc", b"cd"])
+    assert not same_length([b"ab"] * 1000 + [b"a"])  # the odd one last

@@ -259,8 +259,8 @@ class CalibrationNode(Node):
                 self.seq.add(topic, stamp, raw)
             index = sample_index(stamp, self.rate_hz)
             if index > self.newest[topic]:
-                self.newest[topic] = index
-                if self.processed() >= self.next_check:
+                self.newest[topic] = index  # processed() <= index + 1: no min() below it
+                if index + 1 >= self.next_check and self.processed() >= self.next_check:
                     self.advance()
         elif self.collecting:
             self.seq.add(topic, stamp, raw, time.time_ns())

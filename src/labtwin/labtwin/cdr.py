@@ -116,11 +116,17 @@ def _indexed(what: str, index: int, exc: CdrError) -> CdrError:
     return CdrError(f"{what} message {index}: {exc}")
 
 
+def same_length(messages: Sequence[bytes]) -> bool:
+    """Whether every message has the first one's length (True for none): in C, ~10x faster
+    than a generator over them, and the per-sample streams' hot path asks it per batch."""
+    return len(set(map(len, messages))) <= 1
+
+
 def _rows(messages: Sequence[bytes], fixed: int) -> np.ndarray | None:
     """The messages as an (N, L) byte array when they share their length and their first
     `fixed` bytes after the stamp (encapsulation, frame_id, names...): then every field sits
     at the same offset in every message and can be read column-wise. None otherwise."""
-    if len(messages) < COLUMN_WISE or any(len(m) != len(messages[0]) for m in messages):
+    if len(messages) < COLUMN_WISE or not same_length(messages):
         return None
     rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(len(messages), -1)
     layout = np.concatenate([rows[:, :_HEADER], rows[:, _HEADER + 8:fixed]], axis=1)

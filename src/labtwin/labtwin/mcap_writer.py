@@ -27,7 +27,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from labtwin.bag_types import LATCHED_QOS, BagError, typestore
-from labtwin.cdr import header_stamp_ns, row_stamps_ns
+from labtwin.cdr import header_stamp_ns, row_stamps_ns, same_length
 from labtwin.diskspace import Headroom, give_back
 from labtwin.mcap_records import (
     FOOTER,
@@ -120,7 +120,7 @@ class BagWriter:
         time; the MCAP records built at once with numpy when they share one length (the
         per-sample topics). Returns the last message's stamp (ns), None for no message."""
         n = len(raws)
-        if n < 8 or any(len(r) != len(raws[0]) for r in raws):
+        if n < 8 or not same_length(raws):
             stamp = None
             for raw in raws:
                 stamp = header_stamp_ns(raw)
