@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 
 from labtwin.axis_errors import Gimbals
 from labtwin.estimation import estimate_triad
@@ -195,6 +196,7 @@ def main() -> None:
                         "(as `labtwin study influence --quick`)")
     parser.add_argument("--cases", nargs="+", help="case names (default all)")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     turns, window = (1, 1.0) if args.quick else (10, 10.0)
     steps = builtin("six_rate_six_position", math.radians(40.0), turns, window)
     table = cases()

@@ -23,6 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "lab_env_node"))
 
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
+
 from lab_env_node.foundation import Foundation
 from lab_env_node.ground import GroundField, road_truck, subway
 
@@ -69,6 +71,7 @@ def per_step_loop(n: int) -> tuple[float, float, np.ndarray]:
 
 
 def main() -> None:
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     n_slow = 20_000
     print(f"foundation (12 states, FOH, dt = {DT:.3g} s) + road & subway Rayleigh waves")
     print(f"  {'':44s}{'wall':>14s} {'CPU':>14s}  [samples/s]")

@@ -24,6 +24,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "imu_node"))
 
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
+
 from imu_node.grades import preset
 from imu_node.ieee647 import ImuModel, ImuModelParams, SensorParams
 from imu_node.noise import accel_noise, fit_bias_instability, gyro_noise
@@ -123,6 +125,7 @@ def chunked(model: ImuModel, omega: np.ndarray, force: np.ndarray, size: int) ->
 
 
 def main() -> None:
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     params = every_term_on()
     rng = np.random.default_rng(0)
     omega = rng.uniform(-1.0, 1.0, (VECTOR_SAMPLES, 3))

@@ -19,6 +19,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "labtwin"))
 
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
+
 from labtwin.axis_errors import AxisErrors, Gimbals, Wobble
 from labtwin.kinematics import CHUNK, uut_motion
 from labtwin.lab_motion import BaseMotion, JointMotion, Lab, Mount
@@ -75,6 +77,7 @@ def main() -> None:
     parser.add_argument("--loop", type=int, default=3000, help="samples for the Python loop")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     n, m = args.samples, min(args.loop, args.samples)
     joints = profile(n)
     lab_ideal = Lab(0.8424, 9.80745)

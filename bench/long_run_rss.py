@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 
 from labtwin import log_lines
 
@@ -158,6 +159,7 @@ def main() -> int:
     parser.add_argument("--keep", type=Path, metavar="DIR",
                         help="run directory to keep (default: a temp dir, removed)")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     if not args.sim_hours > 0 or not args.period > 0:
         parser.error("--sim-hours and --period must be > 0")
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))

@@ -18,6 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 from graph_rtf import graph_rtf  # noqa: E402  (the benches beside this one)
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 from sample_rates import NODES, cpu_us_per_sample  # noqa: E402
 
 STATIC = ROOT / "scenarios" / "static_2h.yaml"
@@ -44,6 +45,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--windows", default="60,300,1200")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
     folder = Path(tempfile.mkdtemp(prefix="labtwin-long-"))
     runs = {"ideal.yaml": ROOT / "scenarios" / "ideal.yaml"}

@@ -21,6 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
+
 ROOT = Path(__file__).resolve().parents[1]
 TOPICS = ["/imu/data", "/joint_states"]
 
@@ -70,6 +72,7 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal.yaml")
     parser.add_argument("--repeat", type=int, default=3, help="best of N of each (default 3)")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     bag = args.bag
     if bag is None:
         from labtwin_cli.runner import run

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import yaml
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 
 from labtwin.estimation import BLOCKS, SENSORS
 from labtwin_cli.certificate import DISPLAY
@@ -89,6 +90,7 @@ def _montecarlo(args: argparse.Namespace, scenario: Path) -> dict:
 
 def main() -> None:
     args = _arguments()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     args.out.mkdir(parents=True, exist_ok=True)
     schedule = args.out / "planned_schedule.yaml"
     planned = _planned(args, schedule)

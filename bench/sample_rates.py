@@ -20,6 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 from graph_rtf import graph_rtf  # noqa: E402  (the bench beside this one)
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 
 NODES = ("lab_env_node", "turntable_node", "imu_node", "calibration_node", "recorder_node")
 
@@ -45,6 +46,7 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal_short.yaml")
     parser.add_argument("--rates", default="400,1000,2000")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
     folder = Path(tempfile.mkdtemp(prefix="labtwin-rates-"))
     rates = [float(r) for r in args.rates.split(",")]

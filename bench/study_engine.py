@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import yaml
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 
 from labtwin_cli.cli import main as labtwin
 from labtwin_cli.commands.study import QUICK
@@ -117,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip", nargs="*", default=[], metavar="NAME",
                         help="scenario files left out of the equality check")
     args = parser.parse_args(argv)
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     parts = set(args.only.split(","))
     print(f"{time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, load "
           f"{os.getloadavg()[0]:.1f}", flush=True)

@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from statistics import median
 
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
+
 ROOT = Path(__file__).resolve().parents[1]
 SERVING = re.compile(r"serving (ws://\S+)")
 
@@ -78,6 +80,7 @@ def main() -> int:
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal_short.yaml")
     parser.add_argument("--repeat", type=int, default=3, help="pairs of runs (default 3)")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
     plain, viewed = [], []
     for k in range(args.repeat):

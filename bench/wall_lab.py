@@ -27,6 +27,7 @@ sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "graph")]
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-bench-roslog-"))
 
 import rclpy  # noqa: E402
+from machine import print_reference  # noqa: E402  (bench/, beside this one)
 from wall_lab import IMU_ERRORS  # noqa: E402
 
 from calibration_node.node import CalibrationNode  # noqa: E402
@@ -101,6 +102,7 @@ def main() -> None:
     parser.add_argument("--busy", action="store_true", help="two busy loops beside it")
     parser.add_argument("--only", help="one variant's name")
     args = parser.parse_args()
+    print_reference()  # the machine, beside the figures (bench/machine.py)
     busy = [subprocess.Popen(["bash", "-c", "while true; do :; done"])
             for _ in range(2)] if args.busy else []
     try:
