@@ -1,4 +1,4 @@
-"""Long static windows against ideal.yaml: each node's CPU per recorded sample for the
+"""Long static windows against ideal.yaml: each node's CPU per sample (during the poses) for the
 six-position static schedule with 60 s, 300 s and 1200 s windows (a tactical sensor, as the
 Allan recording scenarios/static_2h.yaml; 1200 s is that scenario) beside ideal.yaml, all in
 one run. Goal (issue 26): every static scenario within 1.3x of ideal.yaml per node (a graded
@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).parent))
 from graph_rtf import graph_rtf  # noqa: E402  (the benches beside this one)
 from machine import print_reference  # noqa: E402  (bench/, beside this one)
-from sample_rates import NODES, cpu_us_per_sample  # noqa: E402
+from sample_rates import NODES  # noqa: E402
 
 STATIC = ROOT / "scenarios" / "static_2h.yaml"
 
@@ -35,10 +35,10 @@ def static_scenario(window_s: float, folder: Path) -> Path:
 
 
 def per_sample(scenario: Path) -> tuple[float, dict[str, float]]:
-    """RTF and each node's CPU (us) per recorded sample of one run."""
+    """RTF and each node's CPU (us) per sample during the poses of one run (start-up and
+    shutdown left out: bench/graph_rtf.py)."""
     rtf, detail = graph_rtf(scenario)
-    samples = detail["samples"]
-    return rtf, {n: cpu_us_per_sample(detail[n], samples) for n in NODES if n in detail}
+    return rtf, detail["poses_us"]
 
 
 def main() -> int:
@@ -53,7 +53,7 @@ def main() -> int:
                  for w in args.windows.split(",")})
     results = {name: per_sample(path) for name, path in runs.items()}
     base = results["ideal.yaml"][1]
-    print("node CPU per recorded sample (us), and against ideal.yaml")
+    print("node CPU per sample during the poses (us), and against ideal.yaml")
     print(f"{'run':14s} {'RTF':>6s} " + " ".join(f"{n[:-5]:>16s}" for n in NODES))
     worst = 0.0
     for name, (rtf, cpu) in results.items():

@@ -1,6 +1,6 @@
 """Cost per sample against the sample rate: one scenario run through the node graph at
 several `sample_rate_hz` (only that value changed: the credit windows' queues follow it,
-labtwin.params.sample_queue_depth), each node's CPU per recorded sample printed side by side.
+labtwin.params.sample_queue_depth), each node's CPU per sample during the poses side by side.
 
     .venv/bin/python bench/sample_rates.py [--scenario scenarios/ideal_short.yaml]
                                            [--rates 400,1000,2000]
@@ -36,11 +36,6 @@ def at_rate(scenario: Path, rate_hz: float, folder: Path) -> Path:
     return path
 
 
-def cpu_us_per_sample(usage: str, samples: float) -> float:
-    fields = dict(f.split("=", 1) for f in usage.split())
-    return 1e6 * (float(fields["cpu_user_s"]) + float(fields["cpu_sys_s"])) / samples
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "ideal_short.yaml")
@@ -55,12 +50,11 @@ def main() -> int:
           + " ".join(f"{n[:-5]:>14s}" for n in NODES))
     for rate in rates:
         rtf, detail = graph_rtf(at_rate(args.scenario, rate, folder))
-        samples = detail["samples"]  # every recorded sample (per node: its whole life)
-        cells = [f"{cpu_us_per_sample(detail[n], samples):14.1f}" if n in detail else
-                 f"{'-':>14s}" for n in NODES]
+        cpu = detail["poses_us"]  # during the poses: no start-up or shutdown in it
+        cells = [f"{cpu[n]:14.1f}" if n in cpu else f"{'-':>14s}" for n in NODES]
         print(f"{rate:8g} {rtf:6.1f} {rtf * rate:10.0f} " + " ".join(cells))
-    print("(CPU is each process' whole life over the recorded samples: start-up adds a "
-          "constant that weighs less at higher rates)")
+    print("(CPU of every thread of each node process from its first to its last pose, over "
+          "the samples in between)")
     return 0
 
 

@@ -112,7 +112,7 @@ class BagWriter:
         self._check_open()
         cid = self._connections[topic].id
         record = MESSAGE.pack(OP_MESSAGE, MESSAGE_FIELDS + len(raw), cid, 0, stamp_ns, stamp_ns)
-        self._append(cid, [stamp_ns], record + raw, len(record) + len(raw))
+        self._append(cid, int(stamp_ns), record + raw, len(record) + len(raw))
         self.counts[topic] += 1
 
     def write_stamped(self, topic: str, raws: Sequence[bytes]) -> int | None:
@@ -144,30 +144,34 @@ class BagWriter:
             OP_MESSAGE, MESSAGE_FIELDS + size, cid, 0)
         records["log_time"] = records["publish_time"] = log_ns
         records["data"] = np.ascontiguousarray(rows).view(f"V{size}").reshape(n)
-        self._append(cid, np.asarray(log_ns, dtype=np.int64).tolist(), records.tobytes(),
+        self._append(cid, np.asarray(log_ns, dtype=np.int64), records.tobytes(),
                      records.itemsize)
         self.counts[topic] += n
 
-    def _append(self, cid: int, stamps: list[int], records: bytes, size: int) -> None:
+    def _append(self, cid: int, stamps: np.ndarray | int, records: bytes, size: int) -> None:
         """What rosbags' McapWriter.write and Writer.write do per message, for Message
-        records of `size` bytes each: time ranges, channel statistics and counts, the
-        pending chunk's message index; the chunk is closed once past CHUNK_BYTES."""
+        records of `size` bytes each stamped `stamps` (an int64 array, or one int): time
+        ranges, channel statistics and counts, the pending chunk's message index (per
+        channel, blocks of stamps and their first offset: no Python object per message);
+        the chunk is closed once past CHUNK_BYTES."""
+        if isinstance(stamps, int):
+            n, lo, hi = 1, stamps, stamps
+        else:
+            n, lo, hi = len(stamps), int(stamps.min()), int(stamps.max())
         storage = self._storage
         chunk = storage.chunk
-        lo, hi = min(stamps), max(stamps)
         storage.message_start_time = min(storage.message_start_time, lo)
         storage.message_end_time = max(storage.message_end_time, hi)
         chunk.message_start_time = min(chunk.message_start_time, lo)
         chunk.message_end_time = max(chunk.message_end_time, hi)
-        storage.channel_stats[cid] += len(stamps)
+        storage.channel_stats[cid] += n
         writer = self._writer
-        writer.counts[cid] += len(stamps)
+        writer.counts[cid] += n
         writer.min_timestamp = min(writer.min_timestamp, lo)  # metadata.yaml's starting_time
         writer.max_timestamp = max(writer.max_timestamp, hi)  # and duration
         if not chunk.msgs:  # its first message (the first chunk also holds the schemas)
             self._opened = time.monotonic()
-        start = chunk.bio.tell()
-        chunk.msgs[cid].extend(zip(stamps, range(start, start + len(stamps) * size, size)))
+        chunk.msgs[cid].append((stamps, chunk.bio.tell(), size))
         chunk.bio.write(records)
         if (chunk.bio.tell() > CHUNK_BYTES
                 or time.monotonic() - self._opened >= self.chunk_seconds):
@@ -252,7 +256,7 @@ def _close_chunk(storage) -> None:
     offsets = []
     for cid, msgs in chunk.msgs.items():
         offsets.append(struct.pack("<HQ", cid, out.tell()))
-        pairs = np.asarray(msgs, dtype="<u8").tobytes()  # (log time, offset) per message
+        pairs = _index_pairs(msgs).tobytes()  # (log time, offset) per message
         out.write(struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + len(pairs), cid, len(pairs)) + pairs)
     index = BytesIO()
     index.write(times + struct.pack("<QQI", start, end - start, 10 * len(offsets))
@@ -261,6 +265,21 @@ def _close_chunk(storage) -> None:
     storage.chunks.append(index)  # rosbags writes it as a ChunkIndex record at close
     # a new, empty PendingChunk, as rosbags' own close_chunk leaves it
     storage.chunk = type(chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
+
+
+def _index_pairs(blocks: list[tuple[np.ndarray | int, int, int]]) -> np.ndarray:
+    """A chunk's MessageIndex entries of one channel, (log time, offset) per message as an
+    (N, 2) uint64 array, from BagWriter._append's blocks (stamps, first offset, record
+    size): the records of a block lie one after the other."""
+    single = [(stamps, start) for stamps, start, _ in blocks if isinstance(stamps, int)]
+    if len(single) == len(blocks):  # one message per block (wall time, batch topics)
+        return np.array(single, dtype="<u8").reshape(-1, 2)
+    parts = []
+    for stamps, start, size in blocks:
+        stamps = np.atleast_1d(stamps)
+        offsets = start + size * np.arange(len(stamps), dtype=np.int64)
+        parts.append(np.column_stack([stamps, offsets]))
+    return np.concatenate(parts).astype("<u8")
 
 
 def _seal(mcap: Path, data_pos: int, data_crc: int) -> None:
