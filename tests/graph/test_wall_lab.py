@@ -19,13 +19,20 @@ import pytest
 import yaml
 
 from calibration_node.node import CalibrationNode
+from calibration_node.schema import SCHEMA
 from harness import overrides, process_env
-from lab_interfaces.msg import RecorderStatus
+from lab_interfaces.msg import CalibrationProgress, CalibrationResult, RecorderStatus
 from lab_recorder.node import RecorderNode
 from labtwin.bag_source import BagSource
-from labtwin.ros_common import latched_qos
+from labtwin.ros_common import control_qos, latched_qos
 from labtwin.streams import CATCHUP_S
-from labtwin.topics import CALIBRATION_PROGRESS, IMU_DATA, JOINT_STATES, RECORDER_STATUS
+from labtwin.topics import (
+    CALIBRATION_PROGRESS,
+    CALIBRATION_RESULT,
+    IMU_DATA,
+    JOINT_STATES,
+    RECORDER_STATUS,
+)
 from labtwin_cli.cli import main as labtwin
 
 WALL_LAB = Path(__file__).parents[1] / "wall_lab.py"
@@ -204,18 +211,28 @@ def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros, tmp_path):
     middle of that pose. The replay still places every later command where the node did
     (the same windows as online), and the first pose is either averaged or named in one
     line; never 'no pose was averaged'."""
-    online, offline, _ = record_and_calibrate(
+    online, offline, lab = record_and_calibrate(
         ros, tmp_path, ("--imu-rate", "400", "--joint-rate", "100"), True)
-    assert [p["label"] for p in online["poses"]] == LABELS
+    if [p["label"] for p in online["poses"]] != LABELS:  # a window refused for its holes:
+        assert lab_fell_behind_a_gap(lab), (online["run"]["refusals"], lab)  # real ones
+    later = {p["label"]: p["start_time_s"] for p in online["poses"] if p["label"] != LABELS[0]}
     labels = [p["label"] for p in offline["poses"]]
-    assert labels[-11:] == LABELS[1:]
-    later = {p["label"]: p["start_time_s"] for p in online["poses"][1:]}
-    shift = offline["poses"][-1]["start_time_s"] - later["-y up"]  # the bag's later origin
-    for pose in offline["poses"][-11:]:
+    assert len(later) >= 10 and labels[-len(later):] == list(later)
+    last = list(later)[-1]
+    shift = offline["poses"][-1]["start_time_s"] - later[last]  # the bag's later origin
+    for pose in offline["poses"][-len(later):]:
         assert pose["start_time_s"] - shift == pytest.approx(later[pose["label"]], abs=1e-6)
     if labels[0] != LABELS[0]:
         assert offline["run"]["status"] == "partial"
         assert any("'+x rate'" in w for w in offline["run"]["warnings"]), offline["run"]
+
+
+def lab_fell_behind_a_gap(lab: dict) -> bool:
+    """Whether the lab's own timers were once later than the largest hole a window may
+    have (max_gap_fraction of SCHEDULE's 1 s window): a starved host, whose driver really
+    took no samples for that long (a stream judged by its stamps rightly refuses it)."""
+    max_gap_s = SCHEMA["max_gap_fraction"].default * SCHEDULE["static_window_s"]
+    return lab["max_late_s"] > max_gap_s
 
 
 def first_log_times(bag: Path) -> dict[str, int]:
@@ -271,8 +288,9 @@ def test_without_a_recorder_the_calibration_fails_naming_what_the_bag_would_miss
 
 @pytest.mark.graph
 def test_a_recorder_that_has_not_subscribed_to_the_result_holds_the_first_command(ros):
-    """A recorder status listing both streams, but nothing subscribed to /calibration/result
-    (discovery not yet done; the lab itself subscribes to /calibration/progress): the node
+    """A recorder status listing both streams, but the recorder not subscribed to
+    /calibration/progress and /calibration/result (discovery not yet done), while other
+    nodes are (the lab subscribes to the progress, a viewer-like probe to both): the node
     commands nothing and names what the bag would miss. The positive control is the test
     above: a real recorder."""
     lab = start_lab(ros, "--imu-rate", "200", "--joint-rate", "100")
@@ -280,17 +298,24 @@ def test_a_recorder_that_has_not_subscribed_to_the_result_holds_the_first_comman
         probe = ros.node("status_only")
         status = probe.create_publisher(RecorderStatus, RECORDER_STATUS, latched_qos())
         status.publish(RecorderStatus(streams=[IMU_DATA, JOINT_STATES]))
+        for topic, kind, qos in ((CALIBRATION_PROGRESS, CalibrationProgress, control_qos()),
+                                 (CALIBRATION_RESULT, CalibrationResult, latched_qos())):
+            probe.create_subscription(kind, topic, lambda _m: None, qos)
         calib = ros.add(CalibrationNode(context=ros.context, **overrides({
             "use_sim_time": False, "wait_for_recorder": True, "recorder_timeout_s": 1.0,
             **SCHEDULE})))
         assert ros.spin_until(calib.done.done, timeout=120.0)
+        heard = [calib.pub_progress.get_subscription_count(),
+                 calib.pub_result.get_subscription_count()]
     finally:
         stop_lab(lab)
+    assert min(heard) >= 1  # subscribers there were, none of them the recorder
     assert calib.recorder_streams == [IMU_DATA, JOINT_STATES]  # the status did arrive
     assert calib.done.result() == 1 and not calib.table_requests
     assert calib.failure == (
-        "timed out after 1.0 s waiting for the recorder to subscribe to /calibration/result: "
-        "the bag would miss the calibration's progress and result")
+        "timed out after 1.0 s waiting for the recorder to subscribe to "
+        "/calibration/progress, /calibration/result: the bag would miss the calibration's "
+        "progress and result")
 
 
 @pytest.mark.graph

@@ -31,7 +31,7 @@ from calibration_node.run_report import online_document
 from calibration_node.schema import SCHEMA, credit_window_samples
 from calibration_node.sequencer import Event
 from calibration_node.sequencer_setup import sequencer_from_params
-from calibration_node.startup_check import STREAM_TYPES, recorder_timeout, stream_problem
+from calibration_node.startup_check import STREAM_TYPES, recorder_ready, stream_problem
 from calibration_node.table_call import call_chain
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from labtwin import log_lines, preload, results_schema
@@ -183,7 +183,7 @@ class CalibrationNode(Node):
             return
         if not self.stream_qos:
             self.subscribe()
-        if not self.recorder_ready():
+        if not recorder_ready(self):
             return
         self.startup_timer.cancel()
         self.grant(0)
@@ -193,28 +193,6 @@ class CalibrationNode(Node):
         else:
             self.serving = RunAction(self)
             self.get_logger().info(f"ready: waiting for goals on {CALIBRATION_RUN}")
-
-    def recorder_ready(self) -> bool:
-        """Whether the first command may go with `wait_for_recorder` (labtwin run sets it):
-        once a recorder has subscribed to what this node publishes for the bag (progress and
-        result: DDS discovery on a loaded host can take seconds, and a latched result whose
-        publisher has exited is never delivered) and, at wall time, has written both
-        streams (so the bag holds them from before the first command). In lockstep the
-        clock produces nothing before every consumer's credit, the recorder's included, so
-        the bag holds the streams from the first sample anyway."""
-        if not self.p["wait_for_recorder"]:
-            return True
-        written = set(self.recorder_streams)
-        streams = self.lockstep or written >= set(STREAM_TYPES)
-        unheard = [pub.topic_name for pub in (self.pub_progress, self.pub_result)
-                   if pub.get_subscription_count() == 0]
-        if streams and not unheard:
-            return True
-        if self.recorder_since is None:
-            self.recorder_since = time.monotonic()
-        elif time.monotonic() - self.recorder_since > self.p["recorder_timeout_s"]:
-            self.fail(recorder_timeout(self.p, written, streams, unheard))
-        return False
 
     def on_recorder(self, msg: RecorderStatus) -> None:
         self.recorder_streams = list(msg.streams)

@@ -4,6 +4,7 @@ recorder (`wait_for_recorder`)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
@@ -11,7 +12,7 @@ from rclpy.qos import QoSProfile
 
 from calibration_node.sequencer import STREAMS
 from labtwin import ros_common as rc
-from labtwin.topics import RECORDER_STATUS, TOPIC_TYPES
+from labtwin.topics import RECORDER_NODE, RECORDER_STATUS, TOPIC_TYPES
 
 if TYPE_CHECKING:
     from calibration_node.node import CalibrationNode
@@ -49,6 +50,37 @@ def stream_problem(node: CalibrationNode, topic: str) -> str | None:
     return (f"topic {topic} (publisher(s) with incompatible QoS: {'; '.join(bad)}; "
             f"expected {expected}" + (f"; DDS reports incompatible {event}" if event
                                       else "") + ")")
+
+
+def recorder_ready(node: CalibrationNode) -> bool:
+    """Whether the first command may go with `wait_for_recorder` (labtwin run sets it):
+    once the recorder (RECORDER_NODE, not any subscriber: the live viewer subscribes too)
+    has subscribed to what the node publishes for the bag (progress and result: DDS
+    discovery on a loaded host can take seconds, and a latched result whose publisher has
+    exited is never delivered) and, at wall time, has written both streams (so the bag
+    holds them from before the first command). In lockstep the clock produces nothing
+    before every consumer's credit, the recorder's included, so the bag holds the streams
+    from the first sample anyway. Fails the node after recorder_timeout_s."""
+    if not node.p["wait_for_recorder"]:
+        return True
+    written = set(node.recorder_streams)
+    streams = node.lockstep or written >= set(STREAM_TYPES)
+    unheard = [pub.topic_name for pub in (node.pub_progress, node.pub_result)
+               if not recorder_subscribed(node, pub.topic_name)]
+    if streams and not unheard:
+        return True
+    if node.recorder_since is None:
+        node.recorder_since = time.monotonic()
+    elif time.monotonic() - node.recorder_since > node.p["recorder_timeout_s"]:
+        node.fail(recorder_timeout(node.p, written, streams, unheard))
+    return False
+
+
+def recorder_subscribed(node: CalibrationNode, topic: str) -> bool:
+    """Whether the bag's recorder (RECORDER_NODE) has subscribed to `topic`: any other
+    subscriber (the live viewer, a user's tool) does not make the bag hold it."""
+    return any(info.node_name == RECORDER_NODE
+               for info in node.get_subscriptions_info_by_topic(topic))
 
 
 def recorder_timeout(p: Mapping, written: set[str], streams: bool, unheard: list[str]) -> str:

@@ -48,6 +48,7 @@ from labtwin.topics import (
     FLOW_CREDIT,
     JOINT_STATES,
     RECORDED_TOPICS,
+    RECORDER_NODE,
     RECORDER_STATUS,
     SAMPLE_TOPICS,
 )
@@ -59,7 +60,7 @@ WRITE_BATCH = 256  # per-sample messages held before they are written
 class RecorderNode(Node):
     def __init__(self, **node_options: object) -> None:
         """node_options: rclpy Node options (context, parameter_overrides) for in-process use."""
-        super().__init__("recorder_node", automatically_declare_parameters_from_overrides=True,
+        super().__init__(RECORDER_NODE, automatically_declare_parameters_from_overrides=True,
                          **node_options)
         self.p = read_parameters(self, SCHEMA)
         self.done: Future = Future()

@@ -18,6 +18,9 @@ CALIBRATION_FEEDBACK = f"{CALIBRATION_RUN}/_action/feedback"
 CALIBRATION_FEEDBACK_TYPE = "lab_interfaces/action/RunCalibration_FeedbackMessage"
 DIAGNOSTICS = "/diagnostics"
 RECORDER_STATUS = "/recorder/status"  # lab_interfaces/RecorderStatus, latched
+# The bag's writer (lab_recorder), by node name: calibration_node's wait_for_recorder waits
+# for its subscriptions, not for any subscriber (the live viewer subscribes too).
+RECORDER_NODE = "recorder_node"
 SRV_MOVE = "/turntable/move_axes"
 SRV_SPIN = "/turntable/spin_axis"
 SRV_STOP = "/turntable/stop"

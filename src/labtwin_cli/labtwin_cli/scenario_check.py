@@ -22,11 +22,11 @@ from labtwin.params import (
     sample_queue_depth,
     validate,
 )
-from labtwin.topics import IMU_DATA
+from labtwin.topics import IMU_DATA, RECORDER_NODE
 from labtwin_cli.run_errors import RunError
 
 # (package, executable, node name): consumers first so they are up before data flows.
-RECORDER = ("lab_recorder", "recorder_node", "recorder_node")
+RECORDER = ("lab_recorder", "recorder_node", RECORDER_NODE)
 CALIBRATION = ("calibration_node", "calibration_node", "calibration_node")
 IMU = ("imu_node", "imu_node", "imu_node")
 TABLE = ("turntable_node", "turntable_node", "turntable_node")
