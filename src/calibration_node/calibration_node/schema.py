@@ -39,8 +39,9 @@ SCHEMA = {
     "settle_position_tol_deg": Param("float", 1e-3, "position tolerance of 'settled' (deg)",
                                      0.0, 10.0),
     "credit_window_s": entries.credit_window_s("this node"),
-    "wait_for_recorder": Param("bool", False, "the first command waits until a recorder "
-                               "has subscribed to /calibration/progress and /calibration/result "
+    "wait_for_recorder": Param("bool", False, "the first command waits until the recorder "
+                               "(node recorder_node; other subscribers do not count) has "
+                               "subscribed to /calibration/progress and /calibration/result "
                                "and, at wall time, has written both streams (/recorder/status; "
                                "labtwin run sets it; in lockstep the flow credit does that)"),
     "recorder_timeout_s": Param("float", 30.0, "wall time to wait for the recorder "
