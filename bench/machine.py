@@ -157,13 +157,10 @@ def graph_shape(scenario: Path) -> dict:
     """The ceiling's settings for a scenario's graph: both per-sample streams to two
     consumers, the graph's credit window (the smaller of the two consumers', in samples)
     and whether the runner schedules it as a batch job."""
-    from labtwin_cli.scenario_check import flat_out, validate_scenario
+    from labtwin_cli.scenario_check import consumer_windows, flat_out, validate_scenario
 
     checked = validate_scenario(scenario)
-    sections = checked.sections
-    seconds = min(sections[node]["credit_window_s"] for node in ("calibration_node",
-                                                                 "recorder_node"))
-    window = max(1, round(seconds * sections["calibration_node"]["sample_rate_hz"]))
+    window = min(consumer_windows(checked).values())
     return {"topics": 2, "consumers": 2, "window": window, "batch": flat_out(checked, {})}
 
 

@@ -222,10 +222,10 @@ def test_runner_overrides_beat_the_scenarios_own_node_block(ideal_run):
 
 @pytest.mark.graph
 def test_a_run_at_2000_hz_needs_only_the_sample_rate(tmp_path):
-    """ideal_short.yaml with only its `/**` sample_rate_hz raised to 2000 Hz (its credit
-    windows then cover 8000 samples, twice the queues' old fixed depth; they follow by
-    themselves: labtwin.params.sample_queue_depth), on IDEAL_SHORT's schedule: the injected
-    errors recovered, no sample lost, both streams at the new rate."""
+    """ideal_short.yaml with only its `/**` sample_rate_hz raised to 2000 Hz (the auto
+    credit windows stay 1600 samples and the queues hold them: labtwin.params.credit_window,
+    sample_queue_depth), on IDEAL_SHORT's schedule: the injected errors recovered, no
+    sample lost, both streams at the new rate."""
     text = (SCENARIOS / "ideal_short.yaml").read_text()
     assert text.count("sample_rate_hz: 400.0") == 1
     path = tmp_path / "ideal_short_2000.yaml"

@@ -175,20 +175,26 @@ def test_the_node_reads_the_file_as_the_runner_now_does(tmp_path):
 
 
 def test_a_scenario_that_only_raises_the_sample_rate_runs_its_queues_follow(tmp_path):
-    """ideal_short at 2000 Hz, nothing else changed: the 4 s credit windows cover 8000
-    samples (the calibration's: its shortest averaging window, 1 s = 2000), beyond the
-    4000 the queues once had; the queues' depth is auto (0) and follows: the per-sample
-    publishers get 2 x 8000 + 10 (the recorder's window is the largest). An explicit depth
-    that cannot hold the window is still refused with the rule."""
+    """ideal_short at 2000 Hz, nothing else changed: the auto credit windows stay 1600
+    samples (0.8 s; the calibration's shortest averaging window, 1 s = 2000, is longer),
+    and the auto queues hold them (2 x 1600 + 10 = 3210, at least 4000). A credit window of
+    4 s set by hand covers 8000 samples: the publishers' auto depth follows it to
+    2 x 8000 + 10, and an explicit depth that cannot hold it is refused with the rule."""
     from labtwin_cli.scenario_check import consumer_windows, publisher_depths
 
     text = replaced("sample_rate_hz: 400.0", "sample_rate_hz: 2000.0")
     checked = validate_scenario(scenario(tmp_path, text))
-    assert consumer_windows(checked) == {"recorder_node": 8000, "calibration_node": 2000}
+    assert consumer_windows(checked) == {"recorder_node": 1600, "calibration_node": 1600}
+    assert publisher_depths(checked) == {"imu_node": {"sample_topic_depth": "4000"},
+                                         "turntable_node": {"sample_topic_depth": "4000"}}
+    four_s = text + "recorder_node:\n  ros__parameters:\n    credit_window_s: 4.0\n"
+    checked = validate_scenario(scenario(tmp_path, four_s))
+    assert consumer_windows(checked) == {"recorder_node": 8000, "calibration_node": 1600}
     assert publisher_depths(checked) == {"imu_node": {"sample_topic_depth": "16010"},
                                          "turntable_node": {"sample_topic_depth": "16010"}}
-    explicit = text + "recorder_node:\n  ros__parameters:\n    sample_topic_depth: 16009\n"
-    refused(tmp_path, explicit, "recorder_node", "8000 samples", "sample_topic_depth = 16009")
+    refused(tmp_path, four_s.replace("credit_window_s: 4.0", "credit_window_s: 4.0\n"
+                                     "    sample_topic_depth: 16009"),
+            "recorder_node", "8000 samples", "sample_topic_depth = 16009")
 
 
 def test_an_offline_replay_has_no_credit_window_rule(tmp_path):

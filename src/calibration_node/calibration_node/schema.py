@@ -12,7 +12,7 @@ from labtwin.params import (
     Param,
     ParameterError,
     check_window_fits_queue,
-    window_samples,
+    credit_window,
 )
 from labtwin.schedule import BUILTIN_SCHEDULES
 
@@ -98,11 +98,12 @@ SCHEMA = {
 
 
 def credit_window_samples(values: dict[str, Any], steps: list) -> int:
-    """The credit window in samples: `credit_window_s`, but at most the shortest averaging
-    window (a command must never be due at a sample already produced)."""
+    """The credit window in samples: `credit_window_s` (labtwin.params.credit_window), but
+    at most the shortest averaging window (a command must never be due at a sample already
+    produced)."""
     rate = values["sample_rate_hz"]
     shortest = min(step.window_samples(rate) for step in steps)
-    return min(window_samples(values["credit_window_s"], rate), shortest)
+    return min(credit_window(values["credit_window_s"], rate), shortest)
 
 
 def validate_extra(values: dict[str, Any], lockstep: bool | None = None) -> None:

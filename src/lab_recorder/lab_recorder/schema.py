@@ -3,7 +3,7 @@
 from typing import Any
 
 from labtwin import schema_entries as entries
-from labtwin.params import SUBSCRIPTION_QOS, Param, check_window_fits_queue, window_samples
+from labtwin.params import SUBSCRIPTION_QOS, Param, check_window_fits_queue, credit_window
 
 SCHEMA = {
     "bag_path": Param("str", "bag", "rosbag2 directory to create (MCAP storage)"),
@@ -38,7 +38,7 @@ SCHEMA = {
 
 def credit_window_samples(values: dict[str, Any]) -> int:
     """The recorder's credit window in samples (at least one)."""
-    return window_samples(values["credit_window_s"], values["sample_rate_hz"])
+    return credit_window(values["credit_window_s"], values["sample_rate_hz"])
 
 
 def validate_extra(values: dict[str, Any]) -> None:

@@ -324,12 +324,23 @@ def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
     return "?:?: " + " ".join(str(exc).split())
 
 
-CREDIT_WINDOW_S = 4.0  # the flow-credit consumers' default window (calibration, recorder)
+# The flow-credit consumers' default window (calibration, recorder): 4 s at 400 Hz, in
+# samples whatever the rate. A window of seconds lets the unread samples in every reader's
+# DDS history grow with sample_rate_hz, and Fast DDS's cost per sample with them (at
+# 1000-2000 Hz 1.3x per sample, the rate's samples/s a third lower: bench/sample_rates.py).
+CREDIT_WINDOW_SAMPLES = 1600
 
 
 def window_samples(window_s: float, rate_hz: float) -> int:
     """A window of `window_s` at `rate_hz` in samples (at least one)."""
     return max(1, round(window_s * rate_hz))
+
+
+def credit_window(window_s: float, rate_hz: float) -> int:
+    """A consumer's `credit_window_s` in samples: as set, or 0 (auto) CREDIT_WINDOW_SAMPLES
+    at any rate (the one rule; the calibration node also keeps it within its shortest
+    averaging window)."""
+    return CREDIT_WINDOW_SAMPLES if window_s == 0 else window_samples(window_s, rate_hz)
 
 
 def queue_depth_for(window: int) -> int:
@@ -344,8 +355,8 @@ SAMPLE_QUEUE_DEPTH = 4000  # the least auto depth: 10 s at 400 Hz for a wall-tim
 
 def sample_queue_depth(depth: int, window: int) -> int:
     """`sample_topic_depth` as a node uses it: as set, or 0 (auto) queue_depth_for(window)
-    but at least SAMPLE_QUEUE_DEPTH, so the queues follow sample_rate_hz and credit_window_s
-    upwards and never hold less than they did at 400 Hz."""
+    but at least SAMPLE_QUEUE_DEPTH, so the queues follow a longer credit window upwards
+    and never hold less than they did at 400 Hz."""
     return depth or max(SAMPLE_QUEUE_DEPTH, queue_depth_for(window))
 
 
@@ -353,7 +364,7 @@ def publisher_queue_depth(depth: int, rate_hz: float) -> int:
     """A per-sample publisher's depth (imu_node, turntable_node): as set, or 0 (auto) the depth
     for the default credit window at `rate_hz` (the runner sets it from the scenario's
     largest consumer window: labtwin_cli.scenario_check.publisher_depths)."""
-    return sample_queue_depth(depth, window_samples(CREDIT_WINDOW_S, rate_hz))
+    return sample_queue_depth(depth, credit_window(0.0, rate_hz))
 
 
 def check_window_fits_queue(node: str, window: int, depth: int) -> None:

@@ -4,7 +4,7 @@ own (the topic, the device, what the seed drives)."""
 
 from __future__ import annotations
 
-from labtwin.params import CREDIT_WINDOW_S, PUBLISHER_QOS, SEED_MAX, Param
+from labtwin.params import CREDIT_WINDOW_SAMPLES, PUBLISHER_QOS, SEED_MAX, Param
 
 
 def own_seed(what: str) -> Param:
@@ -21,8 +21,9 @@ def sample_topic_depth(queues: str) -> Param:
 
 def credit_window_s(whom: str) -> Param:
     """A flow-credit consumer's window: how far the twin's clock may run ahead of it."""
-    return Param("float", CREDIT_WINDOW_S, f"sim time the clock may run ahead of {whom} (s)",
-                 0.01, 3600.0)
+    return Param("float", 0.0, f"sim time the clock may run ahead of {whom} (s; 0 = auto: "
+                 f"{CREDIT_WINDOW_SAMPLES} samples at any sample_rate_hz, 4 s at 400 Hz)",
+                 0.0, 3600.0)
 
 
 def batch_topic_depth(queues: str) -> Param:
