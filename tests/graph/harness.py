@@ -164,11 +164,14 @@ FAST_TABLE = {"max_rate_deg_s": [2000.0] * 3, "max_accel_deg_s2": [20000.0] * 3}
 
 def assert_timer_rate(rate_hz: float, nominal_hz: float, over: float = 1e-2) -> None:
     """A stream paced by an rclpy timer at wall time: the timer skips the periods it misses,
-    so on a loaded host the stream is slower, never faster than nominal (by at most `over`:
-    the ends of a short measurement), and above half of it divided by the host-speed factor
-    (37 Hz of 100 seen beside two busy loops at factor 2.16): its own rate, not another's."""
-    low = 0.5 * nominal_hz / slowness.factor()
-    assert low < rate_hz <= nominal_hz * (1.0 + over), (rate_hz, nominal_hz, low)
+    so on a loaded host the stream is slower, never faster than nominal (by at most `over`
+    times the host-speed factor: the ends of a short measurement, whose stamps' latency
+    jitter grows with the load; 20.22 Hz of 20 was seen over 2 s of ACL replies at factor
+    1.58), and above half of it divided by that factor (37 Hz of 100 seen beside two busy
+    loops at factor 2.16): its own rate, not another's."""
+    factor = slowness.factor()
+    low, high = 0.5 * nominal_hz / factor, nominal_hz * (1.0 + over * factor)
+    assert low < rate_hz <= high, (rate_hz, nominal_hz, low, high)
 
 
 def stamp_ns(msg) -> int:
