@@ -30,6 +30,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+import slowness  # noqa: E402  (the test suite's host-speed loop: its one definition)
+
 IDEAL = ROOT / "scenarios" / "ideal.yaml"
 RATE_HZ = 400.0  # the ceiling's stamps; its RTF is samples/s over this rate
 
@@ -164,20 +167,9 @@ def graph_shape(scenario: Path) -> dict:
     return {"topics": 2, "consumers": 2, "window": window, "batch": flat_out(checked, {})}
 
 
-def speed_loop_s() -> float:
-    """The test suite's host-speed loop (tests/slowness.py), median of its repeats (s)."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    import slowness
-
-    return slowness.median_loop_s()
-
-
 def reference_line(samples: int = 100_000) -> str:
     """The machine now, in one line (`samples` = 0: without the ceiling, ~3 s less)."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    import slowness
-
-    loop = speed_loop_s()
+    loop = slowness.median_loop_s()
     line = (f"machine: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
             f"{os.cpu_count()} cores ({platform.processor() or platform.machine()}), load "
             f"{os.getloadavg()[0]:.1f}; speed loop {loop:.3f} s (x{loop / slowness.REFERENCE_S:.2f}"

@@ -70,7 +70,7 @@ class ImuNode(Node):
         self.params, self.model, self.errors = self.uut.params, self.uut.model, self.uut.errors
         self.serializer = imu_serializer(self.p["frame_id"],
                                          *noise_variance(self.params, out_rate))
-        depth = publisher_queue_depth(self.p["sample_topic_depth"], out_rate)
+        depth = publisher_queue_depth(self.p["sample_topic_depth"])
         self.pub_imu = self.create_publisher(Imu, IMU_DATA, (
             rc.named_qos(self.p["hardware.qos"], depth) if self.hardware
             else rc.stream_qos(depth)))

@@ -360,11 +360,11 @@ def sample_queue_depth(depth: int, window: int) -> int:
     return depth or max(SAMPLE_QUEUE_DEPTH, queue_depth_for(window))
 
 
-def publisher_queue_depth(depth: int, rate_hz: float) -> int:
+def publisher_queue_depth(depth: int) -> int:
     """A per-sample publisher's depth (imu_node, turntable_node): as set, or 0 (auto) the depth
-    for the default credit window at `rate_hz` (the runner sets it from the scenario's
-    largest consumer window: labtwin_cli.scenario_check.publisher_depths)."""
-    return sample_queue_depth(depth, credit_window(0.0, rate_hz))
+    for the default credit window, the same at any rate (the runner sets it from the
+    scenario's largest consumer window: labtwin_cli.scenario_check.publisher_depths)."""
+    return sample_queue_depth(depth, CREDIT_WINDOW_SAMPLES)
 
 
 def check_window_fits_queue(node: str, window: int, depth: int) -> None:

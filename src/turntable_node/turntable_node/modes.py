@@ -55,7 +55,7 @@ class TableMode:
 
     def depth(self) -> int:
         """The /joint_states queue depth (labtwin.params.publisher_queue_depth)."""
-        return publisher_queue_depth(self.node.p["sample_topic_depth"], self.node.rate_hz)
+        return publisher_queue_depth(self.node.p["sample_topic_depth"])
 
     def start(self, services: list[Service]) -> None:
         """Start the clock (and what else the mode runs) once the node's publishers and
