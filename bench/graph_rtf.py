@@ -14,6 +14,10 @@ and a real table driver's /joint_states, both recorded) could beat on this machi
 twin-only truth chain travels in batches and costs little beside it. A single-stream figure
 (one Imu topic, one subscriber) is printed too, for scale.
 
+Also printed: the same ceiling from one publisher process per stream, as the graph has
+(turntable_node, imu_node): its consumers pay more per sample than the one-process
+ceiling's, so part of the graph's distance to the ceiling is the transport's own.
+
 Where the time goes: each node's CPU per sample during the poses (from /proc at the first
 and the last pose) beside the ceiling's processes', and the graph's own work beyond the
 transport: the bag and the estimate in the two consumers, the physics in the two
@@ -98,18 +102,23 @@ def main() -> int:
     # graph compared to their mean.
     shape = graph_shape(args.scenario)
     ceilings = [ceiling(args.samples, **shape)]
-    rtfs, ratios, poses = [], [], []
+    splits = [ceiling(args.samples, **shape, split=True)]
+    rtfs, ratios, split_ratios, poses = [], [], [], []
     for k in range(args.repeat):
         rtf, detail = graph_rtf(args.scenario)
         ceilings.append(ceiling(args.samples, **shape))
+        splits.append(ceiling(args.samples, **shape, split=True))
         shaped = (ceilings[-2].rtf + ceilings[-1].rtf) / 2
+        split = (splits[-2].rtf + splits[-1].rtf) / 2
         rtfs.append(rtf)
         ratios.append(rtf / shaped)
+        split_ratios.append(rtf / split)
         poses.append(detail["poses_us"])
         print(f"run {k + 1}: graph {args.scenario.name}: {detail['sim_time_s']:.1f} s sim in "
               f"{detail['wall_s']:.1f} s wall -> RTF {rtf:.1f}x; raw pipeline ceiling "
               f"{shaped:.1f}x (mean of {ceilings[-2].rtf:.1f}x before and "
-              f"{ceilings[-1].rtf:.1f}x after) -> {100 * rtf / shaped:.0f}%")
+              f"{ceilings[-1].rtf:.1f}x after) -> {100 * rtf / shaped:.0f}%; from one "
+              f"publisher process per stream {split:.1f}x -> {100 * rtf / split:.0f}%")
         for node, usage in detail.items():
             if node.endswith("_node"):
                 print(f"  {node:17s} {usage}")
@@ -124,18 +133,25 @@ def main() -> int:
           f"{min(rates):.1f}-{max(rates):.1f}x at 400 Hz")
     print(f"  graph / ceiling: {100 * median(ratios):.0f}%, median (issue 26 target >= 70%); "
           f"range {100 * min(ratios):.0f}-{100 * max(ratios):.0f}%")
+    split_rates = [c.rtf for c in splits]
+    print(f"  the same transport from one publisher process per stream, as the graph's "
+          f"turntable_node and imu_node: {min(split_rates):.1f}-{max(split_rates):.1f}x; "
+          f"graph / it {100 * median(split_ratios):.0f}%, median (its consumers pay more per "
+          "sample: the two publishers keep their credit window full, and Fast DDS scans a "
+          "reader's history of unread samples for every sample it receives)")
     print(f"  the same pipeline with a credit window of {SHORT_WINDOW} samples: {short:.1f}x "
           f"(the DDS histories hold fewer unread samples; the graph itself is no faster with "
           "a shorter window: its truth batches get smaller)")
     print(f"raw single stream (one Imu stream, one subscriber): RTF {single:.1f}x; the graph "
           f"reaches {100 * median(rtfs) / single:.0f}% of it with 4 per-sample deliveries "
           "per sample")
-    print_where_the_time_goes(poses, ceilings, median(rtfs), median(rates))
+    print_where_the_time_goes(poses, ceilings, splits, median(rtfs), median(rates))
     return 0
 
 
 def print_where_the_time_goes(poses: list[dict[str, float]], ceilings: list[Ceiling],
-                              graph_rtf: float, ceiling_rtf: float) -> None:
+                              splits: list[Ceiling], graph_rtf: float, ceiling_rtf: float
+                              ) -> None:
     """CPU per sample during the poses, per node (medians over the runs), beside the
     ceiling's processes: the graph pays the ceiling's transport plus its own work, and on
     2 cores both are CPU-bound, so graph / ceiling is about their ratio of CPU per sample."""
@@ -158,6 +174,11 @@ def print_where_the_time_goes(poses: list[dict[str, float]], ceilings: list[Ceil
            "publishers' physics (turntable_node + imu_node over the bare publisher)":
            sum(nodes.get(n, 0.0) for n in PUBLISHERS) - publisher,
            "the clock master (lab_env_node)": nodes.get("lab_env_node", 0.0)}
+    split_consumer = median(u for c in splits for u in c.consumer_us)
+    print(f"  from one publisher process per stream (as the graph): each consumer "
+          f"{split_consumer:.1f}, publishers {median(c.publisher_us for c in splits):.1f}: "
+          f"{2 * (split_consumer - consumer):.1f} us of the consumers' own work below is the "
+          "transport's, from the graph's shape")
     print(f"  the graph's own work, {graph_total - ceiling_total:.1f} us beyond the transport: "
           + "; ".join(f"{what} {us:.1f}" for what, us in own.items()))
     print(f"  CPU ratio ceiling / graph {100 * ceiling_total / graph_total:.0f}% (graph / "

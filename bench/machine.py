@@ -11,8 +11,9 @@ measured right beside their runs (bench/graph_rtf.py). docs/benchmarks.md lists 
 with the reference line they were printed with.
 
 The ceiling: one process publishing pre-serialized sensor_msgs/Imu and sensor_msgs/JointState
-per sample, subscriber processes (the calibration node's and the recorder's places) taking
-every stream as raw bytes on an EventsExecutor, with the graph's credit-window flow control
+per sample (or, `split`, one process per stream as the graph's two publishers), subscriber
+processes (the calibration node's and the recorder's places) taking every stream as raw
+bytes on an EventsExecutor, with the graph's credit-window flow control
 and the graph's process scheduling (SCHED_BATCH when the runner runs the scenario flat out:
 labtwin_cli.spawn.batch_scheduling), spun and published the way the graph's nodes are.
 """
@@ -46,8 +47,8 @@ from labtwin import ros_common as rc
 from labtwin.sampling import sample_stamp_ns
 from imu_node.node import imu_serializer
 from turntable_node.node import joint_state_serializer
-n, window, topics, consumers = (int(a) for a in sys.argv[1:5])
-rclpy.init(); node = rclpy.create_node("ceiling_pub")
+n, window, topics, consumers, only = (int(a) for a in sys.argv[1:6])  # only: -1 every stream
+rclpy.init(); node = rclpy.create_node(f"ceiling_pub_{only + 1}")
 qos = rc.stream_qos(2 * window + 10)
 stamps = sample_stamp_ns(np.arange(n), 400.0)
 zeros = np.zeros((n, 3))
@@ -57,6 +58,8 @@ if topics == 2:
     streams.append((node.create_publisher(JointState, "/ceiling/joints", qos),
                     joint_state_serializer().build(stamps, {"position": zeros,
                                                             "velocity": zeros})))
+if only >= 0:  # one stream per process, as the graph's two publishers (turntable, imu)
+    streams = [streams[only]]
 credit, sent, finished, cpu0 = {}, [0], Future(), [None]
 def on_credit(m):  # publish as far as the slowest consumer's credit allows, as the graph does
     credit[m.consumer] = m.credit
@@ -83,19 +86,20 @@ from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from lab_interfaces.msg import FlowCredit
 from labtwin import ros_common as rc
+from labtwin.params import credit_due, stepped_credit
 n, window, topics, name = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 rclpy.init(); node = rclpy.create_node(name)
 cred = node.create_publisher(FlowCredit, "/ceiling/credit", rc.control_qos())
 qos = rc.stream_qos(2 * window + 10)
-got, first, finished, granted = [0] * topics, [None], Future(), [0]
+got, first, finished, due = [0] * topics, [None], Future(), [credit_due(0, window)]
 def on_msg(i):
     def callback(raw):
         got[i] += 1
         if first[0] is None: first[0] = (time.monotonic(), time.process_time())
         done = min(got)
-        if done >= granted[0] + window // 4:  # whichever stream completes the quarter
-            granted[0] = done
-            cred.publish(FlowCredit(consumer=name, credit=done + window))
+        if done >= due[0]:  # whichever stream completes the step: the graph's consumers' rule
+            due[0] = credit_due(done, window)
+            cred.publish(FlowCredit(consumer=name, credit=stepped_credit(done, window)))
         if done >= n and not finished.done():
             finished.set_result(True)
     return callback
@@ -106,7 +110,8 @@ ex = EventsExecutor(); ex.add_node(node)
 while node.count_publishers("/ceiling/imu") == 0: ex.spin_once(timeout_sec=0.05)
 deadline = time.monotonic() + 300
 while not finished.done() and time.monotonic() < deadline:  # the graph's spin
-    if got[0] == 0: cred.publish(FlowCredit(consumer=name, credit=window))
+    if min(got) == 0:  # until every publisher has matched (a credit before is lost)
+        cred.publish(FlowCredit(consumer=name, credit=window))
     ex.spin_until_future_complete(finished, timeout_sec=0.05)
 print(min(got), (min(got) - 1) / (time.monotonic() - first[0][0]),
       time.process_time() - first[0][1])
@@ -124,11 +129,13 @@ class Ceiling:
 
 
 def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400,
-            batch: bool = False) -> Ceiling:
+            batch: bool = False, split: bool = False) -> Ceiling:
     """A raw pipeline run: one process publishing `topics` pre-serialized per-sample
     streams (sensor_msgs/Imu, then sensor_msgs/JointState) to `consumers` subscriber
     processes that each take every stream, gated by the slowest consumer's credit window
-    (samples); `batch`: every process under SCHED_BATCH, as the runner's flat-out graph."""
+    (samples); `batch`: every process under SCHED_BATCH, as the runner's flat-out graph;
+    `split`: one publisher process per stream, as the graph's turntable_node and imu_node
+    (`publisher_us` is then their sum)."""
     from labtwin_cli.spawn import DomainLease, batch_scheduling, graph_env
 
     setup = batch_scheduling if batch else None
@@ -139,11 +146,12 @@ def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400
                                   str(topics), f"consumer_{i}"],
                                  env=env, stdout=subprocess.PIPE, text=True, preexec_fn=setup)
                 for i in range(consumers)]
-        pub = subprocess.Popen([sys.executable, "-c", PUBLISHER, str(samples), str(window),
-                                str(topics), str(consumers)], env=env, stdout=subprocess.PIPE,
-                               text=True, preexec_fn=setup)
+        pubs = [subprocess.Popen([sys.executable, "-c", PUBLISHER, str(samples), str(window),
+                                  str(topics), str(consumers), str(only)], env=env,
+                                 stdout=subprocess.PIPE, text=True, preexec_fn=setup)
+                for only in (range(topics) if split else [-1])]
         outs = [sub.communicate(timeout=600)[0] for sub in subs]
-        pub_cpu = float(pub.communicate(timeout=60)[0].split()[0])
+        pub_cpu = sum(float(pub.communicate(timeout=60)[0].split()[0]) for pub in pubs)
     finally:
         lease.release()
     rates, cpus = [], []

@@ -50,10 +50,11 @@ def assert_no_sample_lost(doc: dict) -> None:
 
 
 # ideal.yaml's schedule shortened by runner overrides: one turn per rate pose (9 s at its
-# 40 deg/s) and 1 s static windows instead of 10 turns (90 s) and 10 s, 75 s of sim time
+# 40 deg/s) and 4 s static windows instead of 10 turns (90 s) and 10 s, 93 s of sim time
 # instead of 620 s; with a seed of 5 over its /** seed 0. The same run shows the overrides
-# beating the scenario's own node block (test_runner_overrides_beat_...).
-IDEAL_SHORT = {"calibration_node": {"rate_turns": "1", "static_window_s": "1.0"}}
+# beating the scenario's own node block (test_runner_overrides_beat_...). 4 s windows hold
+# the default credit window of 1600 samples, so both consumers grant on the same grid.
+IDEAL_SHORT = {"calibration_node": {"rate_turns": "1", "static_window_s": "4.0"}}
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +69,7 @@ def ideal_run(tmp_path_factory) -> tuple[dict, Path]:
 def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
     """ideal.yaml across processes (its lab, table, IMU errors, survey and 1 s truth batches)
     on a shortened schedule: the six rates at its 40 deg/s for one turn instead of ten, the
-    six positions for 1 s instead of 10 s (IDEAL_SHORT). On the noise-free ideal lab the
+    six positions for 4 s instead of 10 s (IDEAL_SHORT). On the noise-free ideal lab the
     estimates are exact whatever the windows' length, so the point holds: the injected
     errors recovered within 1e-9, no sample lost, results.yaml, the bag and every node's log."""
     doc, out = ideal_run
@@ -84,6 +85,22 @@ def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
     for node in ("lab_env_node", "turntable_node", "imu_node", "calibration_node",
                  "recorder_node"):
         assert (out / "logs" / f"{node}.log").is_file()
+
+
+@pytest.mark.graph
+def test_the_two_consumers_credits_make_whole_truth_batches(ideal_run):
+    """Both consumers grant on the same grid (labtwin.params.stepped_credit: a quarter of
+    ideal.yaml's 1600-sample credit window, 400 samples, ideal.yaml's batch_size), so the
+    clock master cuts its truth batches at whole 400-sample blocks, and only at a pose's
+    clock hold besides. Credits granted at each consumer's own pace would cut most blocks
+    in two, wherever the slower consumer's credit happened to fall (~2 batches per block)."""
+    doc, out = ideal_run
+    samples = doc["run"]["samples"]["/lab/foundation_state"]
+    reader = open_bag(out / "bag")
+    batches = {c.topic: c.msgcount for c in reader.connections}["/lab/foundation_state"]
+    reader.close()
+    blocks, poses = -(-samples // 400), 12
+    assert blocks <= batches <= blocks + 3 * poses, (batches, blocks)
 
 
 @pytest.fixture(scope="module")
@@ -208,14 +225,14 @@ def test_the_moving_lab_is_reported_and_stays_deterministic(environment_runs):
 @pytest.mark.graph
 def test_runner_overrides_beat_the_scenarios_own_node_block(ideal_run):
     """ideal.yaml sets calibration_node.rate_turns: 10 and static_window_s: 10.0 in its node
-    block and seed: 0 under /**; the runner's overrides (1, 1.0) and seed (5) win."""
+    block and seed: 0 under /**; the runner's overrides (1, 4.0) and seed (5) win."""
     doc, _ = ideal_run
     rate_poses = [p for p in doc["poses"] if p["kind"] == "rate"]
     static_poses = [p for p in doc["poses"] if p["kind"] == "static"]
     # 1 turn x 9 s (40 deg/s) x 400 Hz: 3600 intervals, both end samples (the trapezoid
-    # rule); 1 s static: 400 intervals
+    # rule); 4 s static: 1600 intervals
     assert [p["samples"] for p in rate_poses] == [3601] * 6
-    assert [p["samples"] for p in static_poses] == [401] * 6
+    assert [p["samples"] for p in static_poses] == [1601] * 6
     assert doc["run"]["seed"] == 5
     assert_recovered(doc)
 

@@ -4,7 +4,16 @@ import math
 
 import pytest
 
-from labtwin.params import Param, ParameterError, flatten, load_scenario, validate
+from labtwin.params import (
+    Param,
+    ParameterError,
+    credit_due,
+    credit_step,
+    flatten,
+    load_scenario,
+    stepped_credit,
+    validate,
+)
 
 SCHEMA = {"rate_deg_s": Param("float", 40.0, "rate", 1e-3, 1000.0),
           "axes": Param("str[]", ["outer"], "axes", choices=("outer", "middle", "inner")),
@@ -73,3 +82,14 @@ def test_the_parameters_a_running_node_honours_are_the_ones_the_docs_name():
     assert set(runtime_changes(RECORDER)) == {"discovery_timeout_s", "drain_timeout_s"}
     assert set(runtime_changes(DRIVER)) == {"poll_rate_hz", "stop_timeout_s"}
     assert all(when for when in runtime_changes(CALIBRATION).values())
+
+
+def test_a_consumers_credits_lie_on_the_grid_of_its_credit_step():
+    """A 1600-sample window: steps of 400; processed 0..399 grant 1600, 400 grants 2000, and
+    the next grant is due at 800 (hand values). A 6-sample window: steps of 1."""
+    assert credit_step(1600) == 400 and credit_step(6) == 1 and credit_step(2) == 1
+    assert [stepped_credit(p, 1600) for p in (0, 399, 400, 401, 799, 800)] == [
+        1600, 1600, 2000, 2000, 2000, 2400]
+    assert [credit_due(p, 1600) for p in (0, 399, 400, 799)] == [400, 400, 800, 800]
+    assert [stepped_credit(p, 6) for p in (0, 5)] == [6, 11]
+    assert credit_due(5, 6) == 6

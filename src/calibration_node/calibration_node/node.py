@@ -39,7 +39,13 @@ from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
 from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
 from labtwin.estimation import UnderdeterminedError
-from labtwin.params import check_window_fits_queue, sample_queue_depth
+from labtwin.params import (
+    check_window_fits_queue,
+    credit_due,
+    credit_step,
+    sample_queue_depth,
+    stepped_credit,
+)
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index, sample_stamp_ns
 from labtwin.schedule import Step
@@ -290,15 +296,15 @@ class CalibrationNode(Node):
         done, phase = self.processed(), self.phase
         if phase == "window":
             self.hold = lockstep_extend(self.window_step, self.hold, done, self.rate_hz)
-            credit = min(done + self.window, self.hold)
+            credit = min(stepped_credit(done, self.window), self.hold)
         elif phase in ("settle", "stopping"):  # stopping: until the table is at rest
-            credit = done + self.window
+            credit = stepped_credit(done, self.window)
         else:
             credit = self.credit
-        if credit > self.credit and (credit >= self.credit + self.window // 4
+        if credit > self.credit and (credit >= self.credit + credit_step(self.window)
                                      or credit == self.hold):
             self.grant(credit)
-        self.next_check = min(self.credit, done + max(1, self.window // 4))
+        self.next_check = min(self.credit, credit_due(done, self.window))
 
     def grant(self, credit: int) -> None:
         self.credit = max(self.credit, credit)
@@ -323,10 +329,10 @@ class CalibrationNode(Node):
             return
         if self.lockstep and (self.seq.step_index > 0 or self.hold > 0):
             self.seq.command_effective(int(sample_stamp_ns(self.hold, self.rate_hz)) - 1)
-            self.grant(self.hold + self.window)
+            self.grant(stepped_credit(self.hold, self.window))
         else:
             self.seq.command_effective(None)
-            self.grant(max(0, self.processed()) + self.window)
+            self.grant(stepped_credit(max(0, self.processed()), self.window))
         self.publish_progress(self.seq.command_ns)  # where the command acts: for a replay
         self.next_check = 0
         self.advance()

@@ -39,7 +39,7 @@ from labtwin.cdr import header_stamp_ns, parse_batch_header
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.diskspace import EXIT_DISK_FULL, disk_error
 from labtwin.mcap_writer import CHUNK_SECONDS, BagWriter
-from labtwin.params import sample_queue_depth
+from labtwin.params import sample_queue_depth, stepped_credit
 from labtwin.ros_params import read_parameters
 from labtwin.sampling import sample_index
 from labtwin.topics import (
@@ -53,7 +53,7 @@ from labtwin.topics import (
     SAMPLE_TOPICS,
 )
 
-UPDATE_EVERY = 16  # at most this many per-sample messages between credit updates
+UPDATE_EVERY = 64  # at most this many per-sample messages between credit updates (of a step of 400)
 WRITE_BATCH = 256  # per-sample messages held before they are written
 
 
@@ -218,9 +218,9 @@ class RecorderNode(Node):
                 return
         else:
             self.note_pending()
-        processed = self.processed()
-        if processed + self.window >= self.granted + self.window // 4:
-            self.grant(processed + self.window)
+        credit = stepped_credit(self.processed(), self.window)
+        if credit > self.granted:
+            self.grant(credit)
         if self.drain_deadline is None and len(self.end_index) == len(BATCH_TOPICS):
             self.drain_deadline = time.monotonic() + self.p["drain_timeout_s"]
         if self.drain_deadline is not None:

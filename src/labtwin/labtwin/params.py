@@ -343,6 +343,28 @@ def credit_window(window_s: float, rate_hz: float) -> int:
     return CREDIT_WINDOW_SAMPLES if window_s == 0 else window_samples(window_s, rate_hz)
 
 
+def credit_step(window: int) -> int:
+    """How far a consumer's processed samples move between two of its grants: a quarter of
+    its credit window of `window` samples (at least one)."""
+    return max(1, window // 4)
+
+
+def stepped_credit(processed: int, window: int) -> int:
+    """The credit a consumer grants once it has processed `processed` samples: `processed +
+    window` rounded down to a multiple of credit_step(window). Every consumer's credits land
+    on the same grid, so the clock master's batches are whole steps rather than the slivers
+    between two consumers' credits: half as many truth batches, and with them half the
+    per-batch work in every node (the one rule: calibration_node, recorder_node)."""
+    step = credit_step(window)
+    return (processed + window) // step * step
+
+
+def credit_due(processed: int, window: int) -> int:
+    """The processed count at which stepped_credit(processed, window) next moves up."""
+    step = credit_step(window)
+    return stepped_credit(processed, window) + step - window
+
+
 def queue_depth_for(window: int) -> int:
     """The least KEEP_LAST depth of a per-sample queue in front of a credit window of
     `window` samples: twice the window plus 10, so samples in flight are never overwritten
