@@ -73,7 +73,12 @@ def test_reading_by_chunks_gives_what_reading_one_by_one_gives(tmp_path, monkeyp
     assert by_chunks == [True] and warnings == [] and len(doc["poses"]) == 6
     assert doc["run"]["lost_samples"] == {IMU_DATA: 1, JOINT_STATES: 1}
     monkeypatch.setattr(offline.BagSource, "_chunk_readable_files", lambda self: None)
-    assert offline.calibrate_bag(tmp_path / "bag", params())[:2] == (doc, warnings)
+    again, warnings_again, _ = offline.calibrate_bag(tmp_path / "bag", params())
+    # run.date of a sim-time bag is when it was replayed (results_schema.calibration_date):
+    # two replays may straddle a second, so it is compared by its form only
+    dates = [d["run"].pop("date") for d in (doc, again)]
+    assert all(len(date) == 25 and date.endswith("+00:00") for date in dates), dates
+    assert (again, warnings_again) == (doc, warnings)
     assert by_chunks == [True, False]
 
 
