@@ -108,8 +108,7 @@ def main() -> int:
         rtf, detail = graph_rtf(args.scenario)
         ceilings.append(ceiling(args.samples, **shape))
         splits.append(ceiling(args.samples, **shape, split=True))
-        shaped = (ceilings[-2].rtf + ceilings[-1].rtf) / 2
-        split = (splits[-2].rtf + splits[-1].rtf) / 2
+        shaped, split = beside(ceilings), beside(splits)
         rtfs.append(rtf)
         ratios.append(rtf / shaped)
         split_ratios.append(rtf / split)
@@ -147,6 +146,11 @@ def main() -> int:
           "per sample")
     print_where_the_time_goes(poses, ceilings, splits, median(rtfs), median(rates))
     return 0
+
+
+def beside(runs: list[Ceiling]) -> float:
+    """The ceiling beside the latest graph run: the mean of the runs right before and after."""
+    return (runs[-2].rtf + runs[-1].rtf) / 2
 
 
 def print_where_the_time_goes(poses: list[dict[str, float]], ceilings: list[Ceiling],

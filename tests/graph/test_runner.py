@@ -15,6 +15,7 @@ import yaml
 
 from harness import DATA, SCENARIOS
 from labtwin.bag_source import open_bag
+from labtwin.params import CREDIT_WINDOW_SAMPLES, credit_step
 from labtwin.results_schema import undocumented
 from labtwin_cli.runner import run
 from labtwin_cli.scenario_check import flat_out, validate_scenario
@@ -95,12 +96,15 @@ def test_the_two_consumers_credits_make_whole_truth_batches(ideal_run):
     clock hold besides. Credits granted at each consumer's own pace would cut most blocks
     in two, wherever the slower consumer's credit happened to fall (~2 batches per block)."""
     doc, out = ideal_run
+    batch_size = validate_scenario(SCENARIOS / "ideal.yaml").sections["lab_env_node"][
+        "batch_size"]
+    assert batch_size == credit_step(CREDIT_WINDOW_SAMPLES)  # whole blocks on the grid
     samples = doc["run"]["samples"]["/lab/foundation_state"]
     reader = open_bag(out / "bag")
     batches = {c.topic: c.msgcount for c in reader.connections}["/lab/foundation_state"]
     reader.close()
-    blocks, poses = -(-samples // 400), 12
-    assert blocks <= batches <= blocks + 3 * poses, (batches, blocks)
+    blocks, poses = -(-samples // batch_size), len(doc["poses"])
+    assert poses == 12 and blocks <= batches <= blocks + 3 * poses, (batches, blocks)
 
 
 @pytest.fixture(scope="module")

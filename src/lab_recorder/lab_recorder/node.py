@@ -53,7 +53,7 @@ from labtwin.topics import (
     SAMPLE_TOPICS,
 )
 
-UPDATE_EVERY = 64  # at most this many per-sample messages between credit updates (of a step of 400)
+UPDATE_EVERY = 64  # most per-sample messages between credit updates (a step: 1/4 window)
 WRITE_BATCH = 256  # per-sample messages held before they are written
 
 
