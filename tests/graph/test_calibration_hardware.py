@@ -97,12 +97,13 @@ def test_a_table_that_answers_after_1_5_s_executes_each_command_once(ros, tmp_pa
     doc, calib = run_hardware(
         ros, tmp_path, table={"hardware.answer_delay_s": 1.5},
         imu={"hardware.rate_hz": 200.0},
+        # holes up to half a window are averaged over: the point here is the late answers,
+        # and beside busy loops the table's 100 Hz timer left 55-112 ms holes, over the
+        # default tenth of the 0.5 s window, in all three windows of a pose
         calibration={"schedule": "six_position", "service_timeout_s": 0.5,
-                     "service_retries": 10},
+                     "service_retries": 10, "max_gap_fraction": 0.5},
         timeout=90.0)
-    assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",  # noqa: E501
-                                                  "-y up"], doc["run"].get("warnings")
     assert [p["label"] for p in doc["poses"]] == ["+z up", "-z up", "+x up", "-x up", "+y up",
-                                                  "-y up"]
+                                                  "-y up"], doc["run"].get("refusals")
     assert calib.table_requests == {"move": 6}  # one request per step: nothing twice
     np.testing.assert_allclose(doc["accel"]["bias"], IMU_ERRORS["accel.bias"], atol=1 * UG)

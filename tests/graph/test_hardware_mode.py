@@ -178,7 +178,9 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
                 {**IMU_HW, "hardware.rate_hz": 250.0, "hardware.stamp": "host"}))) as run:
         assert run.spin_until(lambda: joints and imu)
         start = time.time_ns()
-        run.spin_for(2.5)
+        # the event it means: 3 s of IMU stamps after the start (longer on a loaded host)
+        assert run.spin_until(lambda: stamp_ns(imu[-1]) - start > 3_000_000_000,
+                              timeout=slowness.scaled(30.0))
     js = np.array([stamp_ns(m) for m in joints])
     im = np.array([stamp_ns(m) for m in imu])
     js, im = js[js >= start], im[im >= start]
@@ -186,7 +188,7 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     # run beside two busy loops and two other xdist workers)
     assert_timer_rate(stamp_rate_hz(js), 100.0)
     # the IMU sends every device sample, in bursts as the true motion comes in
-    assert stamp_rate_hz(im) == pytest.approx(250.0, rel=0.08)
+    assert burst_end_rate_hz(im, 4_000_000) == pytest.approx(250.0, rel=0.08)
     for stamps, period_ns in ((js, 10_000_000), (im, 4_000_000)):
         assert np.all(np.diff(stamps) > 0)
         assert np.ptp(np.diff(stamps)) > 10_000  # real timer jitter: spacing varies
@@ -195,6 +197,16 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     # the twin's values still: a table at rest, gravity up the UUT's z axis
     assert imu[-1].linear_acceleration.z == pytest.approx(9.80745, abs=1e-6)
     assert list(joints[-1].name) == list(JOINT_NAMES)
+
+
+def burst_end_rate_hz(stamps_ns: np.ndarray, period_ns: int) -> float:
+    """Samples per second of a stream sent in bursts and stamped at sending, counted between
+    the ends of its first and last bursts: at each end the sender has sent all it had. (First
+    to last stamp, a first burst that holds what a starved process owed before the
+    measurement counts as sent within it: 274.6 Hz of 250 seen beside two busy loops.)"""
+    ends = np.flatnonzero(np.diff(stamps_ns) > period_ns // 2)  # a burst's last message
+    first, last = ends[0], ends[-1]
+    return (last - first) / ((stamps_ns[last] - stamps_ns[first]) * 1e-9)
 
 
 def test_best_effort_joint_states_reach_only_best_effort_subscribers_and_drop(ros):
