@@ -42,13 +42,19 @@ def read(bag: Path, topics: list[str]) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
-def assert_tf_follows_the_joint_states(bag: Path) -> None:
-    """One /tf per joint state, same log time and stamp, each joint's rotation the half-angle
-    quaternion about its axis (hand formula), decoded by rosbags' deserializer."""
+def assert_tf_follows_the_joint_states(bag: Path, rate_hz: float) -> None:
+    """A /tf for the first joint state of each 1/rate_hz slot of stamps (every one at 0),
+    same log time and stamp, each joint's rotation the half-angle quaternion about its axis
+    (hand formula), decoded by rosbags' deserializer."""
     got = read(bag, ["/joint_states", "/tf"])
     joints, tfs = got["/joint_states"], got["/tf"]
-    assert len(tfs) == len(joints) > 0
     stamps, angles, _ = parse_joint_states([raw for _, raw in joints], JOINT_NAMES)
+    if rate_hz:
+        slots = stamps // round(1e9 / rate_hz)  # the slot periods here are whole ns
+        first = np.concatenate([[True], slots[1:] > slots[:-1]])
+        joints = [joints[i] for i in np.flatnonzero(first)]
+        stamps, angles = stamps[first], angles[first]
+    assert len(tfs) == len(joints) > 0
     assert [t for t, _ in tfs] == [t for t, _ in joints]  # the same log times
     store = typestore()
     for i in np.linspace(0, len(tfs) - 1, 200).astype(int):
@@ -82,8 +88,9 @@ def test_a_run_records_the_table_in_tf(tmp_path):
     scenario.write_text(yaml.safe_dump(doc))
     result = run(scenario, tmp_path / "run")
     bag = tmp_path / "run" / "bag"
-    assert_tf_follows_the_joint_states(bag)
-    assert len(read(bag, ["/tf"])["/tf"]) == result["run"]["samples"]["/joint_states"]
+    assert_tf_follows_the_joint_states(bag, rate_hz=20.0)  # recorder_node's default
+    sim_s = result["run"]["samples"]["/joint_states"] / 400.0
+    assert len(read(bag, ["/tf"])["/tf"]) == pytest.approx(20.0 * sim_s, abs=2)
     assert latched_topics(bag) >= {"/tf_static", "/robot_description"}
 
     store = typestore()

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from harness import DATA
 from lab_viewer.client import ViewClient
@@ -51,7 +52,11 @@ def live_run(tmp_path_factory, host_slowness):
     """tiny.yaml flat out with the live view, a client subscribed to every channel from
     the moment the viewer serves until it stops: (client, the run's directory)."""
     out = tmp_path_factory.mktemp("view") / "run"
-    proc = subprocess.Popen([*LABTWIN, "run", str(DATA / "tiny.yaml"), "--view-port", "0",
+    scenario = out.parent / "tiny_every_tf.yaml"  # the bag's /tf at every joint state, to
+    doc = yaml.safe_load((DATA / "tiny.yaml").read_text())  # hold each one the viewer sent
+    doc["recorder_node"] = {"ros__parameters": {"tf_rate_hz": 0.0}}
+    scenario.write_text(yaml.safe_dump(doc))
+    proc = subprocess.Popen([*LABTWIN, "run", str(scenario), "--view-port", "0",
                              "--out", str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:

@@ -125,3 +125,18 @@ def test_same_length_tells_one_layout_from_mixed_lengths():
     assert same_length([]) and same_length([b"ab"]) and same_length([b"ab", b"cd", b"ef"])
     assert not same_length([b"ab", b"abc", b"cd"])
     assert not same_length([b"ab"] * 1000 + [b"a"])  # the odd one last
+
+
+def test_the_stamps_of_separate_messages_at_once_are_rclpys():
+    """messages_stamps_ns of JointStates of different lengths (names of their own) is each
+    header stamp as rclpy serialized it."""
+    from labtwin.cdr import messages_stamps_ns
+
+    raws, want = [], []
+    for k, (sec, nsec) in enumerate([(0, 0), (1, 2_500_000), (1797196691, 999_999_999)]):
+        msg = JointState(name=["j" * (8 * k + 1)], position=[0.1 * k])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
+        raws.append(serialize_message(msg))
+        want.append(sec * 10**9 + nsec)
+    assert len({len(r) for r in raws}) == 3
+    assert messages_stamps_ns(raws).tolist() == want

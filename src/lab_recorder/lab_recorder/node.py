@@ -13,7 +13,7 @@ stamp as log time; the credit follows the newest sample received, written or not
 
 It also writes the AC3350's TF (lab_recorder.robot_tf, the robot_state_publisher role):
 /robot_description and /tf_static once at start (latched in the bag's QoS metadata), and a
-/tf per /joint_states written (`tf_rate_hz` decimates), at the same log time.
+/tf from the /joint_states written (at most `tf_rate_hz`), at the same log time.
 
 At wall time (use_sim_time false: real drivers, whose stamps may be device times) every
 message is logged with its receive time on the host clock instead, as rosbag2 does. The

@@ -1,12 +1,13 @@
 """The robot_state_publisher role of recorder_node: the AC3350 (labtwin.tf_tree) as
 /robot_description (std_msgs/String, the URDF), /tf_static (the fixed joints) and /tf (the
-three gimbal joints from every /joint_states the recorder writes, same log time).
+three gimbal joints from the /joint_states the recorder writes, same log time, at most
+`tf_rate_hz`: by default 20 Hz, robot_state_publisher's publish_frequency).
 
 Into the bag always, serialized with rosbags' typestore: the pip install has no tf2_msgs.
 Live as well: /robot_description always (std_msgs is there), /tf_static and /tf where
 `tf2_msgs` imports (an apt install), as pre-serialized bytes, at the moment the joint states
 are written (each WRITE_BATCH or flush, so up to flush_period_s late); /tf only while some
-subscriber listens (a flat-out run makes ~20k per second)."""
+subscriber listens."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from std_msgs.msg import String
 
 from labtwin import ros_common as rc
 from labtwin.bag_types import typestore
-from labtwin.cdr import CdrError, parse_joint_states
+from labtwin.cdr import CdrError, messages_stamps_ns, parse_joint_states
 from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.mcap_writer import BagWriter
 from labtwin.tf_tree import JointTfSerializer, Mount, decimate, robot_description, static_transforms
@@ -65,17 +66,22 @@ class RobotTf:
         """/tf of these serialized joint states, each at its joint state's log time
         (`log_ns`; None = its stamp, as at sim time), decimated to tf_rate_hz."""
         try:
+            if self.rate_hz > 0.0:  # the kept ones by their stamps alone: parse only those
+                keep, self.last_slot = decimate(messages_stamps_ns(raws), self.rate_hz,
+                                                self.last_slot)
+                index = np.flatnonzero(keep)
+                raws = [raws[i] for i in index]
+                log_ns = None if log_ns is None else [log_ns[i] for i in index]
+            if not raws:
+                return
             stamps, angles, _ = parse_joint_states(raws, JOINT_NAMES)
         except CdrError as exc:  # not the table's joints: record them, no /tf
             if not self.refused:
                 self.node.get_logger().warning(f"no /tf from /joint_states: {exc}")
                 self.refused = True
             return
-        keep, self.last_slot = decimate(stamps, self.rate_hz, self.last_slot)
-        if not keep.any():
-            return
         logs = stamps if log_ns is None else np.asarray(log_ns, dtype=np.int64)
-        rows = self.serializer.rows(stamps[keep], angles[keep])
-        self.writer.write_rows(TF, logs[keep], rows)
+        rows = self.serializer.rows(stamps, angles)
+        self.writer.write_rows(TF, logs, rows)
         if self.pub_tf is not None and self.pub_tf.get_subscription_count():  # live, if heard
             rc.publish_serialized(self.pub_tf, [row.tobytes() for row in rows])

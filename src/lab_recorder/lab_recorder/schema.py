@@ -22,9 +22,11 @@ SCHEMA = {
                         "auto adapts to the publishers discovered (as rosbag2 does), else a "
                         "fixed profile", choices=SUBSCRIPTION_QOS),
     # The AC3350 in TF (labtwin.tf_tree): /robot_description, /tf_static, /tf in the bag.
-    "tf_rate_hz": Param("float", 0.0, "rate of the /tf messages written from /joint_states "
-                        "(Hz; 0 = one per joint state, else the first joint state of each "
-                        "1/rate slot of stamps)", 0.0, 100000.0),
+    # 20 Hz: robot_state_publisher's publish_frequency default (its README), enough to view
+    # the table; /joint_states themselves are in the bag at their full rate
+    "tf_rate_hz": Param("float", 20.0, "rate of the /tf messages written from /joint_states "
+                        "(Hz; the first joint state of each 1/rate slot of stamps; 0 = one "
+                        "per joint state)", 0.0, 100000.0),
     "uut.mount_rpy_deg": Param("float[]", [0.0, 0.0, 0.0],
                                "UUT orientation in t1 for /tf_static and the URDF: roll, pitch, "
                                "yaw (deg; labtwin run copies turntable_node's, on a real lab "

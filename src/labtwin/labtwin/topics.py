@@ -49,7 +49,7 @@ TF_STATIC = "/tf_static"
 DERIVED_TOPICS = (
     (ROBOT_DESCRIPTION, "std_msgs/msg/String", True),
     (TF_STATIC, "tf2_msgs/msg/TFMessage", True),
-    (TF, "tf2_msgs/msg/TFMessage", False),  # one per /joint_states (recorder_node.tf_rate_hz)
+    (TF, "tf2_msgs/msg/TFMessage", False),  # from /joint_states at recorder_node.tf_rate_hz
 )
 TOPIC_TYPES = {t: type_name for t, type_name, _ in RECORDED_TOPICS}
 SAMPLE_TOPICS = tuple(t for t, _, kind in RECORDED_TOPICS if kind == "sample")
