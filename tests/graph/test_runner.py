@@ -90,15 +90,15 @@ def test_ideal_scenario_recovers_the_injected_errors(ideal_run):
 
 @pytest.mark.graph
 def test_the_two_consumers_credits_make_whole_truth_batches(ideal_run):
-    """Both consumers grant on the same grid (labtwin.params.stepped_credit: a quarter of
-    ideal.yaml's 1600-sample credit window, 400 samples, ideal.yaml's batch_size), so the
-    clock master cuts its truth batches at whole 400-sample blocks, and only at a pose's
+    """Both consumers grant on the same grid (labtwin.params.stepped_credit: half of
+    ideal.yaml's 1600-sample credit window, 800 samples, two of ideal.yaml's batch_size), so
+    the clock master cuts its truth batches at whole 400-sample blocks, and only at a pose's
     clock hold besides. Credits granted at each consumer's own pace would cut most blocks
     in two, wherever the slower consumer's credit happened to fall (~2 batches per block)."""
     doc, out = ideal_run
     batch_size = validate_scenario(SCENARIOS / "ideal.yaml").sections["lab_env_node"][
         "batch_size"]
-    assert batch_size == credit_step(CREDIT_WINDOW_SAMPLES)  # whole blocks on the grid
+    assert credit_step(CREDIT_WINDOW_SAMPLES) % batch_size == 0  # whole blocks on the grid
     samples = doc["run"]["samples"]["/lab/foundation_state"]
     reader = open_bag(out / "bag")
     batches = {c.topic: c.msgcount for c in reader.connections}["/lab/foundation_state"]

@@ -85,11 +85,13 @@ def test_the_parameters_a_running_node_honours_are_the_ones_the_docs_name():
 
 
 def test_a_consumers_credits_lie_on_the_grid_of_its_credit_step():
-    """A 1600-sample window: steps of 400; processed 0..399 grant 1600, 400 grants 2000, and
-    the next grant is due at 800 (hand values). A 6-sample window: steps of 1."""
-    assert credit_step(1600) == 400 and credit_step(6) == 1 and credit_step(2) == 1
-    assert [stepped_credit(p, 1600) for p in (0, 399, 400, 401, 799, 800)] == [
-        1600, 1600, 2000, 2000, 2000, 2400]
-    assert [credit_due(p, 1600) for p in (0, 399, 400, 799)] == [400, 400, 800, 800]
-    assert [stepped_credit(p, 6) for p in (0, 5)] == [6, 11]
+    """A 1600-sample window: steps of 800; processed 0..799 grant 1600, 800 grants 2400, and
+    the next grant is due at 1600 (hand values). A 6-sample window: steps of 3; a 2-sample
+    one: of 1."""
+    assert credit_step(1600) == 800 and credit_step(6) == 3 and credit_step(2) == 1
+    assert credit_step(1) == 1
+    assert [stepped_credit(p, 1600) for p in (0, 799, 800, 801, 1599, 1600)] == [
+        1600, 1600, 2400, 2400, 2400, 3200]
+    assert [credit_due(p, 1600) for p in (0, 799, 800, 1599)] == [800, 800, 1600, 1600]
+    assert [stepped_credit(p, 6) for p in (0, 2, 3, 5)] == [6, 6, 9, 9]
     assert credit_due(5, 6) == 6

@@ -230,7 +230,7 @@ class CalibrationNode(Node):
 
     def on_sample(self, topic: str, raw: bytes) -> None:
         """Samples go to the pure Sequencer by their stamps (shared with the offline replay);
-        it is advanced in bulk: in lockstep once a quarter credit window is in or the clock's
+        it is advanced in bulk: in lockstep once half a credit window is in or the clock's
         credit is used up, at wall time every WALL_ADVANCE_S (a timer) or WALL_ADVANCE_SAMPLES."""
         if self.failed:
             return

@@ -344,9 +344,12 @@ def credit_window(window_s: float, rate_hz: float) -> int:
 
 
 def credit_step(window: int) -> int:
-    """How far a consumer's processed samples move between two of its grants: a quarter of
-    its credit window of `window` samples (at least one)."""
-    return max(1, window // 4)
+    """How far a consumer's processed samples move between two of its grants: half of its
+    credit window of `window` samples (at least one). Half, not less: the calibration node
+    advances its sequencer once per step, at a fixed cost per advance (~0.6 ms: the window
+    fold, the stream statistics), and the clock master stays a half to a whole window ahead
+    (bench/graph_rtf.py: 3 to 7 points nearer the ceiling than with quarter steps)."""
+    return max(1, window // 2)
 
 
 def stepped_credit(processed: int, window: int) -> int:
