@@ -53,8 +53,10 @@ from labtwin.topics import (
     SAMPLE_TOPICS,
 )
 
-UPDATE_EVERY = 64  # most per-sample messages between credit updates (a step: 1/4 window)
-WRITE_BATCH = 256  # per-sample messages held before they are written
+UPDATE_EVERY = 128  # most per-sample messages between credit updates (a step: 1/2 window)
+# per-sample messages held before they are written: ~500 per topic per write_stamped (0.95
+# -> 0.75 us per sample of both topics against 128), ~25 ms of a flat-out run
+WRITE_BATCH = 1024
 
 
 class RecorderNode(Node):
