@@ -171,19 +171,21 @@ def test_refusals_name_the_value_and_limit_or_the_controllers_report(ros, emulat
 
 
 def test_lifecycle_transitions_through_the_lifecycle_services(ros, emulator):
-    wait = slowness.scaled(0.5)
-    # positive control, on a domain and controller of its own: the same wait is long enough
-    # for a driver that does autostart to talk to its controller and become active
+    # positive control, on a domain and controller of its own: how long a driver that does
+    # autostart takes here to talk to its controller and become active (the event, waited
+    # for); the driver without autostart is then watched for twice that, and at least 0.5 s
     other_controller = AclServer(AclController(
         {n: AxisServo(AxisLimits(math.radians(RATE_DEG), math.radians(ACCEL_DEG)))
          for n in JOINTS}), port=0)
     other_controller.start()
     try:
         with leased_harness() as other:
+            begun = time.monotonic()
             started = other.add(AcutrolDriver(context=other.context,
                                               **overrides(driver_params(other_controller))))
-            other.spin_for(wait)
-            assert started.state_label == "active"
+            assert other.spin_until(lambda: started.state_label == "active",
+                                    timeout=slowness.scaled(30.0)), started.state_label
+            wait = max(slowness.scaled(0.5), 2.0 * (time.monotonic() - begun))
             assert other_controller.command_counts["*IDN?"] == 1
     finally:
         other_controller.stop()

@@ -346,9 +346,10 @@ def credit_window(window_s: float, rate_hz: float) -> int:
 def credit_step(window: int) -> int:
     """How far a consumer's processed samples move between two of its grants: half of its
     credit window of `window` samples (at least one). Half, not less: the calibration node
-    advances its sequencer once per step, at a fixed cost per advance (~0.6 ms: the window
-    fold, the stream statistics), and the clock master stays a half to a whole window ahead
-    (bench/graph_rtf.py: 3 to 7 points nearer the ceiling than with quarter steps)."""
+    advances its sequencer once per step, at a cost per advance beside the per-sample one
+    (~0.2 ms; 331 advances per ideal.yaml run instead of 638), and the clock master stays
+    half a window to a whole one ahead (bench/graph_rtf.py in A/B pairs: 2 to 7 points nearer
+    the ceiling than with quarter steps)."""
     return max(1, window // 2)
 
 
