@@ -128,9 +128,10 @@ def test_same_length_tells_one_layout_from_mixed_lengths():
 
 
 def test_the_stamps_of_separate_messages_at_once_are_rclpys():
-    """messages_stamps_ns of JointStates of different lengths (names of their own) is each
-    header stamp as rclpy serialized it."""
-    from labtwin.cdr import messages_stamps_ns
+    """MessageBatch.of(...).stamps_ns() of JointStates of different lengths (names of their
+    own), as recorder_node's /tf decimation reads them, is each header stamp as rclpy
+    serialized it."""
+    from labtwin.bag_batches import MessageBatch
 
     raws, want = [], []
     for k, (sec, nsec) in enumerate([(0, 0), (1, 2_500_000), (1797196691, 999_999_999)]):
@@ -139,4 +140,4 @@ def test_the_stamps_of_separate_messages_at_once_are_rclpys():
         raws.append(serialize_message(msg))
         want.append(sec * 10**9 + nsec)
     assert len({len(r) for r in raws}) == 3
-    assert messages_stamps_ns(raws).tolist() == want
+    assert MessageBatch.of("/joint_states", raws).stamps_ns().tolist() == want

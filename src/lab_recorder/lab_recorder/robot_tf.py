@@ -20,12 +20,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import String
 
 from labtwin import ros_common as rc
+from labtwin.bag_batches import MessageBatch
 from labtwin.bag_types import typestore
-from labtwin.cdr import CdrError, messages_stamps_ns, parse_joint_states
+from labtwin.cdr import CdrError, parse_joint_states
 from labtwin.gimbals import NAMES as JOINT_NAMES
 from labtwin.mcap_writer import BagWriter
 from labtwin.tf_tree import JointTfSerializer, Mount, decimate, robot_description, static_transforms
-from labtwin.topics import ROBOT_DESCRIPTION, TF, TF_STATIC
+from labtwin.topics import JOINT_STATES, ROBOT_DESCRIPTION, TF, TF_STATIC
 
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,  # tf2_ros' TransformBroadcaster
                     reliability=ReliabilityPolicy.RELIABLE,
@@ -67,11 +68,12 @@ class RobotTf:
         (`log_ns`; None = its stamp, as at sim time), decimated to tf_rate_hz."""
         try:
             if self.rate_hz > 0.0:  # the kept ones by their stamps alone: parse only those
-                keep, self.last_slot = decimate(messages_stamps_ns(raws), self.rate_hz,
+                batch = MessageBatch.of(JOINT_STATES, raws, log_ns)
+                keep, self.last_slot = decimate(batch.stamps_ns(), self.rate_hz,
                                                 self.last_slot)
-                index = np.flatnonzero(keep)
-                raws = [raws[i] for i in index]
-                log_ns = None if log_ns is None else [log_ns[i] for i in index]
+                picked = np.flatnonzero(keep)
+                raws = batch.raws(picked)
+                log_ns = None if batch.log_ns is None else batch.log_ns[picked]
             if not raws:
                 return
             stamps, angles, _ = parse_joint_states(raws, JOINT_NAMES)

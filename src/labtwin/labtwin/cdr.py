@@ -89,13 +89,6 @@ def header_stamps_ns(buffer: bytes, starts: np.ndarray, ends: np.ndarray) -> np.
     return row_stamps_ns(u8[starts[:, None] + np.arange(_HEADER + 8)])
 
 
-def messages_stamps_ns(messages: Sequence[bytes]) -> np.ndarray:
-    """header_stamp_ns of each of separate serialized messages, at once (int64 ns)."""
-    lengths = np.fromiter(map(len, messages), np.int64, len(messages))
-    ends = np.cumsum(lengths)
-    return header_stamps_ns(b"".join(messages), ends - lengths, ends)
-
-
 def _stamp_and_frame_end(buf: bytes) -> tuple[int, int]:
     sec, nsec, length = _unpack("<iII", buf, _HEADER, "header")
     _fits(buf, _HEADER + 12, length, "frame_id")
