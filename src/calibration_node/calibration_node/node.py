@@ -17,6 +17,7 @@ With `autostart: false` it serves goals on /calibration/run, one at a time (run_
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -167,14 +168,13 @@ class CalibrationNode(Node):
     def subscribe(self) -> None:
         """The stream subscriptions, raw: QoS `stream_qos` (auto: adapted to the publishers
         discovered now, as rosbag2's recorder does)."""
-        for msg_type, topic, callback in ((Imu, IMU_DATA, self.on_imu),
-                                          (JointState, JOINT_STATES, self.on_joints)):
+        for msg_type, topic in ((Imu, IMU_DATA), (JointState, JOINT_STATES)):
             qos = rc.subscription_qos(self, topic, self.p["stream_qos"], self.depth)
             self.stream_qos[topic] = qos
             events = SubscriptionEventCallbacks(
                 incompatible_qos=lambda status, topic=topic: self.on_incompatible(topic, status))
-            self.create_subscription(msg_type, topic, callback, qos, raw=True,
-                                     event_callbacks=events)
+            self.create_subscription(msg_type, topic, self.sample_callback(topic), qos,
+                                     raw=True, event_callbacks=events)
             self.get_logger().info(f"subscribed to {topic} with {rc.qos_text(qos)}")
 
     def check_startup(self) -> None:
@@ -222,31 +222,42 @@ class CalibrationNode(Node):
                       f"'{self.phase}' of pose '{self.seq.step.label}'")
 
     # --- data ---------------------------------------------------------------------------------
-    def on_imu(self, raw: bytes) -> None:
-        self.on_sample(IMU_DATA, raw)
+    def sample_callback(self, topic: str) -> Callable[[bytes], None]:
+        """The subscription callback of one stream (half a million calls per ideal.yaml
+        run): in lockstep a closure over what it needs, at wall time on_sample."""
+        if not self.lockstep:
+            return lambda raw: self.on_sample(topic, raw)
+        newest, arrived, rate_hz = self.newest, self.arrived, self.rate_hz
+        joints = topic == JOINT_STATES
 
-    def on_joints(self, raw: bytes) -> None:
-        self.on_sample(JOINT_STATES, raw)
+        def on_lockstep_sample(raw: bytes) -> None:
+            """Samples go to the pure Sequencer by their stamps; it is advanced in bulk, once
+            half a credit window is in or the clock's credit is used up (next_check)."""
+            if self.failed:
+                return
+            stamp = header_stamp_ns(raw)
+            arrived[topic] += 1
+            if joints and self.ending is not None:
+                self.ending.on_joints(stamp, raw)
+            if self.collecting:
+                self.seq.add(topic, stamp, raw)
+            index = sample_index(stamp, rate_hz)
+            if index > newest[topic]:
+                newest[topic] = index  # processed() <= index + 1: no min() below it
+                if index + 1 >= self.next_check and self.processed() >= self.next_check:
+                    self.advance()
+        return on_lockstep_sample
 
     def on_sample(self, topic: str, raw: bytes) -> None:
-        """Samples go to the pure Sequencer by their stamps (shared with the offline replay);
-        it is advanced in bulk: in lockstep once half a credit window is in or the clock's
-        credit is used up, at wall time every WALL_ADVANCE_S (a timer) or WALL_ADVANCE_SAMPLES."""
+        """At wall time: samples go to the pure Sequencer by their stamps, with their
+        arrival times; it is advanced every WALL_ADVANCE_S (a timer) or WALL_ADVANCE_SAMPLES."""
         if self.failed:
             return
         stamp = header_stamp_ns(raw)
         self.arrived[topic] += 1
         if self.ending is not None and topic == JOINT_STATES:
             self.ending.on_joints(stamp, raw)
-        if self.lockstep:
-            if self.collecting:
-                self.seq.add(topic, stamp, raw)
-            index = sample_index(stamp, self.rate_hz)
-            if index > self.newest[topic]:
-                self.newest[topic] = index  # processed() <= index + 1: no min() below it
-                if index + 1 >= self.next_check and self.processed() >= self.next_check:
-                    self.advance()
-        elif self.collecting:
+        if self.collecting:
             self.seq.add(topic, stamp, raw, time.time_ns())
             self.waiting += 1
             if self.waiting >= WALL_ADVANCE_SAMPLES:

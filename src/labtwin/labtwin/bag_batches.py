@@ -48,7 +48,7 @@ class MessageBatch:
     def of(cls, topic: str, raws: Sequence[bytes], log_ns: Sequence[int] | None = None
            ) -> MessageBatch:
         """A batch of separate messages (joined into one buffer)."""
-        lengths = np.array([len(r) for r in raws], dtype=np.int64)
+        lengths = np.fromiter(map(len, raws), dtype=np.int64, count=len(raws))
         ends = np.cumsum(lengths)
         logs = None if log_ns is None else np.asarray(log_ns, dtype=np.int64)
         return cls(topic, b"".join(raws), ends - lengths, ends, logs)
