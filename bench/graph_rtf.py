@@ -44,13 +44,18 @@ SHORT_WINDOW = 400  # samples: the ceiling's own best window, printed for scale
 
 def graph_rtf(scenario: Path) -> tuple[float, dict]:
     """RTF over the poses and its details: sim and wall time, the samples, each node's
-    RESOURCES line and its CPU per sample during the poses (`poses_us`)."""
+    RESOURCES line and its CPU per sample during the poses (`poses_us`). The run's folder
+    (its bag: ~230 MB for ideal.yaml, GBs for a long window) is removed afterwards."""
+    with tempfile.TemporaryDirectory(prefix="labtwin-bench-") as folder:
+        return _measured_run(scenario, Path(folder) / "run")
+
+
+def _measured_run(scenario: Path, out: Path) -> tuple[float, dict]:
     from labtwin import log_lines
     from labtwin_cli.runner import run
     from labtwin_cli.scenario_check import validate_scenario
 
     marks: list[tuple[float, float, dict[str, float]]] = []
-    out = Path(tempfile.mkdtemp(prefix="labtwin-bench-")) / "run"
     doc = run(scenario, out, on_progress=lambda p: marks.append(
         (time.monotonic(), p["sim_time"], node_cpu_s(out))))
     (t0, s0, cpu0), (t1, s1, cpu1) = marks[0], marks[-1]

@@ -47,11 +47,12 @@ def main() -> int:
     args = parser.parse_args()
     print_reference()  # the machine, beside the figures (bench/machine.py)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
-    folder = Path(tempfile.mkdtemp(prefix="labtwin-long-"))
-    runs = {"ideal.yaml": ROOT / "scenarios" / "ideal.yaml"}
-    runs.update({f"static {w} s": static_scenario(float(w), folder)
-                 for w in args.windows.split(",")})
-    results = {name: per_sample(path) for name, path in runs.items()}
+    with tempfile.TemporaryDirectory(prefix="labtwin-long-") as tmp:
+        folder = Path(tmp)  # the static scenarios (each run's folder is graph_rtf's)
+        runs = {"ideal.yaml": ROOT / "scenarios" / "ideal.yaml"}
+        runs.update({f"static {w} s": static_scenario(float(w), folder)
+                     for w in args.windows.split(",")})
+        results = {name: per_sample(path) for name, path in runs.items()}
     base = results["ideal.yaml"][1]
     print("node CPU per sample during the poses (us), and against ideal.yaml")
     print(f"{'run':14s} {'RTF':>6s} " + " ".join(f"{n[:-5]:>16s}" for n in NODES))

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -140,7 +141,8 @@ def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400
 
     setup = batch_scheduling if batch else None
     lease = DomainLease()
-    env = graph_env(lease.domain, Path(tempfile.mkdtemp(prefix="labtwin-ceiling-")))
+    logs = tempfile.mkdtemp(prefix="labtwin-ceiling-")
+    env = graph_env(lease.domain, Path(logs))
     try:
         subs = [subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(samples), str(window),
                                   str(topics), f"consumer_{i}"],
@@ -154,6 +156,7 @@ def ceiling(samples: int, topics: int = 1, consumers: int = 1, window: int = 400
         pub_cpu = sum(float(pub.communicate(timeout=60)[0].split()[0]) for pub in pubs)
     finally:
         lease.release()
+        shutil.rmtree(logs, ignore_errors=True)
     rates, cpus = [], []
     for out in outs:
         received, rate, cpu = out.split()

@@ -73,13 +73,17 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="best of N of each (default 3)")
     args = parser.parse_args()
     print_reference()  # the machine, beside the figures (bench/machine.py)
-    bag = args.bag
-    if bag is None:
-        from labtwin_cli.runner import run
+    if args.bag is not None:
+        return measure(args.bag, args)
+    from labtwin_cli.runner import run
 
-        out = Path(tempfile.mkdtemp(prefix="labtwin-offline-bench-")) / "run"
-        run(args.scenario, out)
-        bag = out / "bag"
+    with tempfile.TemporaryDirectory(prefix="labtwin-offline-bench-") as folder:
+        run(args.scenario, Path(folder) / "run")  # its bag is removed afterwards
+        return measure(Path(folder) / "run" / "bag", args)
+
+
+def measure(bag: Path, args: argparse.Namespace) -> int:
+    """Read and replay `bag`, best of args.repeat each; print the figures."""
     bare, chunks, replays = [], [], []
     for _ in range(args.repeat):  # interleaved, best of each: the machine's noise is large
         bare.append(bare_read(bag))

@@ -43,13 +43,13 @@ def main() -> int:
     args = parser.parse_args()
     print_reference()  # the machine, beside the figures (bench/machine.py)
     os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="labtwin-roslog-"))
-    folder = Path(tempfile.mkdtemp(prefix="labtwin-rates-"))
     rates = [float(r) for r in args.rates.split(",")]
     print(f"{args.scenario.name}: node CPU per sample (us), RTF")
     print(f"{'rate Hz':>8s} {'RTF':>6s} {'samples/s':>10s} "
           + " ".join(f"{n[:-5]:>14s}" for n in NODES))
     for rate in rates:
-        rtf, detail = graph_rtf(at_rate(args.scenario, rate, folder))
+        with tempfile.TemporaryDirectory(prefix="labtwin-rates-") as folder:
+            rtf, detail = graph_rtf(at_rate(args.scenario, rate, Path(folder)))
         cpu = detail["poses_us"]  # during the poses: no start-up or shutdown in it
         cells = [f"{cpu[n]:14.1f}" if n in cpu else f"{'-':>14s}" for n in NODES]
         print(f"{rate:8g} {rtf:6.1f} {rtf * rate:10.0f} " + " ".join(cells))

@@ -46,11 +46,16 @@ class Watcher(threading.Thread):
 
 
 def one_run(scenario: Path, view: bool) -> tuple[float, dict]:
-    """(RTF, details) of one run; with `view`, the client's messages per topic."""
+    """(RTF, details) of one run; with `view`, the client's messages per topic. The run's
+    folder (its bag) is removed afterwards."""
+    with tempfile.TemporaryDirectory(prefix="labtwin-bench-view-") as folder:
+        return _measured_run(scenario, view, Path(folder) / "run")
+
+
+def _measured_run(scenario: Path, view: bool, out: Path) -> tuple[float, dict]:
     from labtwin import log_lines
     from labtwin_cli.runner import run
 
-    out = Path(tempfile.mkdtemp(prefix="labtwin-bench-view-")) / "run"
     marks: list[tuple[float, float]] = []
     watcher = Watcher(out / "logs" / "viewer_node.log")
     if view:
