@@ -4,7 +4,7 @@ Vectorised over N samples (ideal chain, then the full imperfect chain: misaligne
 foundation motion, non-orthogonality, wobble) beside a per-sample Python loop of the same
 model. Target: >= 1e6 samples/s for the vectorised ideal chain.
 
-    /tmp/probe/bin/python bench/kinematics.py [--samples N] [--loop M]
+    .venv/bin/python bench/kinematics.py [--samples N] [--loop M]
 """
 
 from __future__ import annotations

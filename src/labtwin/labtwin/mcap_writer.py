@@ -144,11 +144,12 @@ class BagWriter:
             OP_MESSAGE, MESSAGE_FIELDS + size, cid, 0)
         records["log_time"] = records["publish_time"] = log_ns
         records["data"] = np.ascontiguousarray(rows).view(f"V{size}").reshape(n)
-        self._append(cid, np.asarray(log_ns, dtype=np.int64), records.tobytes(),
-                     records.itemsize)
+        self._append(cid, np.asarray(log_ns, dtype=np.int64), records.view(np.uint8),
+                     records.itemsize)  # its bytes, not a copy of them
         self.counts[topic] += n
 
-    def _append(self, cid: int, stamps: np.ndarray | int, records: bytes, size: int) -> None:
+    def _append(self, cid: int, stamps: np.ndarray | int, records: bytes | np.ndarray,
+                size: int) -> None:
         """What rosbags' McapWriter.write and Writer.write do per message, for Message
         records of `size` bytes each stamped `stamps` (an int64 array, or one int): time
         ranges, channel statistics and counts, the pending chunk's message index (per
@@ -243,7 +244,7 @@ def _close_chunk(storage) -> None:
     """rosbags' McapWriter.close_chunk with Chunk.uncompressed_crc set: the Chunk record,
     a MessageIndex per channel, the ChunkIndex kept for the summary (MCAP spec records)."""
     chunk, out = storage.chunk, storage.bio
-    records = chunk.bio.getvalue()
+    records = chunk.bio.getbuffer()  # the chunk's bytes, not a copy (the chunk is replaced)
     data = storage.compressor(records)
     compression = storage.compression.encode()
     times = struct.pack("<QQ", chunk.message_start_time, chunk.message_end_time)
