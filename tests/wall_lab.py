@@ -49,6 +49,7 @@ from lab_interfaces.msg import CalibrationProgress  # noqa: E402
 from lab_interfaces.srv import GetAxesStatus, MoveAxes, SpinAxis, StopAxes  # noqa: E402
 from labtwin.kinematics import uut_motion  # noqa: E402
 from labtwin.lab_motion import JointMotion, Lab, Mount  # noqa: E402
+from labtwin.params import SAMPLE_QUEUE_DEPTH  # noqa: E402
 from labtwin.topics import SRV_MOVE, SRV_SPIN, SRV_STATUS, SRV_STOP  # noqa: E402
 
 AXES = ("outer", "middle", "inner")
@@ -149,7 +150,12 @@ class WallLab(Node):
         self.table = Table(args.move_rate * DEG, args.accel * DEG)
         self.lab = Lab(math.radians(LATITUDE_DEG), GRAVITY)
         self.mount = Mount(np.eye(3), np.zeros(3))
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT
+        # RELIABLE with KEEP_LAST drops what a subscriber has not acknowledged once the
+        # writer holds `depth` newer samples: 10 s at 400 Hz (the calibration node's own
+        # queue, SAMPLE_QUEUE_DEPTH), so a subscriber that a loaded host starves for a few
+        # seconds still gets every sample the lab read (with 1000, a starved subscriber
+        # lost 170 samples while the lab's timers were at most 0.11 s late)
+        qos = QoSProfile(depth=SAMPLE_QUEUE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT
                          if args.best_effort else ReliabilityPolicy.RELIABLE)
         self.pub_imu = self.create_publisher(Imu, "/imu/data", qos)
         self.pub_js = self.create_publisher(JointState, "/joint_states", qos)

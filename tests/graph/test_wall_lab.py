@@ -162,21 +162,26 @@ def same_windows(online: dict, offline: dict) -> bool:
                for a, b in zip(online["poses"], offline["poses"]))
 
 
-def assert_jitter_is_not_loss(doc: dict, lab: dict) -> None:
+def assert_jitter_is_not_loss(doc: dict, lab: dict) -> bool:
     """Every pose averaged, nothing refused, the noise-free estimate within the issue's
     tolerances, nothing counted lost, the jitter reported. Unless the lab's own timers fell
     more than CATCHUP_S behind, or read every sample half a period late or more for
     CATCHUP_S (a loaded host: a stream judged by its stamps cannot tell that from a loss,
-    docs/streams.md): then samples really were not taken in time."""
-    assert [p["label"] for p in doc["poses"]] == LABELS, doc["run"].get("warnings")
-    assert doc["run"]["status"] == "ok" and doc["run"]["refusals"] == []
-    assert errors(doc) == []
+    docs/streams.md): then samples really were not taken in time, and a window that held
+    a hole longer than a window may have (lab_fell_behind_a_gap) is rightly refused.
+    Whether every pose was averaged."""
     assert lab["dropped_imu"] == lab["dropped_joints"] == 0
     for topic, stream in doc["run"]["streams"].items():
         assert (stream["lost_samples"] == 0 or lab["max_late_s"] > CATCHUP_S
                 # the samples of CATCHUP_S after a long interval span a little less
                 or lab["late_run_s"] >= 0.9 * CATCHUP_S), (topic, stream, lab)
         assert stream["jitter_max_s"] > 0.0  # host-timer stamps: not on a grid
+    if [p["label"] for p in doc["poses"]] != LABELS:  # a window refused for its holes:
+        assert lab_fell_behind_a_gap(lab), (doc["run"]["warnings"], lab)  # real ones
+        return False
+    assert doc["run"]["status"] == "ok" and doc["run"]["refusals"] == []
+    assert errors(doc) == []
+    return True
 
 
 LABS = {"reliable, imu 400 Hz, joints 100 Hz": ("--imu-rate", "400", "--joint-rate", "100"),
@@ -195,7 +200,13 @@ def test_host_timer_streams_calibrate_fully_and_replay_to_the_online_result(
     only: then the windows differ by it and the estimates agree within the tolerances."""
     args = (*LABS[lab_name], "--answer-delay", "0.2")
     online, offline, lab = record_and_calibrate(ros, tmp_path, args, False)
-    assert_jitter_is_not_loss(online, lab)
+    if not assert_jitter_is_not_loss(online, lab):  # the lab's timers starved (a loaded
+        # host): the replay judges the bag's holes, which need not be the node's to the
+        # sample, so its windows may differ; every pose it left out it names
+        left_out = set(LABELS) - {p["label"] for p in offline["poses"]}
+        assert all(any(f"'{label}'" in w for w in offline["run"]["warnings"])
+                   for label in left_out), (left_out, offline["run"])
+        return
     assert [p["label"] for p in offline["poses"]] == LABELS, offline["run"]["warnings"]
     assert errors(offline) == []
     if "best effort" not in lab_name or same_windows(online, offline):
