@@ -75,6 +75,7 @@ class CalibrationNode(Node):
         self.rate_hz = self.p["sample_rate_hz"]  # the twin's clock (lockstep credit only)
         self.lockstep = bool(self.p["use_sim_time"])
         self.hold = 0  # lockstep: the clock is held below it while a window is open
+        self.command_waits = False  # lockstep: the next command waits for the clock's hold
         self.prepare(self.p)
         self.depth = sample_queue_depth(self.p["sample_topic_depth"], self.window)
         self.stream_qos: dict[str, QoSProfile] = {}  # topic -> the subscription's QoS
@@ -273,6 +274,8 @@ class CalibrationNode(Node):
         self.waiting = 0
         if self.ending is None:
             self.on_events(self.seq.advance())
+        if self.command_waits and not self.failed and self.processed() >= self.hold:
+            self.command_at_hold()
         if self.lockstep and not self.failed and self.started_schedule:
             self.grant_lockstep()
 
@@ -296,7 +299,7 @@ class CalibrationNode(Node):
         elif event.kind == "timeout":
             self.fail(event.message)
         elif event.kind == "command":
-            self.start_step()
+            self.command_at_hold()
         elif event.kind == "done":
             self.complete()
 
@@ -316,6 +319,8 @@ class CalibrationNode(Node):
                                      or credit == self.hold):
             self.grant(credit)
         self.next_check = min(self.credit, credit_due(done, self.window))
+        if self.command_waits:  # advance once every sample below the hold is in
+            self.next_check = self.hold
 
     def grant(self, credit: int) -> None:
         self.credit = max(self.credit, credit)
@@ -323,6 +328,20 @@ class CalibrationNode(Node):
                                            processed=max(0, self.processed())))
 
     # --- schedule -----------------------------------------------------------------------------
+    def command_at_hold(self) -> None:
+        """The next step's command; in lockstep once every sample below the hold is in (the
+        table's joint states show it has stepped there, the credit stops it there), so it
+        acts at the hold, as the sequencer, the replay and the engine take it. Sent sooner,
+        it could overtake the clock's last batch and act early (on a loaded host: at sample
+        1750 of a hold at 1752)."""
+        if self.lockstep and self.processed() < self.hold:
+            self.command_waits = True
+            self.grant(self.hold)
+            self.next_check = self.hold
+            return
+        self.command_waits = False
+        self.start_step()
+
     def start_step(self) -> None:
         """Send the current step's table command; settling starts once it is answered."""
         step = self.seq.step
@@ -398,7 +417,7 @@ class CalibrationNode(Node):
         self.prepare(p)
         self.collecting = self.started_schedule = True
         self.hold = self.credit
-        self.start_step()
+        self.command_at_hold()
         return self.steps
 
     def end_run(self, status: str, reason: str = "") -> None:
