@@ -57,6 +57,14 @@ def ros() -> Iterator[Harness]:
 
 
 @pytest.fixture
+def ros_events() -> Iterator[Harness]:
+    """`ros` on an EventsExecutor, as a node process spins: for tests whose nodes must keep
+    up with a real-time stream on a loaded host."""
+    with leased_harness(events=True) as harness:
+        yield harness
+
+
+@pytest.fixture
 def emulator() -> Iterator[AclServer]:
     """The ACL emulator on a free port of 127.0.0.1, over a fast table."""
     servos = {n: AxisServo(AxisLimits(math.radians(RATE_DEG), math.radians(ACCEL_DEG)))

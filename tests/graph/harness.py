@@ -19,6 +19,7 @@ import rclpy  # noqa: E402
 import yaml  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -67,13 +68,15 @@ class Harness:
 
 
 @contextmanager
-def leased_harness() -> Iterator[Harness]:
+def leased_harness(events: bool = False) -> Iterator[Harness]:
     """A Harness on a Context of its own, on a ROS domain leased for it alone (the `ros`
-    fixture; also for a second, isolated graph inside one test); torn down on exit."""
+    fixture; also for a second, isolated graph inside one test); torn down on exit.
+    `events`: on rclpy's EventsExecutor, as labtwin.ros_common.run_node spins a node process
+    (several times cheaper per message than the SingleThreadedExecutor)."""
     lease = DomainLease(first=120, last=220)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=lease.domain)
-    harness = Harness(context)
+    harness = Harness(context, EventsExecutor(context=context) if events else None)
     try:
         yield harness
     finally:

@@ -192,14 +192,16 @@ LABS = {"reliable, imu 400 Hz, joints 100 Hz": ("--imu-rate", "400", "--joint-ra
 @pytest.mark.graph
 @pytest.mark.parametrize("lab_name", list(LABS))
 def test_host_timer_streams_calibrate_fully_and_replay_to_the_online_result(
-        ros, tmp_path, lab_name):
+        ros_events, tmp_path, lab_name):
     """Jitter is not loss, online with the shipped defaults; and with the recorder from the
     start, its bag holds both streams before the first command and the replay averages the
     windows the node averaged (placed by the node's /calibration/progress), so the estimate
     is the online one to the last bit. A BEST_EFFORT stream may lose a sample on one side
     only: then the windows differ by it and the estimates agree within the tolerances."""
     args = (*LABS[lab_name], "--answer-delay", "0.2")
-    online, offline, lab = record_and_calibrate(ros, tmp_path, args, False)
+    # the nodes on the EventsExecutor their processes spin: the SingleThreadedExecutor
+    # could not take ~1000 messages/s beside two busy loops (13% lost in its queues)
+    online, offline, lab = record_and_calibrate(ros_events, tmp_path, args, False)
     if not assert_jitter_is_not_loss(online, lab):  # the lab's timers starved (a loaded
         # host): the replay judges the bag's holes, which need not be the node's to the
         # sample, so its windows may differ; every pose it left out it names
