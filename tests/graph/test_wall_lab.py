@@ -219,13 +219,13 @@ def test_host_timer_streams_calibrate_fully_and_replay_to_the_online_result(
 
 
 @pytest.mark.graph
-def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros, tmp_path):
+def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros_events, tmp_path):
     """The recorder joins once the first window ('+x rate') is open: the bag starts in the
     middle of that pose. The replay still places every later command where the node did
     (the same windows as online), and the first pose is either averaged or named in one
     line; never 'no pose was averaged'."""
-    online, offline, lab = record_and_calibrate(
-        ros, tmp_path, ("--imu-rate", "400", "--joint-rate", "100"), True)
+    online, offline, lab = record_and_calibrate(  # EventsExecutor: as the jitter test
+        ros_events, tmp_path, ("--imu-rate", "400", "--joint-rate", "100"), True)
     if [p["label"] for p in online["poses"]] != LABELS:  # a window refused for its holes:
         assert lab_fell_behind_a_gap(lab), (online["run"]["refusals"], lab)  # real ones
     later = {p["label"]: p["start_time_s"] for p in online["poses"] if p["label"] != LABELS[0]}
