@@ -48,14 +48,19 @@ def test_every_command_acts_at_the_announced_hold_when_the_table_steps_late(ros,
     imu = ImuNode(context=ros.context, **overrides({**sim, **IMU_ERRORS}))
     env = LabEnvNode(context=ros.context, **overrides({"consumers": ["calibration_node"]}))
     acted: list[int] = []  # the sample each command acts at, as the table applies it
-    command_s = turntable.mode.command_s
-    turntable.mode.command_s = lambda: acted.append(round(command_s() * RATE)) or command_s()
+    table_command_s = turntable.mode.command_s
+
+    def command_s() -> float:
+        seconds = table_command_s()
+        acted.append(round(seconds * RATE))
+        return seconds
+    turntable.mode.command_s = command_s
     for node in (calib, turntable, imu, env):
         ros.add(node)
     defer_foundation(ros, turntable)
     progress: list[CalibrationProgress] = []
-    ros.nodes[-1].create_subscription(CalibrationProgress, CALIBRATION_PROGRESS,
-                                      progress.append, rc.control_qos())
+    ros.node("progress_probe").create_subscription(
+        CalibrationProgress, CALIBRATION_PROGRESS, progress.append, rc.control_qos())
     assert ros.spin_until(calib.done.done, timeout=120.0)
     assert calib.done.result() == 0, calib.failure
     # where the node says each step's command acts: its 'settle' stamp, the hold's sample
