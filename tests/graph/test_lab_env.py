@@ -34,6 +34,20 @@ def stacked(batches, channel: str) -> np.ndarray:
     return np.concatenate([rc.unpack_batch(b)[channel] for b in batches if b.count])
 
 
+def test_the_motionless_lab_publishes_its_batches_without_channels(ros):
+    """No environment: every channel is zero, so none is sent (labtwin.batch_channels)."""
+    ros.add(LabEnvNode(context=ros.context, **overrides(
+        {"batch_size": 40, "consumers": ["calibration_node"]})))
+    probe = ros.node("probe")
+    foundation = collect(probe, FOUNDATION_STATE, SampleBatch, 200)
+    ground = collect(probe, GROUND_MOTION, SampleBatch, 200)
+    grant(ros, probe.create_publisher(FlowCredit, FLOW_CREDIT, rc.credit_qos()), 130)
+    assert ros.spin_until(lambda: sum(b.count for b in foundation) == 130
+                          and sum(b.count for b in ground) == 130)
+    assert [b.first_index for b in foundation] == [0, 40, 80, 120]
+    assert all(list(b.channels) == [] and len(b.values) == 0 for b in foundation + ground)
+
+
 def test_the_node_publishes_the_environment_model_sample_for_sample(ros):
     ros.add(LabEnvNode(context=ros.context, **overrides(
         {"batch_size": 40, "consumers": ["calibration_node"], **WALKING})))

@@ -76,18 +76,21 @@ def test_foundation_rate_appears_in_the_disturbance_channels(ros):
                                rtol=0, atol=1e-18)
     np.testing.assert_allclose(got["disturbance_specific_force"],
                                np.tile([3e-8, -6e-8, -5e-8], (40, 1)), rtol=0, atol=1e-15)
-    # outer at 90 deg (passive Rz: components [v_y, -v_x, v_z]); zeros while the base is still
+    # outer at 90 deg (passive Rz: components [v_y, -v_x, v_z]); while the base is still the
+    # disturbance is exactly zero and left out of the batches (labtwin.batch_channels)
     assert table.move([math.pi / 2], ["outer"]).success
     feed(ros, pub, 40, 400, lambda: len(motion) == 11)  # the move takes 2 sqrt(90 / 500) = 0.85 s
     still = [rc.unpack_batch(b) for b in motion[1:]]
-    assert all(not np.any(b["disturbance_angular_rate"]) and
-               not np.any(b["disturbance_specific_force"]) for b in still)
+    assert all(set(b) == {"angular_rate", "specific_force"} and len(b["angular_rate"]) == 40
+               for b in still)
+    assert np.abs(still[5]["angular_rate"]).max() > 1e-3  # the move's rate is in the motion
     feed(ros, pub, 440, 40, lambda: len(motion) == 12, rate=w)
     rotated = rc.unpack_batch(motion[-1])["disturbance_angular_rate"]
     np.testing.assert_allclose(rotated, np.tile([w[1], -w[0], w[2]], (40, 1)), rtol=0,
                                atol=1e-18)
-    assert set(still[0]) == {"angular_rate", "specific_force", "disturbance_angular_rate",
-                             "disturbance_specific_force"}
+    assert set(rc.unpack_batch(motion[0])) == {"angular_rate", "specific_force",
+                                               "disturbance_angular_rate",
+                                               "disturbance_specific_force"}
 
 
 ERRORS = {"imperfections.inner.resolver.orders": [1.0, 2.0],

@@ -7,21 +7,17 @@ from __future__ import annotations
 
 import numpy as np
 
-GROUND_CHANNELS = (("displacement", "m"), ("velocity", "m/s"), ("acceleration", "m/s^2"))
-FOUNDATION_CHANNELS = (("attitude", "rad"), ("angular_rate", "rad/s"),
-                       ("angular_acceleration", "rad/s^2"), ("position", "m"),
-                       ("velocity", "m/s"), ("acceleration", "m/s^2"))
+from labtwin.batch_channels import FOUNDATION_CHANNELS, GROUND_CHANNELS
 
 
 class MotionlessLab:
-    """The ideal lab: no ground motion, the foundation at rest."""
+    """The ideal lab: no ground motion, the foundation at rest; its batches carry no
+    channels, every one zero (labtwin.batch_channels)."""
 
     needs_joints = False
 
     def step(self, n: int, joints: tuple | None = None) -> tuple[dict, dict]:
-        zeros = np.zeros((n, 3))
-        return ({name: (zeros, unit) for name, unit in GROUND_CHANNELS},
-                {name: (zeros, unit) for name, unit in FOUNDATION_CHANNELS})
+        return {}, {}
 
 
 class SimulatedLab:

@@ -201,8 +201,9 @@ class LabEnvNode(Node):
         stamp_ns = int(sample_stamp_ns(first + count - 1, self.rate_hz))
         clock.clock.sec, clock.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.pub_clock.publish(clock)
-        self.pub_ground.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, ground))
-        self.pub_foundation.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, foundation))
+        self.pub_ground.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, ground, count))
+        self.pub_foundation.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, foundation,
+                                                    count))
         self.next_index = first + count
 
     def finish(self) -> None:

@@ -25,6 +25,7 @@ from rosbags.rosbag2 import Reader, ReaderError
 
 from labtwin.bag_batches import MessageBatch, grouped
 from labtwin.bag_types import BagError, typestore
+from labtwin.batch_channels import with_zeros
 from labtwin.mcap_chunks import (
     chunk_summary,
     damage_line,
@@ -67,15 +68,17 @@ def iter_raw(reader: Reader, topics: Sequence[str]) -> Iterator[tuple[str, int, 
 def iter_batches(source: BagSource, topic: str
                  ) -> Iterator[tuple[int, float, dict[str, np.ndarray]]]:
     """(first_index, rate_hz, {channel: (count, 3) array}) of every non-empty
-    lab_interfaces/SampleBatch of `topic`, in the order it was recorded (read by chunks:
-    BagSource.batches; rosbags' messages() parses every record of every topic)."""
+    lab_interfaces/SampleBatch of `topic`, in the order it was recorded, every channel it
+    left out as zeros (labtwin.batch_channels; read by chunks: BagSource.batches; rosbags'
+    messages() parses every record of every topic)."""
     store = typestore()
     for batch in source.batches([topic]):
         for raw in batch.raws():
             msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
             if msg.count:
                 values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
-                yield msg.first_index, msg.rate_hz, dict(zip(msg.channels, values))
+                yield msg.first_index, msg.rate_hz, with_zeros(
+                    topic, msg.count, dict(zip(msg.channels, values)))
 
 
 def _check_bag_dir(path: Path) -> list[Path]:

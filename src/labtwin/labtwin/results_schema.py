@@ -78,7 +78,8 @@ KEYS: tuple[tuple[str, str], ...] = (
     ("run.damaged_chunks", "`labtwin calibrate` of a bag with chunks whose CRC failed: one "
      "line per skipped chunk (status `partial`; [bags-and-ros-tools.md]"
      "(bags-and-ros-tools.md))"),
-    ("environment", "when the bag has the disturbance channels: `peak_angular_rate_dph`, "
+    ("environment", "when the bag has the UUT's true motion (a twin's run; a batch without the "
+     "disturbance channels had the foundation at rest: zero): `peak_angular_rate_dph`, "
      "`peak_acceleration_mg` (peak magnitude of the UUT's disturbance), the same per UUT "
      "axis (`*_axes`), in deg/h and milli standard gravity, and `figure: environment.png` "
      "(the Figure 5/6/7 analogue: disturbance rate and acceleration over time) when the lab "

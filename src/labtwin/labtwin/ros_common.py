@@ -118,10 +118,13 @@ def service_qos() -> QoSProfile:
 
 
 def pack_batch(msg: Any, first_index: int, rate_hz: float,
-               channels: Mapping[str, tuple[np.ndarray, str]]) -> Any:
+               channels: Mapping[str, tuple[np.ndarray, str]], count: int | None = None
+               ) -> Any:
     """Fill a lab_interfaces/SampleBatch from (N,3) arrays; array.array assignment is ~100x
-    cheaper than a numpy array (rclpy validates numpy element by element)."""
-    count = len(next(iter(channels.values()))[0]) if channels else 0
+    cheaper than a numpy array (rclpy validates numpy element by element). `count`: the
+    batch's samples, needed when it leaves every channel out (labtwin.batch_channels)."""
+    if count is None:
+        count = len(next(iter(channels.values()))[0]) if channels else 0
     stamp_ns = int(sample_stamp_ns(first_index, rate_hz))
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
     msg.rate_hz = float(rate_hz)

@@ -15,20 +15,20 @@ from pathlib import Path
 import numpy as np
 
 from labtwin.bag_source import BagSource, iter_batches
+from labtwin.batch_channels import DISTURBANCE_CHANNELS
 from labtwin.topics import TRUE_UUT_MOTION
 from labtwin.units import DEG_H_PER_RAD_S, MG
 
-RATE, FORCE = "disturbance_angular_rate", "disturbance_specific_force"
+(RATE, _), (FORCE, _) = DISTURBANCE_CHANNELS
 MG_PER_M_S2 = 1.0 / MG  # mg per (m/s^2)
 
 
 def read_disturbance(source: BagSource) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run; None when the bag's
-    true-motion stream carries no disturbance channels."""
+    """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run; None when the bag
+    has no true-motion stream (a real lab's). A batch without the disturbance channels had
+    the foundation at rest: zero (labtwin.batch_channels)."""
     times, rates, forces = [], [], []
     for first, rate_hz, channels in iter_batches(source, TRUE_UUT_MOTION):
-        if RATE not in channels or FORCE not in channels:
-            return None
         times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
         rates.append(channels[RATE] * DEG_H_PER_RAD_S)
         forces.append(channels[FORCE] * MG_PER_M_S2)

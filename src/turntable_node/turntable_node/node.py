@@ -33,6 +33,7 @@ from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.axis_errors import AxisTilts
 from labtwin.bag_types import template_serializer
+from labtwin.batch_channels import TRUE_JOINT_CHANNELS, TRUE_MOTION_CHANNELS
 from labtwin.cdr import BatchSerializer
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.gimbals import NAMES as JOINT_NAMES
@@ -177,20 +178,21 @@ class TurntableNode(Node):
         true, measured, tilts = self.loaded_joints(times, first)
         motion = self.motion(true, base, tilts)
         self.mode.publish_joint_states(index, measured)
-        self.publish_batches(first, (true, *motion))
+        self.publish_batches(first, (true, *motion), disturbed=base is not None)
         self.next_index = first + count
         self.published[TRUE_UUT_MOTION] += count
 
-    def publish_batches(self, first: int, data: tuple | None) -> None:
+    def publish_batches(self, first: int, data: tuple | None, disturbed: bool = True) -> None:
+        """The true joint states and UUT motion of a step (None: the end of the stream);
+        not `disturbed` (a foundation at rest): the disturbance channels, exactly zero, are
+        left out (labtwin.batch_channels)."""
         if data is None:
             true_js, motion = {}, {}
         else:
-            joints, omega, force, d_omega, d_force = data
-            true_js = {"position": (joints.position, "rad"), "velocity": (joints.velocity, "rad/s"),
-                       "acceleration": (joints.acceleration, "rad/s^2")}
-            motion = {"angular_rate": (omega, "rad/s"), "specific_force": (force, "m/s^2"),
-                      "disturbance_angular_rate": (d_omega, "rad/s"),
-                      "disturbance_specific_force": (d_force, "m/s^2")}
+            joints, *uut = data
+            true_js = {name: (getattr(joints, name), unit) for name, unit in TRUE_JOINT_CHANNELS}
+            kept = TRUE_MOTION_CHANNELS if disturbed else TRUE_MOTION_CHANNELS[:2]
+            motion = {name: (values, unit) for (name, unit), values in zip(kept, uut)}
         self.pub_true_js.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, true_js))
         self.pub_motion.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, motion))
 

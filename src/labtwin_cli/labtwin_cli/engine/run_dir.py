@@ -15,6 +15,7 @@ import numpy as np
 
 from labtwin import results_schema
 from labtwin.bag_types import typestore
+from labtwin.batch_channels import TRUE_MOTION_CHANNELS
 from labtwin.mcap_writer import BagWriter
 from labtwin.sampling import sample_stamp_ns
 from labtwin.topics import IMU_DATA, IMU_INJECTED_ERRORS, TOPIC_TYPES, TRUE_UUT_MOTION
@@ -24,8 +25,7 @@ from labtwin_cli.engine.twin import Twin
 from labtwin_cli.run_errors import RunError
 
 BAG_TOPICS = (TRUE_UUT_MOTION, IMU_DATA, IMU_INJECTED_ERRORS)
-MOTION_UNITS = {"angular_rate": "rad/s", "specific_force": "m/s^2",
-                "disturbance_angular_rate": "rad/s", "disturbance_specific_force": "m/s^2"}
+MOTION_UNITS = dict(TRUE_MOTION_CHANNELS)
 
 
 def _time(stamp_ns: int) -> object:
@@ -42,7 +42,8 @@ def _serialized(msg: object, topic: str) -> bytes:
 
 
 def motion_batch(first: int, rate_hz: float, channels: dict[str, np.ndarray]) -> bytes:
-    """A /uut/true_motion SampleBatch as turntable_node publishes it (ros_common.pack_batch)."""
+    """A /uut/true_motion SampleBatch as turntable_node publishes it (ros_common.pack_batch),
+    with the disturbance channels also when they are zero (readers take either alike)."""
     values = np.concatenate([np.ascontiguousarray(channels[name], dtype=float).ravel()
                              for name in MOTION_UNITS])
     msg = typestore().types[TOPIC_TYPES[TRUE_UUT_MOTION]](
