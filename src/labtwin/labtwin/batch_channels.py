@@ -4,7 +4,7 @@ and the rule for a channel a batch leaves out (docs/topics-and-qos.md).
 A non-empty batch may leave out a channel that is exactly zero throughout it: the motionless
 lab publishes its ground motion and foundation state without channels, and turntable_node
 leaves the disturbance channels out of /uut/true_motion while the foundation is at rest. In
-ideal.yaml that is 264 of the 480 bytes of truth per sample, through DDS and into the bag.
+ideal.yaml that is 264 of the 384 bytes of truth per sample, through DDS and into the bag.
 Every reader takes an absent channel as zero: labtwin.bag_source.iter_batches fills it in
 (`with_zeros`), the table's base_motion takes a foundation without channels as at rest.
 """
