@@ -173,9 +173,12 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     probe = Node("probe", context=ros.context)
     joints, _ = listen(probe, JointState, JOINT_STATES)
     imu, _ = listen(probe, Imu, IMU_DATA)
-    with EventsRunner(ros.context, probe, TurntableNode(context=ros.context, **overrides(
-            TABLE_HW)), ImuNode(context=ros.context, **overrides(
-                {**IMU_HW, "hardware.rate_hz": 250.0, "hardware.stamp": "host"}))) as run:
+    motion: list[tuple[int, int]] = []  # the table's true motion: (received ns, samples so far)
+    probe.create_subscription(SampleBatch, TRUE_UUT_MOTION, lambda m: motion.append(
+        (time.time_ns(), m.first_index + m.count)), rc.stream_qos(4000))
+    table = TurntableNode(context=ros.context, **overrides(TABLE_HW))
+    with EventsRunner(ros.context, probe, table, ImuNode(context=ros.context, **overrides(
+            {**IMU_HW, "hardware.rate_hz": 250.0, "hardware.stamp": "host"}))) as run:
         assert run.spin_until(lambda: joints and imu)
         start = time.time_ns()
         # the event it means: 3 s of IMU stamps after the start (longer on a loaded host)
@@ -187,8 +190,14 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     # the table's own 100 Hz timer (a loaded host: slower, never faster; 84.5 Hz seen in a
     # run beside two busy loops and two other xdist workers)
     assert_timer_rate(stamp_rate_hz(js), 100.0)
-    # the IMU sends every device sample, in bursts as the true motion comes in
-    assert burst_end_rate_hz(im, 4_000_000) == pytest.approx(250.0, rel=0.08)
+    # the IMU sends every device sample, in bursts as the true motion comes in: 250 per
+    # second of the table's motion (a loaded host steps the table at wall time behind the
+    # clock: 210 IMU samples per wall second seen beside two busy loops), never faster
+    assert burst_end_rate_hz(im, 4_000_000) <= 250.0 * 1.08
+    first, last = burst_ends(im, 4_000_000)
+    received, produced = np.array(motion).T  # the IMU and the probe take each batch in turn
+    motion_s = np.diff(np.interp(im[[first, last]], received, produced))[0] / table.rate_hz
+    assert (last - first) / motion_s == pytest.approx(250.0, rel=0.08)
     for stamps, period_ns in ((js, 10_000_000), (im, 4_000_000)):
         assert np.all(np.diff(stamps) > 0)
         assert np.ptp(np.diff(stamps)) > 10_000  # real timer jitter: spacing varies
@@ -204,9 +213,14 @@ def burst_end_rate_hz(stamps_ns: np.ndarray, period_ns: int) -> float:
     the ends of its first and last bursts: at each end the sender has sent all it had. (First
     to last stamp, a first burst that holds what a starved process owed before the
     measurement counts as sent within it: 274.6 Hz of 250 seen beside two busy loops.)"""
-    ends = np.flatnonzero(np.diff(stamps_ns) > period_ns // 2)  # a burst's last message
-    first, last = ends[0], ends[-1]
+    first, last = burst_ends(stamps_ns, period_ns)
     return (last - first) / ((stamps_ns[last] - stamps_ns[first]) * 1e-9)
+
+
+def burst_ends(stamps_ns: np.ndarray, period_ns: int) -> tuple[int, int]:
+    """The indices of the last messages of the first and the last burst of a stream."""
+    ends = np.flatnonzero(np.diff(stamps_ns) > period_ns // 2)  # a burst's last message
+    return int(ends[0]), int(ends[-1])
 
 
 def test_best_effort_joint_states_reach_only_best_effort_subscribers_and_drop(ros):
