@@ -60,9 +60,12 @@ def test_a_goal_completes_through_the_driver_behind_the_acl_emulator(ros, tmp_pa
         calib = ros.add(CalibrationNode(context=ros.context, **overrides({
             "use_sim_time": False, "autostart": False, "settle_hold_s": 0.2,
             "settle_timeout_s": 20.0, "stall_timeout_s": 5.0,
+            # the driver stamps each poll's reply: a loaded host's polls come up to 250 ms
+            # apart (a clean-clone suite at slowness 1.6 refused 3 windows of '+z rate' for
+            # holes of 130-250 ms in a 1 s window); the hole rule has tests of its own
+            # (test_wall_lab, test_loss_rule), this one is about the goal through the driver
+            "max_gap_fraction": 0.5,
             "results_path": str(tmp_path / "results.yaml")})))
-        # 1 s static windows: at wall time a loaded host's polls come up to ~45 ms apart,
-        # within a tenth of the window (max_gap_fraction)
         goal = Goal(ros, action_client(ros, calib), calib, schedule=SCHEDULE,
                     static_window_s=1.0)
         assert goal.handle.accepted
