@@ -233,8 +233,10 @@ def test_a_bag_whose_recorder_joined_late_is_replayed_or_named(ros_events, tmp_p
     assert len(later) >= 10 and labels[-len(later):] == list(later)
     last = list(later)[-1]
     shift = offline["poses"][-1]["start_time_s"] - later[last]  # the bag's later origin
-    for pose in offline["poses"][-len(later):]:
-        assert pose["start_time_s"] - shift == pytest.approx(later[pose["label"]], abs=1e-6)
+    for pose in offline["poses"][-len(later):]:  # on failure: what each side said of its poses
+        assert pose["start_time_s"] - shift == pytest.approx(later[pose["label"]], abs=1e-6), (
+            pose["label"], {side: {k: doc["run"].get(k) for k in ("refusals", "warnings")}
+                            for side, doc in (("online", online), ("offline", offline))})
     if labels[0] != LABELS[0]:
         assert offline["run"]["status"] == "partial"
         assert any("'+x rate'" in w for w in offline["run"]["warnings"]), offline["run"]
