@@ -16,7 +16,7 @@ from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
 import slowness
-from harness import Harness, assert_timer_rate, overrides, stamp_ns, stamp_rate_hz
+from harness import Harness, overrides, stamp_ns, stamp_rate_hz
 from imu_node import schema as imu_schema
 from imu_node.node import ImuNode
 from lab_interfaces.msg import SampleBatch
@@ -177,19 +177,22 @@ def test_table_and_imu_stream_at_their_own_rates_with_host_clock_stamps(ros):
     probe.create_subscription(SampleBatch, TRUE_UUT_MOTION, lambda m: motion.append(
         (time.time_ns(), m.first_index + m.count)), rc.stream_qos(4000))
     table = TurntableNode(context=ros.context, **overrides(TABLE_HW))
+    ticks = TickCounter(table)
     with EventsRunner(ros.context, probe, table, ImuNode(context=ros.context, **overrides(
             {**IMU_HW, "hardware.rate_hz": 250.0, "hardware.stamp": "host"}))) as run:
         assert run.spin_until(lambda: joints and imu)
-        start = time.time_ns()
+        start, ticks.ticks = time.time_ns(), 0
         # the event it means: 3 s of IMU stamps after the start (longer on a loaded host)
         assert run.spin_until(lambda: stamp_ns(imu[-1]) - start > 3_000_000_000,
                               timeout=slowness.scaled(30.0))
     js = np.array([stamp_ns(m) for m in joints])
     im = np.array([stamp_ns(m) for m in imu])
     js, im = js[js >= start], im[im >= start]
-    # the table's own 100 Hz timer (a loaded host: slower, never faster; 84.5 Hz seen in a
-    # run beside two busy loops and two other xdist workers)
-    assert_timer_rate(stamp_rate_hz(js), 100.0)
+    # one joint state per tick of the table's own 100 Hz timer (some in flight at the end),
+    # which a loaded host slows, never speeds up (84.5 Hz seen beside two busy loops and two
+    # other xdist workers, 15.6 Hz beside two busy loops at slowness 2.3)
+    assert ticks.ticks - 10 <= len(js) <= ticks.ticks
+    assert stamp_rate_hz(js) <= 100.0 * (1.0 + 1e-2 * slowness.factor())
     # the IMU sends every device sample, in bursts as the true motion comes in: 250 per
     # second of the table's motion (a loaded host steps the table at wall time behind the
     # clock: 210 IMU samples per wall second seen beside two busy loops), never faster
