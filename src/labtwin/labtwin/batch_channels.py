@@ -24,10 +24,10 @@ FOUNDATION_CHANNELS = (("attitude", "rad"), ("angular_rate", "rad/s"),
 TRUE_JOINT_CHANNELS = (("position", "rad"), ("velocity", "rad/s"),
                        ("acceleration", "rad/s^2"))
 # the UUT's true motion, then the foundation's part of it (zero on a foundation at rest)
+UUT_MOTION_CHANNELS = (("angular_rate", "rad/s"), ("specific_force", "m/s^2"))
 DISTURBANCE_CHANNELS = (("disturbance_angular_rate", "rad/s"),
                         ("disturbance_specific_force", "m/s^2"))
-TRUE_MOTION_CHANNELS = (("angular_rate", "rad/s"), ("specific_force", "m/s^2"),
-                        *DISTURBANCE_CHANNELS)
+TRUE_MOTION_CHANNELS = (*UUT_MOTION_CHANNELS, *DISTURBANCE_CHANNELS)
 
 CHANNELS = {GROUND_MOTION: GROUND_CHANNELS, FOUNDATION_STATE: FOUNDATION_CHANNELS,
             TRUE_JOINT_STATES: TRUE_JOINT_CHANNELS, TRUE_UUT_MOTION: TRUE_MOTION_CHANNELS}

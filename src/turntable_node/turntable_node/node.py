@@ -33,7 +33,7 @@ from labtwin import ros_common as rc
 from labtwin.angles import wrap_angle
 from labtwin.axis_errors import AxisTilts
 from labtwin.bag_types import template_serializer
-from labtwin.batch_channels import TRUE_JOINT_CHANNELS, TRUE_MOTION_CHANNELS
+from labtwin.batch_channels import TRUE_JOINT_CHANNELS, TRUE_MOTION_CHANNELS, UUT_MOTION_CHANNELS
 from labtwin.cdr import BatchSerializer
 from labtwin.diagnostics import OK, WARN, Diagnostics, Report
 from labtwin.gimbals import NAMES as JOINT_NAMES
@@ -191,7 +191,7 @@ class TurntableNode(Node):
         else:
             joints, *uut = data
             true_js = {name: (getattr(joints, name), unit) for name, unit in TRUE_JOINT_CHANNELS}
-            kept = TRUE_MOTION_CHANNELS if disturbed else TRUE_MOTION_CHANNELS[:2]
+            kept = TRUE_MOTION_CHANNELS if disturbed else UUT_MOTION_CHANNELS
             motion = {name: (values, unit) for (name, unit), values in zip(kept, uut)}
         self.pub_true_js.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, true_js))
         self.pub_motion.publish(rc.pack_batch(SampleBatch(), first, self.rate_hz, motion))
