@@ -167,7 +167,7 @@ class WallLab(Node):
                                  self.on_progress, 10)
         self.burst: tuple[int, int] | None = None  # host ns span of the IMU burst drop
         self.stats = {"imu": 0, "joint_states": 0, "dropped_imu": 0, "dropped_joints": 0,
-                      "answers": 0, "max_late_s": 0.0, "late_run_s": 0.0}
+                      "dropped_burst": 0, "answers": 0, "max_late_s": 0.0, "late_run_s": 0.0}
         self.stop_event = threading.Event()
         # read by the timers (stamp and state only: cheap), sent by the sender thread
         self.imu_reads: deque[tuple] = deque()
@@ -200,6 +200,7 @@ class WallLab(Node):
         in_burst = self.burst is not None and self.burst[0] <= stamp < self.burst[1]
         if in_burst or self.dropped():
             self.stats["dropped_imu"] += 1
+            self.stats["dropped_burst"] += in_burst
         else:
             self.imu_reads.append(state)
 

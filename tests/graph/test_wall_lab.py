@@ -101,16 +101,20 @@ def test_a_lab_that_drops_samples_completes_with_losses_and_retries_reported(ros
     """1 in 500 samples of each stream dropped, and 50 ms of /imu/data in the first static
     window (20 samples of 400: shift 0.74 of a 1-sigma, refused and retried): every pose is
     averaged, the losses are counted, and (noise-free) the estimate is as exact as without
-    drops: the IMU's values and the reference are taken at the same stamps."""
+    drops: the IMU's values and the reference are taken at the same stamps. (The burst is a
+    span of read stamps: a lab whose timer a loaded host starves reads, and so drops, fewer
+    than 20 in it and catches up after it; the count to meet is the one the lab reports.)"""
     doc, lab, _ = calibrate(ros, tmp_path, "--imu-rate", "400", "--joint-rate", "100",
                             "--drop-every", "500", "--burst-s", "0.05")
     run = doc["run"]
     assert [p["label"] for p in doc["poses"]] == LABELS, run.get("warnings")
-    assert lab["dropped_imu"] >= 20 and run["window_retries"] >= 1
+    assert lab["dropped_burst"] >= 1 and run["window_retries"] >= 1, lab
     burst = [line for line in run["refusals"] if "could move its mean" in line]
     assert burst, run["refusals"]
     assert sum(p["retries"] for p in doc["poses"]) == run["window_retries"]
-    assert run["streams"]["/imu/data"]["lost_samples"] >= 20
+    # every sample of the burst is counted lost, and nothing the lab sent is
+    lost = run["streams"]["/imu/data"]["lost_samples"]
+    assert lab["dropped_burst"] <= lost <= lab["dropped_imu"], (lost, lab)
     assert sum(p["lost_samples"]["/imu/data"] for p in doc["poses"]) >= 1  # averaged anyway
     assert errors(doc) == []
 
