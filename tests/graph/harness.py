@@ -4,9 +4,11 @@ helpers and inputs several graph tests share (no test module imports another).""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -37,6 +39,7 @@ from turntable_node.acl_tcp import AclServer  # noqa: E402
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 DATA = Path(__file__).resolve().parents[1] / "data"
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+WALL_LAB = Path(__file__).resolve().parents[1] / "wall_lab.py"  # a lab that is not the twin
 
 
 class Harness:
@@ -148,6 +151,26 @@ def node_processes(harness: Harness, log_dir: Path, nodes: dict[str, dict]
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+# --- tests/wall_lab.py: a lab in a process of its own, at wall time ------------------------
+def start_lab(ros: Harness, *args: str) -> subprocess.Popen:
+    """tests/wall_lab.py (its arguments `args`) on `ros`'s domain, once it serves."""
+    lab = subprocess.Popen([sys.executable, str(WALL_LAB), *args], env=process_env(ros), text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    for line in lab.stdout:  # the event it means: serving
+        if line.strip() == "READY":
+            return lab
+    raise AssertionError(f"wall_lab.py ended before serving (exit {lab.wait()})")
+
+
+def stop_lab(lab: subprocess.Popen) -> dict:
+    """SIGTERM to the wall lab: its STATS (what it published and dropped)."""
+    lab.terminate()
+    out, _ = lab.communicate(timeout=30)
+    stats = [line for line in out.splitlines() if line.startswith("STATS ")]
+    assert stats, out
+    return json.loads(stats[-1][6:])
 
 
 # --- what several graph tests feed and expect ------------------------------------------------

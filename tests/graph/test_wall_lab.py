@@ -8,9 +8,7 @@ losses and retries in results.yaml."""
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
@@ -20,7 +18,7 @@ import yaml
 
 from calibration_node.node import CalibrationNode
 from calibration_node.schema import SCHEMA
-from harness import overrides, process_env
+from harness import WALL_LAB, overrides, start_lab, stop_lab
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, RecorderStatus
 from lab_recorder.node import RecorderNode
 from labtwin.bag_source import BagSource
@@ -35,7 +33,6 @@ from labtwin.topics import (
 )
 from labtwin_cli.cli import main as labtwin
 
-WALL_LAB = Path(__file__).parents[1] / "wall_lab.py"
 DEG_H = math.radians(1 / 3600)
 UG = 9.80665e-6
 ARCSEC = math.radians(1 / 3600)
@@ -44,23 +41,6 @@ SCHEDULE = {"rate_deg_s": 360.0, "rate_turns": 1, "static_window_s": 1.0,
             "settle_hold_s": 0.2, "settle_timeout_s": 20.0}
 LABELS = ["+x rate", "-x rate", "+y rate", "-y rate", "+z rate", "-z rate",
           "+z up", "-z up", "+x up", "-x up", "+y up", "-y up"]
-
-
-def start_lab(ros, *args: str) -> subprocess.Popen:
-    lab = subprocess.Popen([sys.executable, str(WALL_LAB), *args], env=process_env(ros), text=True,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    for line in lab.stdout:  # the event it means: serving
-        if line.strip() == "READY":
-            return lab
-    raise AssertionError(f"wall_lab.py ended before serving (exit {lab.wait()})")
-
-
-def stop_lab(lab: subprocess.Popen) -> dict:
-    lab.terminate()
-    out, _ = lab.communicate(timeout=30)
-    stats = [line for line in out.splitlines() if line.startswith("STATS ")]
-    assert stats, out
-    return json.loads(stats[-1][6:])
 
 
 def calibrate(ros, tmp_path, *lab_args: str) -> tuple[dict, dict, CalibrationNode]:

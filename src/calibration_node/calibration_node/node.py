@@ -12,33 +12,41 @@ Step sequencing (command index, settle detection, window, timeout, gap refusal) 
 only turns its events into table commands, progress, flow credit and the result.
 
 With `autostart: false` it serves goals on /calibration/run, one at a time (run_action).
+
+At wall time it never ends with a run under way before every axis is stopped (a failure, a
+SIGINT / SIGTERM): a real table at a rate keeps turning once its client has gone.
 """
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Callable
 
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_policy_name_from_kind
+from rclpy.qos import QoSProfile
 from rclpy.task import Future
-from sensor_msgs.msg import Imu, JointState
 
 from calibration_node.lockstep import lockstep_extend, lockstep_hold
+from calibration_node.node_report import node_report
 from calibration_node.result_message import result_message
 from calibration_node.run_action import RunAction, RunEnd
 from calibration_node.run_report import online_document
 from calibration_node.schema import SCHEMA, credit_window_samples
 from calibration_node.sequencer import Event
 from calibration_node.sequencer_setup import sequencer_from_params
-from calibration_node.startup_check import STREAM_TYPES, recorder_ready, stream_problem
-from calibration_node.table_call import call_chain
+from calibration_node.startup_check import (
+    STREAM_TYPES,
+    recorder_ready,
+    stream_problem,
+    subscribe,
+)
+from calibration_node.table_call import FinalStop, call_chain
 from lab_interfaces.msg import CalibrationProgress, CalibrationResult, FlowCredit, RecorderStatus
 from labtwin import log_lines, preload, results_schema
 from labtwin import ros_common as rc
 from labtwin.cdr import header_stamp_ns
-from labtwin.diagnostics import ERROR, OK, WARN, Diagnostics, Report
+from labtwin.diagnostics import Diagnostics
 from labtwin.estimation import UnderdeterminedError
 from labtwin.params import (
     check_window_fits_queue,
@@ -56,7 +64,6 @@ from labtwin.topics import (
     CALIBRATION_RESULT,
     CALIBRATION_RUN,
     FLOW_CREDIT,
-    IMU_DATA,
     JOINT_STATES,
     RECORDER_STATUS,
 )
@@ -91,6 +98,8 @@ class CalibrationNode(Node):
         self.collecting = self.p["autostart"]  # samples go to the sequencer
         self.serving: RunAction | None = None  # autostart false: once the table and IMU are
         self.ending: RunEnd | None = None  # a goal's run is ending: the table stops
+        self.final_stop: FinalStop | None = None  # the node is ending: the table stops
+        self.signalled: int | None = None  # 128 + signum once SIGINT / SIGTERM came
         self.failed = False
         self.failure = ""  # why the calibration failed (also on /calibration/result)
         self.credit = 0
@@ -100,7 +109,7 @@ class CalibrationNode(Node):
         self.waiting = 0  # wall time: samples added since the last advance
         self.started = time.monotonic()
         if self.p["stream_qos"] != "auto":
-            self.subscribe()
+            subscribe(self)
         self.recorder_streams: list[str] = []  # what the recorder has written (wall time)
         self.recorder_since: float | None = None  # when the wait for it began
         if self.p["wait_for_recorder"] and not self.lockstep:
@@ -111,7 +120,7 @@ class CalibrationNode(Node):
         rc.steady_timer(self, 1.0, self.check_stall)
         if not self.lockstep:
             rc.steady_timer(self, WALL_ADVANCE_S, self.advance)
-        Diagnostics(self, self.diagnostics)
+        Diagnostics(self, lambda: node_report(self))
         preload.in_background()  # results.yaml's scipy, while the graph starts
 
     def prepare(self, p: dict) -> None:
@@ -127,32 +136,6 @@ class CalibrationNode(Node):
         self.table_requests: dict[str, int] = {}  # commands sent per service (resends counted)
         self.window_step: Step | None = None
 
-    def diagnostics(self) -> Report:
-        """Phase and pose, per stream what its stamps say (rate, lost, gaps, duplicates,
-        late) and its QoS, DDS's incompatible-QoS reports, the lockstep credit."""
-        step = self.seq.step
-        values = {"phase": self.phase, "step": f"{self.seq.step_index + 1}/{len(self.steps)}",
-                  "pose": step.label, "lockstep": self.lockstep}
-        if self.lockstep:
-            values.update(credit=self.credit, processed=max(0, self.processed()),
-                          hold=self.hold if self.phase == "window" else None)
-        trouble = 0
-        for topic, stream in self.seq.streams.items():
-            stats = stream.stats
-            qos = self.stream_qos.get(topic)
-            values.update({f"{topic} stamp_rate_hz": stats.rate_hz(),
-                           f"{topic} lost_samples": stats.lost, f"{topic} gaps": stats.gaps,
-                           f"{topic} duplicates": stats.duplicates, f"{topic} late": stats.late,
-                           f"{topic} qos": rc.qos_text(qos) if qos else "not subscribed yet"})
-            trouble += stats.lost + stats.gaps
-        values["qos_mismatches"] = dict(self.qos_events) or "none"
-        values["table_requests"] = dict(self.table_requests)
-        if self.failed:
-            return Report(ERROR, f"failed: {self.failure}", values, dict(self.arrived))
-        level = WARN if trouble or self.qos_events else OK
-        return Report(level, f"step {values['step']} '{step.label}': {self.phase}", values,
-                      dict(self.arrived))
-
     @property
     def phase(self) -> str:
         """startup, then the sequencer's (command, settle, window, done), or failed; serving
@@ -166,18 +149,6 @@ class CalibrationNode(Node):
         return self.seq.phase
 
     # --- startup ------------------------------------------------------------------------------
-    def subscribe(self) -> None:
-        """The stream subscriptions, raw: QoS `stream_qos` (auto: adapted to the publishers
-        discovered now, as rosbag2's recorder does)."""
-        for msg_type, topic in ((Imu, IMU_DATA), (JointState, JOINT_STATES)):
-            qos = rc.subscription_qos(self, topic, self.p["stream_qos"], self.depth)
-            self.stream_qos[topic] = qos
-            events = SubscriptionEventCallbacks(
-                incompatible_qos=lambda status, topic=topic: self.on_incompatible(topic, status))
-            self.create_subscription(msg_type, topic, self.sample_callback(topic), qos,
-                                     raw=True, event_callbacks=events)
-            self.get_logger().info(f"subscribed to {topic} with {rc.qos_text(qos)}")
-
     def check_startup(self) -> None:
         if self.started_schedule:
             return
@@ -189,7 +160,7 @@ class CalibrationNode(Node):
                           + ", ".join(missing))
             return
         if not self.stream_qos:
-            self.subscribe()
+            subscribe(self)
         if not recorder_ready(self):
             return
         self.startup_timer.cancel()
@@ -203,13 +174,6 @@ class CalibrationNode(Node):
 
     def on_recorder(self, msg: RecorderStatus) -> None:
         self.recorder_streams = list(msg.streams)
-
-    def on_incompatible(self, topic: str, status: object) -> None:
-        """DDS found a publisher on `topic` whose QoS cannot match ours: say so at once."""
-        policy = qos_policy_name_from_kind(status.last_policy_kind)
-        self.qos_events[topic] = policy
-        self.get_logger().warning(f"{topic}: a publisher offers an incompatible {policy} QoS "
-                                  f"policy: expected {rc.qos_text(self.stream_qos[topic])}")
 
     def check_stall(self) -> None:
         """Wall-clock watchdog: data must keep coming while a pose settles or averages."""
@@ -398,7 +362,7 @@ class CalibrationNode(Node):
         for line in warnings:
             self.get_logger().error(line)
         self.deliver(doc, estimates, table)
-        self.table.stop_async().add_done_callback(lambda _f: self._exit(0))
+        FinalStop(self, lambda: self._exit(0))
         print("CALIBRATION DONE", flush=True)
 
     def deliver(self, doc: dict, estimates: dict, table: dict | None) -> str:
@@ -432,10 +396,34 @@ class CalibrationNode(Node):
             self.ending.give_up(reason)
 
     def run_over(self) -> None:
-        """After a goal's result: idle until the next one."""
+        """After a goal's result: idle until the next one, or the node ends (a signal)."""
         self.ending, self.started_schedule = None, False
+        if self.signalled is not None:
+            self._exit(self.signalled)
 
-    def fail(self, reason: str) -> None:
+    def on_signal(self, signum: int) -> None:
+        """SIGINT / SIGTERM (run_node). At wall time with a run under way, every axis is
+        stopped before the node ends (128 + signum), as the table's driver does on its own
+        signal: an autostart run fails (FinalStop), a goal's run fails once the table is at
+        rest (RunEnd). At once in lockstep (the twin's clock ends with its graph), with no
+        run under way, or at a second signal."""
+        code = 128 + signum
+        if self.done.done():
+            return
+        if (self.lockstep or not self.started_schedule or self.signalled is not None
+                or self.final_stop is not None):
+            self.done.set_result(code)
+            return
+        self.signalled = code
+        name = signal.Signals(signum).name
+        self.get_logger().warning(f"{name}: every axis is stopped before the node ends "
+                                  "(a second signal ends it at once)")
+        if self.serving is None:
+            self.fail(f"interrupted by {name}", code)
+        elif self.ending is None:  # else the run's end under way ends the node (run_over)
+            self.end_run("failed", f"interrupted by {name}")
+
+    def fail(self, reason: str, code: int = 1) -> None:
         if self.failed:
             return
         if self.serving is not None and self.started_schedule:  # the goal fails, not the node
@@ -447,7 +435,10 @@ class CalibrationNode(Node):
         self.get_logger().error(f"calibration failed: {reason}")
         print(f"CALIBRATION FAILED {reason}", flush=True)
         self.pub_result.publish(CalibrationResult(success=False, reason=reason))
-        self._exit(1)
+        if self.started_schedule and not self.lockstep:
+            FinalStop(self, lambda: self._exit(code))
+        else:
+            self._exit(code)
 
     def destroy_node(self) -> None:
         if self.serving is not None:  # a waitable: Node.destroy_node leaves it to its owner

@@ -1,6 +1,7 @@
 """What calibration_node waits for before its first command, named when it does not come: a
 publisher of each stream that it can match (type and QoS, as discovery shows them), and the
-recorder (`wait_for_recorder`)."""
+recorder (`wait_for_recorder`); and its stream subscriptions, made once the publishers are
+known (QoS auto) or at once."""
 
 from __future__ import annotations
 
@@ -8,16 +9,39 @@ import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
-from rclpy.qos import QoSProfile
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import QoSProfile, qos_policy_name_from_kind
+from sensor_msgs.msg import Imu, JointState
 
 from calibration_node.sequencer import STREAMS
 from labtwin import ros_common as rc
-from labtwin.topics import RECORDER_NODE, RECORDER_STATUS, TOPIC_TYPES
+from labtwin.topics import IMU_DATA, JOINT_STATES, RECORDER_NODE, RECORDER_STATUS, TOPIC_TYPES
 
 if TYPE_CHECKING:
     from calibration_node.node import CalibrationNode
 
 STREAM_TYPES = {topic: TOPIC_TYPES[topic] for topic in STREAMS}
+
+
+def subscribe(node: CalibrationNode) -> None:
+    """The stream subscriptions, raw: QoS `stream_qos` (auto: adapted to the publishers
+    discovered now, as rosbag2's recorder does)."""
+    for msg_type, topic in ((Imu, IMU_DATA), (JointState, JOINT_STATES)):
+        qos = rc.subscription_qos(node, topic, node.p["stream_qos"], node.depth)
+        node.stream_qos[topic] = qos
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda status, topic=topic: on_incompatible(node, topic, status))
+        node.create_subscription(msg_type, topic, node.sample_callback(topic), qos,
+                                 raw=True, event_callbacks=events)
+        node.get_logger().info(f"subscribed to {topic} with {rc.qos_text(qos)}")
+
+
+def on_incompatible(node: CalibrationNode, topic: str, status: object) -> None:
+    """DDS found a publisher on `topic` whose QoS cannot match ours: say so at once."""
+    policy = qos_policy_name_from_kind(status.last_policy_kind)
+    node.qos_events[topic] = policy
+    node.get_logger().warning(f"{topic}: a publisher offers an incompatible {policy} QoS "
+                              f"policy: expected {rc.qos_text(node.stream_qos[topic])}")
 
 
 def expected_qos(node: CalibrationNode, topic: str) -> QoSProfile | None:
