@@ -11,7 +11,9 @@ from labtwin.batch_channels import FOUNDATION_CHANNELS, TRUE_MOTION_CHANNELS, wi
 from labtwin.mcap_writer import BagWriter
 from labtwin.sampling import sample_stamp_ns
 from labtwin.topics import FOUNDATION_STATE, TOPIC_TYPES, TRUE_UUT_MOTION
-from labtwin_cli.environment_report import environment_block, read_disturbance
+from labtwin_cli.environment_report import disturbance, environment_block
+from labtwin_cli.results import stream_counts
+from labtwin_cli.true_motion import MotionCollector, read_true_motion
 
 RATE_HZ = 400.0
 
@@ -61,7 +63,9 @@ def test_a_bag_of_batches_without_channels_reads_as_zeros(tmp_path):
     try:
         [(first, _, foundation)] = list(iter_batches(source, FOUNDATION_STATE))
         [(_, _, motion)] = list(iter_batches(source, TRUE_UUT_MOTION))
-        time_s, rate_dph, accel_mg = read_disturbance(source)
+        time_s, rate_dph, accel_mg = disturbance(read_true_motion(source))
+        collector = MotionCollector()  # the runner's one pass: the counts and the motion
+        samples, lost = stream_counts(source, RATE_HZ, collector)
     finally:
         source.close()
     assert first == 0 and len(foundation) == len(FOUNDATION_CHANNELS)
@@ -73,3 +77,9 @@ def test_a_bag_of_batches_without_channels_reads_as_zeros(tmp_path):
     assert np.allclose(time_s, [0.0, 0.0025, 0.005])
     block = environment_block(rate_dph, accel_mg)
     assert block["peak_angular_rate_dph"] == 0.0 and block["peak_acceleration_mg"] == 0.0
+    one_pass = collector.result()
+    assert np.array_equal(one_pass.time_s, time_s)
+    assert np.array_equal(one_pass.specific_force, 2 * rate)
+    assert not one_pass.disturbance_force.any()
+    assert samples[TRUE_UUT_MOTION] == samples[FOUNDATION_STATE] == 3
+    assert lost[TRUE_UUT_MOTION] == lost[FOUNDATION_STATE] == 0

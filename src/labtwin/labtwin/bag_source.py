@@ -71,14 +71,20 @@ def iter_batches(source: BagSource, topic: str
     lab_interfaces/SampleBatch of `topic`, in the order it was recorded, every channel it
     left out as zeros (labtwin.batch_channels; read by chunks: BagSource.batches; rosbags'
     messages() parses every record of every topic)."""
-    store = typestore()
     for batch in source.batches([topic]):
-        for raw in batch.raws():
-            msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
-            if msg.count:
-                values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
-                yield msg.first_index, msg.rate_hz, with_zeros(
-                    topic, msg.count, dict(zip(msg.channels, values)))
+        yield from decoded_batches(batch)
+
+
+def decoded_batches(batch: MessageBatch) -> Iterator[tuple[int, float, dict[str, np.ndarray]]]:
+    """iter_batches' tuples of one MessageBatch of SampleBatch messages (for a caller that
+    reads the batches of several topics in one pass)."""
+    store = typestore()
+    for raw in batch.raws():
+        msg = store.deserialize_cdr(raw, "lab_interfaces/msg/SampleBatch")
+        if msg.count:
+            values = np.asarray(msg.values).reshape(len(msg.channels), msg.count, 3)
+            yield msg.first_index, msg.rate_hz, with_zeros(
+                batch.topic, msg.count, dict(zip(msg.channels, values)))
 
 
 def _check_bag_dir(path: Path) -> list[Path]:

@@ -1,6 +1,7 @@
-"""The lab environment's effect on the UUT, read back from a run's bag (issue 3, paper
-Figures 5-7): the `environment` block of results.yaml and the figure of the UUT's disturbance
-angular rate (deg/h) and acceleration (mg) over time.
+"""The lab environment's effect on the UUT, from a run's true motion as its bag recorded it
+(issue 3, paper Figures 5-7; labtwin_cli.true_motion): the `environment` block of
+results.yaml and the figure of the UUT's disturbance angular rate (deg/h) and acceleration
+(mg) over time.
 
 The disturbance is what turntable_node publishes on /uut/true_motion as
 `disturbance_angular_rate` / `disturbance_specific_force`: the UUT's true motion minus the same
@@ -14,27 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-from labtwin.bag_source import BagSource, iter_batches
-from labtwin.batch_channels import DISTURBANCE_CHANNELS
-from labtwin.topics import TRUE_UUT_MOTION
 from labtwin.units import DEG_H_PER_RAD_S, MG
+from labtwin_cli.true_motion import TrueMotion
 
-(RATE, _), (FORCE, _) = DISTURBANCE_CHANNELS
 MG_PER_M_S2 = 1.0 / MG  # mg per (m/s^2)
 
 
-def read_disturbance(source: BagSource) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run; None when the bag
-    has no true-motion stream (a real lab's). A batch without the disturbance channels had
-    the foundation at rest: zero (labtwin.batch_channels)."""
-    times, rates, forces = [], [], []
-    for first, rate_hz, channels in iter_batches(source, TRUE_UUT_MOTION):
-        times.append((first + np.arange(len(channels[RATE]))) / rate_hz)
-        rates.append(channels[RATE] * DEG_H_PER_RAD_S)
-        forces.append(channels[FORCE] * MG_PER_M_S2)
-    if not times:
-        return None
-    return np.concatenate(times), np.concatenate(rates), np.concatenate(forces)
+def disturbance(motion: TrueMotion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time s, rate deg/h, acceleration mg), each (N,[3]) over the run. A batch without the
+    disturbance channels had the foundation at rest: zero (labtwin.batch_channels)."""
+    return (motion.time_s, motion.disturbance_rate * DEG_H_PER_RAD_S,
+            motion.disturbance_force * MG_PER_M_S2)
 
 
 def environment_block(rate_dph: np.ndarray, accel_mg: np.ndarray) -> dict:
@@ -68,16 +59,12 @@ def plot(time_s: np.ndarray, rate_dph: np.ndarray, accel_mg: np.ndarray, path: P
     return path
 
 
-def report(bag_dir: Path, out: Path, title: str) -> dict | None:
-    """The `environment` block (and environment.png when the lab moved), or None."""
-    source = BagSource(bag_dir)
-    try:
-        data = read_disturbance(source)
-    finally:
-        source.close()
-    if data is None:
+def report(motion: TrueMotion | None, out: Path, title: str) -> dict | None:
+    """The `environment` block (and out/environment.png when the lab moved); None without a
+    true motion (a real lab's bag)."""
+    if motion is None:
         return None
-    time_s, rate_dph, accel_mg = data
+    time_s, rate_dph, accel_mg = disturbance(motion)
     block = environment_block(rate_dph, accel_mg)
     if block["peak_angular_rate_dph"] > 0.0 or block["peak_acceleration_mg"] > 0.0:
         block["figure"] = plot(time_s, rate_dph, accel_mg, out / "environment.png", title).name

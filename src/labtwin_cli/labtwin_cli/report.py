@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from labtwin.bag_source import BagSource, iter_batches
+from labtwin.bag_source import BagSource
 from labtwin.estimation import BLOCKS, SENSORS
-from labtwin.topics import TRUE_UUT_MOTION
 from labtwin_cli.influence import UNITS
+from labtwin_cli.true_motion import TrueMotion, read_true_motion
 
 MOTION_POINTS = 4000  # samples drawn of the UUT motion (the run is decimated to this many)
 
@@ -97,21 +97,15 @@ def plot_residuals(doc: dict, path: Path) -> Path | None:
     return path
 
 
-def plot_uut_motion(bag_dir: Path, path: Path) -> Path | None:
-    """The UUT's true angular rate (deg/s) and specific force (m/s^2) over the run."""
+def plot_uut_motion(motion: TrueMotion | None, path: Path) -> Path | None:
+    """The UUT's true angular rate (deg/s) and specific force (m/s^2) over the run; None
+    without a true motion (a real lab's bag)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    source = BagSource(bag_dir)
-    try:
-        batches = [((first + np.arange(len(ch["angular_rate"]))) / rate_hz, ch["angular_rate"],
-                    ch["specific_force"])
-                   for first, rate_hz, ch in iter_batches(source, TRUE_UUT_MOTION)]
-    finally:
-        source.close()
-    if not batches:
+    if motion is None:
         return None
-    t, rate, force = (np.concatenate(part) for part in zip(*batches))
+    t, rate, force = motion.time_s, motion.angular_rate, motion.specific_force
     step = max(1, len(t) // MOTION_POINTS)
     fig = Figure(figsize=(10, 6), layout="constrained")
     FigureCanvasAgg(fig)
@@ -190,11 +184,19 @@ def _setup(blocks: dict[str, dict]) -> list[str]:
             *listing("Schedule (calibration_node)", schedule)]
 
 
-def write(out: Path, doc: dict, scenario_name: str, blocks: dict[str, dict]) -> Path:
+def write(out: Path, doc: dict, scenario_name: str, blocks: dict[str, dict],
+          motion: TrueMotion | None = None) -> Path:
     """report.md (and its figures) next to results.yaml, for the scenario `scenario_name`
-    whose reading (labtwin.params.load_scenario) is `blocks`."""
-    figures = [plot_residuals(doc, out / "residuals.png"), plot_uut_motion(out / "bag",
-                                                                           out / "uut_motion.png")]
+    whose reading (labtwin.params.load_scenario) is `blocks`; `motion`: the run's true
+    motion as results.assemble read it (None: read from out/bag now)."""
+    if motion is None:
+        source = BagSource(out / "bag")
+        try:
+            motion = read_true_motion(source)
+        finally:
+            source.close()
+    figures = [plot_residuals(doc, out / "residuals.png"),
+               plot_uut_motion(motion, out / "uut_motion.png")]
     figures += plot_allan(doc, blocks, out / "bag", out)
     if "figure" in doc.get("environment", {}):
         figures.append(out / doc["environment"]["figure"])

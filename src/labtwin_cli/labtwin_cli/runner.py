@@ -34,6 +34,7 @@ from labtwin_cli.scenario_check import (
 )
 from labtwin_cli.spawn import DomainLease, Launch, graph_env
 from labtwin_cli.supervise import Liveness, Run
+from labtwin_cli.true_motion import TrueMotion
 
 
 def write_status(out: Path, status: str, reason: str = "") -> None:
@@ -108,11 +109,11 @@ def _run_in(scenario: Scenario, out: Path, seed: int | None,
     the_run = Run(launch, on_progress, liveness=Liveness.of(scenario, out))
     graph_done = False
     try:
-        doc = _run_graph(the_run)
+        doc, motion = _run_graph(the_run)
         graph_done = True
         if augment is not None:
             augment(doc)
-        write_results(out, doc, scenario)
+        write_results(out, doc, scenario, motion)
     except KeyboardInterrupt:
         what = ("after every node had finished: the bag is complete, the report may not be"
                 if graph_done else "every node stopped, the bag closed"
@@ -160,14 +161,17 @@ def _prepare(scenario: Scenario, out: Path,
     return node_overrides
 
 
-def write_results(out: Path, doc: dict, scenario: Scenario) -> None:
-    """A run's results.yaml and report (report.md and its figures)."""
+def write_results(out: Path, doc: dict, scenario: Scenario,
+                  motion: TrueMotion | None = None) -> None:
+    """A run's results.yaml and report (report.md and its figures); `motion`: its true
+    motion, as read with the results (None: the report reads it from the bag)."""
     results_schema.write(doc, out / results_schema.RESULTS_FILE)
-    report.write(out, doc, scenario.path.name, scenario.doc)
+    report.write(out, doc, scenario.path.name, scenario.doc, motion)
 
 
-def _run_graph(the_run: Run) -> dict:
-    """Start, watch and stop the processes; the results document of a clean run."""
+def _run_graph(the_run: Run) -> tuple[dict, TrueMotion | None]:
+    """Start, watch and stop the processes; the results document of a clean run and its
+    true motion (results.assemble)."""
     scenario = the_run.launch.scenario
     # a real lab runs on the user's ROS domain, where the IMU driver publishes
     lease = None if scenario.graph == REAL_LAB_GRAPH else DomainLease()

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from labtwin import results_schema
+from labtwin.bag_source import BagSource
 from labtwin.bag_types import typestore
 from labtwin.batch_channels import TRUE_MOTION_CHANNELS
 from labtwin.mcap_writer import BagWriter
@@ -23,6 +24,7 @@ from labtwin_cli import environment_report, runner
 from labtwin_cli.engine.run import EngineRun
 from labtwin_cli.engine.twin import Twin
 from labtwin_cli.run_errors import RunError
+from labtwin_cli.true_motion import read_true_motion
 
 BAG_TOPICS = (TRUE_UUT_MOTION, IMU_DATA, IMU_INJECTED_ERRORS)
 MOTION_UNITS = dict(TRUE_MOTION_CHANNELS)
@@ -100,12 +102,17 @@ def write_run(out: Path, run: EngineRun, augment: Callable[[dict], None] | None 
             shutil.copyfile(run.scenario.path, out / "scenario.yaml")
         write_bag(out / "bag", run)
         doc = dict(run.doc)
-        environment = environment_report.report(out / "bag", out, run.scenario.path.stem)
+        source = BagSource(out / "bag")
+        try:
+            motion = read_true_motion(source)  # as a graph run's: read back from its bag
+        finally:
+            source.close()
+        environment = environment_report.report(motion, out, run.scenario.path.stem)
         if environment is not None:
             doc["environment"] = environment
         if augment is not None:
             augment(doc)
-        runner.write_results(out, doc, run.scenario)
+        runner.write_results(out, doc, run.scenario, motion)
         runner.write_status(out, "completed", "in-process engine")
     finally:
         lock.close()
