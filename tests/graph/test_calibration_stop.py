@@ -2,7 +2,7 @@
 stopped (a real table at a rate keeps turning once its client has gone), against
 tests/wall_lab.py, a table in a process of its own that turns until it is told otherwise:
 a SIGTERM to a calibration_node process in a rate pose (it exits 143, the table comes to
-rest, /calibration/result names the signal); a calibration that fails while the table spins
+rest, its failure line names the signal); a calibration that fails while the table spins
 up; a SIGTERM during a goal's rate pose (the goal fails once the table is at rest, then the
 node ends)."""
 
@@ -56,9 +56,6 @@ def at_rest(joints: list[JointState]) -> bool:
 def test_a_sigterm_in_a_rate_pose_stops_the_table_before_the_process_ends(ros, tmp_path):
     lab = start_lab(ros)
     joints = joint_states(ros)
-    results: list[CalibrationResult] = []
-    ros.nodes[-1].create_subscription(CalibrationResult, CALIBRATION_RESULT, results.append,
-                              latched_qos())
     try:
         with node_processes(ros, tmp_path, {"calibration_node": SCHEDULE}) as procs:
             calib = procs["calibration_node"]
@@ -70,10 +67,11 @@ def test_a_sigterm_in_a_rate_pose_stops_the_table_before_the_process_ends(ros, t
             # nothing else stops the wall lab's table: without the node's stop it turns on
             assert ros.spin_until(lambda: at_rest(joints), timeout=slowness.scaled(10.0)), \
                 joints[-1].velocity
+        # (its /calibration/result says the same, but a probe that matched the process'
+        # publisher late would not hear it: a node that ends waits only for matched readers)
         log = (tmp_path / "calibration_node.log").read_text()
         assert "SIGTERM: every axis is stopped before the node ends" in log, log
-        assert ros.spin_until(lambda: results, timeout=10.0)
-        assert not results[-1].success and results[-1].reason == "interrupted by SIGTERM"
+        assert "CALIBRATION FAILED interrupted by SIGTERM" in log, log
     finally:
         stop_lab(lab)
 
@@ -83,10 +81,14 @@ def test_a_calibration_that_fails_while_the_table_spins_up_stops_it(ros, tmp_pat
     lab = start_lab(ros, "--accel", "100")
     try:
         joints = joint_states(ros)
+        results: list[CalibrationResult] = []  # in-process: matched before the node ends
+        ros.nodes[-1].create_subscription(CalibrationResult, CALIBRATION_RESULT,
+                                          results.append, latched_qos())
         calib = ros.add(CalibrationNode(context=ros.context, **overrides({
             **SCHEDULE, "settle_timeout_s": 1.0})))
         assert ros.spin_until(calib.done.done, timeout=slowness.scaled(60.0)), calib.phase
         assert calib.done.result() == 1 and "settle" in calib.failure, calib.failure
+        assert results and not results[-1].success and results[-1].reason == calib.failure
         assert turning(joints)  # it failed in the spin-up
         assert ros.spin_until(lambda: at_rest(joints), timeout=slowness.scaled(10.0)), \
             joints[-1].velocity
