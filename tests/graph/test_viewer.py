@@ -49,12 +49,18 @@ def serving_url(log: Path, proc: subprocess.Popen, timeout_s: float) -> str:
 
 @pytest.fixture(scope="module")
 def live_run(tmp_path_factory, host_slowness):
-    """tiny.yaml flat out with the live view, a client subscribed to every channel from
-    the moment the viewer serves until it stops: (client, the run's directory)."""
+    """tiny.yaml with the live view, a client subscribed to every channel from the moment
+    the viewer serves until it stops: (client, the run's directory). Paced at 5x real time
+    (2000 samples per wall second, ~5 s of flow): flat out the samples flowed for 0.5-2.3 s,
+    and in a suite beside two busy loops the viewer once took no /joint_states in those
+    2.3 s (its /imu/data came), so no /tf: its subscription, best effort and late to join,
+    had not matched the table's publisher yet (not reproduced in 4 runs beside two busy
+    loops alone)."""
     out = tmp_path_factory.mktemp("view") / "run"
     scenario = out.parent / "tiny_every_tf.yaml"  # the bag's /tf at every joint state, to
     doc = yaml.safe_load((DATA / "tiny.yaml").read_text())  # hold each one the viewer sent
     doc["recorder_node"] = {"ros__parameters": {"tf_rate_hz": 0.0}}
+    doc["lab_env_node"]["ros__parameters"]["pace_rtf"] = 5.0
     scenario.write_text(yaml.safe_dump(doc))
     proc = subprocess.Popen([*LABTWIN, "run", str(scenario), "--view-port", "0",
                              "--out", str(out)], stdout=subprocess.PIPE,
@@ -89,8 +95,8 @@ def decoded(client: ViewClient, topic: str) -> list[tuple[int, object]]:
 
 def test_imu_and_tf_are_the_bags_messages_at_a_viewers_rate(live_run):
     """Every /imu/data and /tf received is the bag's message of the same stamp, field by
-    field; the run went flat out (thousands of samples per wall second) and the client got
-    at most one per 1/imu_rate_hz and 1/tf_rate_hz of wall time."""
+    field; the run sent 2000 samples per wall second and the client got at most one per
+    1/imu_rate_hz and 1/tf_rate_hz of wall time."""
     client, out = live_run
     store = typestore()
     for topic, fields in ((IMU_DATA, ("angular_velocity", "linear_acceleration")),
