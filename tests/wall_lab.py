@@ -167,7 +167,8 @@ class WallLab(Node):
                                  self.on_progress, 10)
         self.burst: tuple[int, int] | None = None  # host ns span of the IMU burst drop
         self.stats = {"imu": 0, "joint_states": 0, "dropped_imu": 0, "dropped_joints": 0,
-                      "dropped_burst": 0, "answers": 0, "max_late_s": 0.0, "late_run_s": 0.0}
+                      "dropped_burst": 0, "answers": 0, "stops": 0, "max_late_s": 0.0,
+                      "late_run_s": 0.0}
         self.stop_event = threading.Event()
         # read by the timers (stamp and state only: cheap), sent by the sender thread
         self.imu_reads: deque[tuple] = deque()
@@ -282,6 +283,7 @@ class WallLab(Node):
         return response
 
     def on_stop(self, request: StopAxes.Request, response: StopAxes.Response):
+        self.stats["stops"] += 1
         for axis in list(request.axes) or list(AXES):
             self.table.command(AXES.index(axis), "rate", 0.0)
         response.success = True

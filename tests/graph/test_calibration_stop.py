@@ -3,8 +3,9 @@ stopped (a real table at a rate keeps turning once its client has gone), against
 tests/wall_lab.py, a table in a process of its own that turns until it is told otherwise:
 a SIGTERM to a calibration_node process in a rate pose (it exits 143, the table comes to
 rest, its failure line names the signal); a calibration that fails while the table spins
-up; a SIGTERM during a goal's rate pose (the goal fails once the table is at rest, then the
-node ends)."""
+up; a signal while a table command is in flight (the stop is sent again once it is
+answered); a SIGTERM during a goal's rate pose (the goal fails once the table is at rest,
+then the node ends)."""
 
 from __future__ import annotations
 
@@ -116,3 +117,23 @@ def test_a_sigterm_in_a_goals_rate_pose_fails_the_goal_at_rest_then_ends_the_nod
         assert calib.done.result() == 128 + signal.SIGTERM
     finally:
         stop_lab(lab)
+
+
+def test_a_signal_while_a_command_is_in_flight_stops_again_once_it_is_answered(ros, tmp_path):
+    """The table's services are not ordered among each other: a spin answered after the
+    stop could set the table turning again, so the stop goes out at once and again once
+    the command is answered (the wall lab answers after 0-1 s, one request at a time)."""
+    lab = start_lab(ros, "--answer-delay", "1.0")
+    try:
+        joints = joint_states(ros)
+        calib = ros.add(CalibrationNode(context=ros.context, **overrides(SCHEDULE)))
+        assert ros.spin_until(lambda: calib.started_schedule and calib.commands_in_flight,
+                              timeout=slowness.scaled(60.0)), calib.phase
+        calib.on_signal(signal.SIGTERM)
+        assert ros.spin_until(calib.done.done, timeout=slowness.scaled(30.0))
+        assert calib.done.result() == 128 + signal.SIGTERM
+        assert ros.spin_until(lambda: at_rest(joints), timeout=slowness.scaled(10.0)), \
+            joints[-1].velocity
+    finally:
+        stats = stop_lab(lab)
+    assert stats["stops"] == 2, stats
