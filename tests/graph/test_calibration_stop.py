@@ -112,7 +112,9 @@ def test_a_sigterm_in_a_goals_rate_pose_fails_the_goal_at_rest_then_ends_the_nod
         status, result = goal.result()
         assert status == GoalStatus.STATUS_ABORTED
         assert (result.status, result.reason) == ("failed", "interrupted by SIGTERM")
-        assert at_rest(joints), joints[-1].velocity  # the result came once it was at rest
+        # (RunEnd sends the result once its own joint states show rest: the probe's may lag)
+        assert ros.spin_until(lambda: at_rest(joints), timeout=slowness.scaled(10.0)), \
+            joints[-1].velocity
         assert ros.spin_until(calib.done.done, timeout=10.0)
         assert calib.done.result() == 128 + signal.SIGTERM
     finally:
