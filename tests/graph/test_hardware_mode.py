@@ -325,9 +325,12 @@ def test_recorder_adapts_to_best_effort_drivers_and_logs_receive_time(ros, tmp_p
     assert len(imu) > 600 and len(joints) > 150  # every message it received
     late = [(log, stamp) for log, stamp in np.vstack([imu, joints]) if log >= start]
     assert late and all(log <= end for log, _ in late)  # host clock at receipt
-    # the IMU stamps its device time (100 s ahead), the table the host time at sending
-    assert np.all(np.abs(imu[:, 1] - imu[:, 0] - 100e9) < 0.5e9)
-    assert np.all((joints[:, 0] >= joints[:, 1]) & (joints[:, 0] - joints[:, 1] < 0.5e9))
+    # the IMU stamps its device time (100 s ahead), the table the host time at sending; the
+    # log time is the receipt, seconds at most behind (beside two busy loops the delivery
+    # once took over 0.5 s: the bound only has to tell receipt from the 100 s offset)
+    lag_ns = 5e9
+    assert np.all(np.abs(imu[:, 1] - imu[:, 0] - 100e9) < lag_ns)
+    assert np.all((joints[:, 0] >= joints[:, 1]) & (joints[:, 0] - joints[:, 1] < lag_ns))
 
 
 def test_recorder_keeps_the_twins_stream_qos_for_the_twins_publishers(ros, tmp_path):
