@@ -63,7 +63,7 @@ def test_a_bag_of_batches_without_channels_reads_as_zeros(tmp_path):
     try:
         [(first, _, foundation)] = list(iter_batches(source, FOUNDATION_STATE))
         [(_, _, motion)] = list(iter_batches(source, TRUE_UUT_MOTION))
-        time_s, rate_dph, accel_mg = disturbance(read_true_motion(source))
+        time_s, rate_dph, accel_mg = disturbance(read_true_motion(tmp_path / "bag"))
         collector = MotionCollector()  # the runner's one pass: the counts and the motion
         samples, lost = stream_counts(source, RATE_HZ, collector)
     finally:

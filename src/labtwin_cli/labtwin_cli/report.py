@@ -190,11 +190,7 @@ def write(out: Path, doc: dict, scenario_name: str, blocks: dict[str, dict],
     whose reading (labtwin.params.load_scenario) is `blocks`; `motion`: the run's true
     motion as results.assemble read it (None: read from out/bag now)."""
     if motion is None:
-        source = BagSource(out / "bag")
-        try:
-            motion = read_true_motion(source)
-        finally:
-            source.close()
+        motion = read_true_motion(out / "bag")
     figures = [plot_residuals(doc, out / "residuals.png"),
                plot_uut_motion(motion, out / "uut_motion.png")]
     figures += plot_allan(doc, blocks, out / "bag", out)

@@ -7,6 +7,7 @@ run, in the same pass as the sample counts (labtwin_cli.results): results.yaml's
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -47,9 +48,12 @@ class MotionCollector:
         return TrueMotion(*(np.concatenate(column) for column in zip(*self.parts)))
 
 
-def read_true_motion(source: BagSource) -> TrueMotion | None:
-    """The true motion of the bag `source` on its own (one pass over its /uut/true_motion)."""
-    collector = MotionCollector()
-    for batch in iter_batches(source, TRUE_UUT_MOTION):
-        collector.add(*batch)
+def read_true_motion(bag_dir: Path) -> TrueMotion | None:
+    """The true motion of the bag `bag_dir` on its own (one pass over its /uut/true_motion)."""
+    collector, source = MotionCollector(), BagSource(bag_dir)
+    try:
+        for batch in iter_batches(source, TRUE_UUT_MOTION):
+            collector.add(*batch)
+    finally:
+        source.close()
     return collector.result()

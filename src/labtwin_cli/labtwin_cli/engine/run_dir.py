@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from labtwin import results_schema
-from labtwin.bag_source import BagSource
 from labtwin.bag_types import typestore
 from labtwin.batch_channels import TRUE_MOTION_CHANNELS
 from labtwin.mcap_writer import BagWriter
@@ -102,11 +101,7 @@ def write_run(out: Path, run: EngineRun, augment: Callable[[dict], None] | None 
             shutil.copyfile(run.scenario.path, out / "scenario.yaml")
         write_bag(out / "bag", run)
         doc = dict(run.doc)
-        source = BagSource(out / "bag")
-        try:
-            motion = read_true_motion(source)  # as a graph run's: read back from its bag
-        finally:
-            source.close()
+        motion = read_true_motion(out / "bag")  # as a graph run's: read back from its bag
         environment = environment_report.report(motion, out, run.scenario.path.stem)
         if environment is not None:
             doc["environment"] = environment
